@@ -1,0 +1,180 @@
+//! `ovexp-data inspect`: what a scene holds (objects per category and region, bounds, floors,
+//! floor area, unknown colours) and a top-down PNG render with a legend.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::render::{Canvas, category_color};
+use crate::scene::{Aabb, EMPTY, Scene};
+use crate::vocab::{Label, Vocabulary};
+use crate::Result;
+
+/// A scene summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneSummary {
+    pub id: String,
+    pub split: Option<String>,
+    pub bounds: Aabb,
+    pub floors: Vec<f32>,
+    pub floor_area_m2: f32,
+    pub voxel_size: f32,
+    pub voxel_dims: [usize; 3],
+    pub occupied_voxels: usize,
+    pub instances: usize,
+    /// Instances listed in the descriptor that no surface carries.
+    pub instances_without_geometry: usize,
+    pub structural_instances: usize,
+    pub unknown_colors: usize,
+    pub unknown_color_voxels: usize,
+    pub triangles: usize,
+    pub primitives: usize,
+    /// Training category → instance count (with geometry).
+    pub categories: BTreeMap<String, usize>,
+    /// Unseen-split category → instance count.
+    pub unseen_categories: BTreeMap<String, usize>,
+    /// Instances that map to `other`.
+    pub other_instances: usize,
+    /// Region id → (category → count), training and unseen categories.
+    pub regions: BTreeMap<i32, BTreeMap<String, usize>>,
+}
+
+/// Summarises a loaded scene.
+pub fn summarize(scene: &Scene, vocab: &Vocabulary) -> SceneSummary {
+    let mut s = SceneSummary {
+        id: scene.id.clone(),
+        split: scene.split.clone(),
+        bounds: scene.bounds,
+        floors: scene.floors.clone(),
+        floor_area_m2: scene.floor_area(),
+        voxel_size: scene.grid.size,
+        voxel_dims: scene.grid.dims,
+        occupied_voxels: scene.grid.occupied(),
+        instances: scene.objects.iter().filter(|o| o.id != 0).count(),
+        instances_without_geometry: scene.objects.iter().filter(|o| o.id != 0 && o.voxels == 0).count(),
+        structural_instances: scene.objects.iter().filter(|o| o.label == Label::Structural).count(),
+        unknown_colors: scene.report.voxelize.unknown_colors,
+        unknown_color_voxels: scene.report.voxelize.unknown_color_voxels,
+        triangles: scene.report.voxelize.triangles,
+        primitives: scene.report.mesh.primitives,
+        categories: BTreeMap::new(),
+        unseen_categories: BTreeMap::new(),
+        other_instances: 0,
+        regions: BTreeMap::new(),
+    };
+    for o in scene.objects.iter().filter(|o| o.id != 0 && o.voxels > 0) {
+        let name = vocab.label_name(o.label).to_string();
+        match o.label {
+            Label::Category(_) => *s.categories.entry(name.clone()).or_default() += 1,
+            Label::Unseen(_) => *s.unseen_categories.entry(name.clone()).or_default() += 1,
+            Label::Other => s.other_instances += 1,
+            Label::Structural => continue,
+        }
+        if !matches!(o.label, Label::Other) {
+            *s.regions.entry(o.region).or_default().entry(name).or_default() += 1;
+        }
+    }
+    s
+}
+
+impl std::fmt::Display for SceneSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let b = &self.bounds;
+        writeln!(f, "scene {} ({})", self.id, self.split.as_deref().unwrap_or("no split"))?;
+        writeln!(
+            f,
+            "  bounds      x {:.2}..{:.2}  y {:.2}..{:.2}  z {:.2}..{:.2} m",
+            b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
+        )?;
+        let floors: Vec<String> = self.floors.iter().map(|y| format!("{y:.2}")).collect();
+        writeln!(f, "  floors      {} at y = [{}] m, walkable area {:.1} m²", self.floors.len(), floors.join(", "), self.floor_area_m2)?;
+        writeln!(
+            f,
+            "  voxels      {}×{}×{} at {} m, {} occupied; {} triangles in {} primitives",
+            self.voxel_dims[0], self.voxel_dims[1], self.voxel_dims[2], self.voxel_size, self.occupied_voxels, self.triangles, self.primitives
+        )?;
+        writeln!(
+            f,
+            "  instances   {} ({} structural, {} other, {} without geometry)",
+            self.instances, self.structural_instances, self.other_instances, self.instances_without_geometry
+        )?;
+        writeln!(f, "  unknown     {} colours not in semantic.txt ({} voxels labelled Unknown)", self.unknown_colors, self.unknown_color_voxels)?;
+        writeln!(f, "  categories  {} training, {} unseen-split", self.categories.len(), self.unseen_categories.len())?;
+        let mut cats: Vec<(&String, &usize)> = self.categories.iter().collect();
+        cats.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        for (name, n) in cats {
+            writeln!(f, "    {n:>4}  {name}")?;
+        }
+        if !self.unseen_categories.is_empty() {
+            writeln!(f, "  unseen-split categories")?;
+            for (name, n) in &self.unseen_categories {
+                writeln!(f, "    {n:>4}  {name}")?;
+            }
+        }
+        writeln!(f, "  regions")?;
+        for (r, cats) in &self.regions {
+            let list: Vec<String> = cats.iter().map(|(c, n)| if *n > 1 { format!("{c}×{n}") } else { c.clone() }).collect();
+            writeln!(f, "    {r:>3}: {}", list.join(", "))?;
+        }
+        Ok(())
+    }
+}
+
+/// Renders a top-down view (x right, z down) of the lowest storey — floor light grey, walls
+/// dark grey, categories coloured, `other` objects blue-grey — with a legend, to `path`.
+pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result<()> {
+    let g = &scene.grid;
+    let labels = scene.label_table();
+    let floor = scene.floors.first().copied().unwrap_or(scene.bounds.min[1]);
+    let y_lo = (((floor - 0.3 - g.origin[1]) / g.size).floor().max(0.0)) as usize;
+    let y_hi = ((((floor + 2.0 - g.origin[1]) / g.size).floor().max(0.0)) as usize).min(g.dims[1]);
+    let wall_y = floor + 0.3;
+    let scale = (800 / g.dims[0].max(g.dims[2]).max(1)).clamp(1, 4) as i64;
+    let (mw, mh) = (g.dims[0] as i64 * scale, g.dims[2] as i64 * scale);
+    let mut present: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut pixels = vec![[255u8; 3]; g.dims[0] * g.dims[2]];
+    for z in 0..g.dims[2] {
+        for x in 0..g.dims[0] {
+            let col = g.column(x, z);
+            let Some(y) = (y_lo..y_hi).rev().find(|&y| col[y] != EMPTY) else { continue };
+            let id = col[y] as usize;
+            let c = match labels.get(id).copied().unwrap_or(Label::Other) {
+                Label::Category(i) => {
+                    *present.entry(i).or_default() += 1;
+                    category_color(i as usize)
+                }
+                Label::Structural => {
+                    if g.origin[1] + (y as f32 + 1.0) * g.size > wall_y { [70, 70, 70] } else { [215, 215, 215] }
+                }
+                Label::Unseen(_) | Label::Other => [120, 135, 160],
+            };
+            pixels[z * g.dims[0] + x] = c;
+        }
+    }
+    let row_h = 18i64;
+    let entries: Vec<(String, [u8; 3])> = present
+        .keys()
+        .map(|&i| (vocab.categories()[i as usize].name.clone(), category_color(i as usize)))
+        .chain([("wall".to_string(), [70, 70, 70]), ("floor".to_string(), [215, 215, 215]), ("other".to_string(), [120, 135, 160])])
+        .collect();
+    let height = mh.max(320) + 30;
+    let per_col = ((height - 30) / row_h).max(1);
+    let cols = (entries.len() as i64 + per_col - 1) / per_col;
+    let col_w = 12 + 6 * 2 * entries.iter().map(|e| e.0.len() as i64).max().unwrap_or(5).min(24) + 16;
+    let width = mw + 20 + cols * col_w;
+    let mut c = Canvas::new(width as u32, height as u32, [255, 255, 255]);
+    for z in 0..g.dims[2] {
+        for x in 0..g.dims[0] {
+            c.fill(x as i64 * scale, 30 + z as i64 * scale, scale, scale, pixels[z * g.dims[0] + x]);
+        }
+    }
+    c.text(4, 8, &format!("{} top-down, {:.0} cm cells", scene.id, g.size * 100.0), 2, [0, 0, 0]);
+    for (k, (name, color)) in entries.iter().enumerate() {
+        let (cx, cy) = (mw + 20 + (k as i64 / per_col) * col_w, 30 + (k as i64 % per_col) * row_h);
+        c.fill(cx, cy + 1, 12, 12, *color);
+        let short: String = name.chars().take(24).collect();
+        c.text(cx + 16, cy, &short, 2, [0, 0, 0]);
+    }
+    c.save_png(path)
+}

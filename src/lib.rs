@@ -1,0 +1,31 @@
+//! # ovexp — open-vocabulary object-goal exploration without Habitat
+//!
+//! A Rust toolkit implementing OVExp (Wei et al., "OVExp: Open Vocabulary Exploration for
+//! Object-Oriented Navigation"): a goal predictor that reads a top-down semantic map and a goal
+//! embedding and predicts where the goal object probably is.
+//!
+//! The crate is organised as one module per pipeline stage, each with a small public API:
+//!
+//! | module | owns |
+//! |---|---|
+//! | [`scene`] | indoor scenes as labelled 5 cm voxels: HM3DSem `.semantic.{glb,txt}` reader |
+//! | [`vocab`] | the training vocabulary (92 HM3DSem categories + `other`) and goal splits |
+//! | [`synth`] | procedural HM3DSem-style houses written in HM3DSem format |
+//! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
+//! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
+//! | [`io`] | atomic file writes (temporary file + fsync + rename) |
+//!
+//! Axis convention (fixed once, used everywhere): every coordinate handed out by this crate is in
+//! the **Habitat world frame**, metres, +Y up. HM3DSem GLBs store Z-up data; the reader converts
+//! mesh coordinates `(x, y, z)` to world `(x, z, -y)` after applying node transforms
+//! (see [`scene::mesh_to_world`]).
+
+pub mod error;
+pub mod inspect;
+pub mod io;
+pub mod render;
+pub mod scene;
+pub mod synth;
+pub mod vocab;
+
+pub use error::{Error, Result};

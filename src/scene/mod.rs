@@ -1,0 +1,276 @@
+//! Scenes: indoor environments as object instances plus a 5 cm voxel grid of instance ids.
+//!
+//! One reader serves real HM3DSem scenes and our procedural houses (which are written in the
+//! same format): [`discover`] finds `<scene>.semantic.glb` + `<scene>.semantic.txt` pairs,
+//! [`load`] parses the descriptor, reads the GLB ([`glb`]), voxelizes it watertight
+//! ([`voxel`]) and classifies every instance with the [`Vocabulary`].
+//!
+//! **Axis convention.** HM3DSem GLBs are Z-up metres (stage frame `up = [0,0,1]`); Habitat's
+//! world is Y-up with `world = (x, z, -y)` of the mesh coordinates. Everything in a [`Scene`]
+//! is in the Habitat world frame: `y` is height, the floor plan is the `x`–`z` plane.
+
+pub mod glb;
+pub mod semantic_txt;
+pub mod source;
+pub mod voxel;
+
+pub use glb::{LabeledMesh, read_glb};
+pub use semantic_txt::{SemanticEntry, SemanticTable};
+pub use source::{SceneSource, discover};
+pub use voxel::{EMPTY, VoxelGrid, VoxelizeReport, voxelize};
+
+use crate::vocab::{Label, Vocabulary};
+use crate::{Error, Result};
+
+/// Mesh (HM3DSem GLB, Z-up) to Habitat world (Y-up): `(x, y, z) → (x, z, -y)`.
+#[inline]
+pub fn mesh_to_world(p: [f32; 3]) -> [f32; 3] {
+    [p[0], p[2], -p[1]]
+}
+
+/// Habitat world to mesh: the inverse of [`mesh_to_world`], `(x, y, z) → (x, -z, y)`.
+#[inline]
+pub fn world_to_mesh(p: [f32; 3]) -> [f32; 3] {
+    [p[0], -p[2], p[1]]
+}
+
+/// An axis-aligned box in world coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Aabb {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+impl Aabb {
+    /// Size along each axis.
+    pub fn extent(&self) -> [f32; 3] {
+        [0, 1, 2].map(|k| self.max[k] - self.min[k])
+    }
+}
+
+/// One object instance of a scene.
+#[derive(Debug, Clone)]
+pub struct ObjectInstance {
+    /// HM3DSem instance id (0 = Unknown).
+    pub id: u16,
+    pub raw_name: String,
+    /// What the vocabulary makes of the raw name.
+    pub label: Label,
+    /// Region (room) id from the descriptor.
+    pub region: i32,
+    /// Packed `RRGGBB` colour.
+    pub color: u32,
+    /// Voxels labelled with this instance.
+    pub voxels: usize,
+    /// Bounds of those voxels (outer faces), `None` if the instance has no voxel.
+    pub bounds: Option<Aabb>,
+}
+
+/// Options for [`load`].
+#[derive(Debug, Clone, Copy)]
+pub struct LoadOptions {
+    /// Voxel edge in metres; 0.05 = the 5 cm map cell of SemExp/PEANUT (paper Sec. 3.2.1).
+    pub voxel_size: f32,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions { voxel_size: 0.05 }
+    }
+}
+
+/// What loading a scene noticed, for reports (`ovexp-data inspect`).
+#[derive(Debug, Clone, Default)]
+pub struct LoadReport {
+    pub mesh: glb::MeshStats,
+    pub voxelize: VoxelizeReport,
+    /// Colours listed twice in the descriptor.
+    pub duplicate_colors: usize,
+}
+
+/// A loaded scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub id: String,
+    pub split: Option<String>,
+    /// Instances from the descriptor, sorted by id, Unknown (0) first.
+    pub objects: Vec<ObjectInstance>,
+    pub grid: VoxelGrid,
+    /// Floor heights (world y, metres), lowest first.
+    pub floors: Vec<f32>,
+    /// Bounds of the occupied voxels.
+    pub bounds: Aabb,
+    pub report: LoadReport,
+}
+
+impl Scene {
+    /// The instance with id `id`.
+    pub fn object(&self, id: u16) -> Option<&ObjectInstance> {
+        self.objects.binary_search_by_key(&id, |o| o.id).ok().map(|i| &self.objects[i])
+    }
+
+    /// Per-voxel-id lookup table from instance id to label (index = id).
+    pub fn label_table(&self) -> Vec<Label> {
+        let max = self.objects.last().map(|o| o.id as usize).unwrap_or(0);
+        let mut t = vec![Label::Other; max + 1];
+        for o in &self.objects {
+            t[o.id as usize] = o.label;
+        }
+        t
+    }
+
+    /// Walkable floor area in m²: columns whose top surface at a floor level has 1.5 m free above.
+    pub fn floor_area(&self) -> f32 {
+        let g = &self.grid;
+        let clear = (1.5 / g.size).round() as usize;
+        let labels = self.label_table();
+        let mut cells = 0usize;
+        for z in 0..g.dims[2] {
+            for x in 0..g.dims[0] {
+                let col = g.column(x, z);
+                let walkable = self.floors.iter().any(|&f| {
+                    let y = ((f - g.origin[1]) / g.size).floor() as isize;
+                    (y - 1..=y).any(|yy| {
+                        yy >= 0
+                            && (yy as usize) < col.len()
+                            && col[yy as usize] != EMPTY
+                            && matches!(labels.get(col[yy as usize] as usize), Some(Label::Structural))
+                            && col[yy as usize + 1..(yy as usize + 1 + clear).min(col.len())].iter().all(|&v| v == EMPTY)
+                    })
+                });
+                cells += walkable as usize;
+            }
+        }
+        cells as f32 * g.size * g.size
+    }
+}
+
+/// Loads one scene: descriptor, GLB, voxels, labels, floors.
+pub fn load(src: &SceneSource, vocab: &Vocabulary, opts: &LoadOptions) -> Result<Scene> {
+    if !(opts.voxel_size > 0.005 && opts.voxel_size <= 1.0) {
+        return Err(Error::Config(format!("voxel size {} m is outside (0.005, 1]", opts.voxel_size)));
+    }
+    if !src.txt.exists() {
+        return Err(Error::format(
+            &src.txt,
+            format!("missing semantic descriptor for {}; HM3DSem scenes need <scene>.semantic.txt beside the .semantic.glb", src.glb.display()),
+        ));
+    }
+    let table = SemanticTable::parse(&crate::io::read_text(&src.txt)?, &src.txt)?;
+    let mesh = read_glb(&src.glb, &table)?;
+    let (grid, vrep) = voxelize(&mesh, &table, opts.voxel_size).map_err(|m| Error::format(&src.glb, m))?;
+    Ok(assemble(src, vocab, table, &mesh, grid, vrep))
+}
+
+fn assemble(src: &SceneSource, vocab: &Vocabulary, table: SemanticTable, mesh: &LabeledMesh, grid: VoxelGrid, vrep: VoxelizeReport) -> Scene {
+    let max_id = table.entries.iter().map(|e| e.id as usize).max().unwrap_or(0);
+    let mut counts = vec![0usize; max_id + 1];
+    let mut lo = vec![[usize::MAX; 3]; max_id + 1];
+    let mut hi = vec![[0usize; 3]; max_id + 1];
+    let mut glo = [usize::MAX; 3];
+    let mut ghi = [0usize; 3];
+    for z in 0..grid.dims[2] {
+        for x in 0..grid.dims[0] {
+            for (y, &id) in grid.column(x, z).iter().enumerate() {
+                if id == EMPTY {
+                    continue;
+                }
+                let v = [x, y, z];
+                for k in 0..3 {
+                    glo[k] = glo[k].min(v[k]);
+                    ghi[k] = ghi[k].max(v[k]);
+                }
+                let i = id as usize;
+                if i < counts.len() {
+                    counts[i] += 1;
+                    for k in 0..3 {
+                        lo[i][k] = lo[i][k].min(v[k]);
+                        hi[i][k] = hi[i][k].max(v[k]);
+                    }
+                }
+            }
+        }
+    }
+    let to_aabb = |l: [usize; 3], h: [usize; 3]| Aabb {
+        min: [0, 1, 2].map(|k| grid.origin[k] + l[k] as f32 * grid.size),
+        max: [0, 1, 2].map(|k| grid.origin[k] + (h[k] + 1) as f32 * grid.size),
+    };
+    let mut objects: Vec<ObjectInstance> = table
+        .entries
+        .iter()
+        .map(|e| {
+            let i = e.id as usize;
+            ObjectInstance {
+                id: e.id,
+                raw_name: e.raw_name.clone(),
+                label: if e.id == 0 { Label::Other } else { vocab.classify(&e.raw_name) },
+                region: e.region,
+                color: e.color,
+                voxels: counts[i],
+                bounds: (counts[i] > 0).then(|| to_aabb(lo[i], hi[i])),
+            }
+        })
+        .collect();
+    objects.sort_by_key(|o| o.id);
+    let bounds = if glo[0] == usize::MAX { Aabb { min: grid.origin, max: grid.origin } } else { to_aabb(glo, ghi) };
+    let floors = detect_floors(&grid, &objects);
+    Scene {
+        id: src.id.clone(),
+        split: src.split.clone(),
+        objects,
+        floors,
+        bounds,
+        report: LoadReport { mesh: mesh.stats.clone(), voxelize: vrep, duplicate_colors: table.duplicate_colors },
+        grid,
+    }
+}
+
+/// Floor levels: heights where many columns have a structural top surface with at least 1.5 m
+/// of free space above (at least 15 % of the busiest level), merged within 0.5 m.
+fn detect_floors(grid: &VoxelGrid, objects: &[ObjectInstance]) -> Vec<f32> {
+    let max = objects.last().map(|o| o.id as usize).unwrap_or(0);
+    let mut structural = vec![false; max + 1];
+    for o in objects {
+        structural[o.id as usize] = o.label == Label::Structural;
+    }
+    let clear = (1.5 / grid.size).round() as usize;
+    let mut hist = vec![0usize; grid.dims[1]];
+    for z in 0..grid.dims[2] {
+        for x in 0..grid.dims[0] {
+            let col = grid.column(x, z);
+            let mut free_above = 0usize;
+            for y in (0..col.len()).rev() {
+                let v = col[y];
+                if v == EMPTY {
+                    free_above += 1;
+                    continue;
+                }
+                if free_above >= clear && structural.get(v as usize).copied().unwrap_or(false) {
+                    hist[y] += 1;
+                }
+                free_above = 0;
+            }
+        }
+    }
+    let peak = hist.iter().copied().max().unwrap_or(0);
+    if peak == 0 {
+        return Vec::new();
+    }
+    let merge = (0.5 / grid.size).round() as usize;
+    let mut floors: Vec<(usize, usize)> = Vec::new(); // (y, count) of the strongest layer per group
+    for (y, &c) in hist.iter().enumerate() {
+        if c * 100 < peak * 15 {
+            continue;
+        }
+        match floors.last_mut() {
+            Some((fy, fc)) if y - *fy <= merge => {
+                if c > *fc {
+                    *fy = y;
+                    *fc = c;
+                }
+            }
+            _ => floors.push((y, c)),
+        }
+    }
+    floors.into_iter().map(|(y, _)| grid.origin[1] + (y + 1) as f32 * grid.size).collect()
+}

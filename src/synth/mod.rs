@@ -1,0 +1,523 @@
+//! Procedural HM3DSem-style houses (the embedded default scene source).
+//!
+//! A house is a single storey, 6–25 m across, with 3–14 rooms (bathroom, bedroom, kitchen, living
+//! room, dining room, office, hallway, laundry, rec room, garage), 2.5–3 m walls with door
+//! openings connecting every room, and furniture whose categories and counts per room type are
+//! sampled from HM3DSem v0.2 region statistics (`datasets/vocab/room_object_stats.tsv`, derived by
+//! `scripts/derive_vocab.py`), so co-occurrence is realistic. Each house is written in HM3DSem
+//! format — `<split>/NNNNN-<id>/<id>.semantic.glb` (texture-encoded instance colours) and
+//! `<id>.semantic.txt` — plus a `<id>.layout.json` sidecar, so the real reader ingests it.
+//! The same seed gives byte-identical files.
+
+pub mod furnish;
+pub mod glb_writer;
+pub mod plan;
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::scene::{Aabb, SemanticEntry, SemanticTable};
+use crate::vocab::{Label, Vocabulary};
+use crate::{Error, Result};
+use furnish::{Placement, Request, RoomSpace, shape_for};
+use plan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
+
+/// The embedded per-room-type statistics.
+pub const ROOM_STATS_TSV: &str = include_str!("../../datasets/vocab/room_object_stats.tsv");
+
+/// Room types, with the weight of each among the rooms that are not pre-assigned.
+pub const ROOM_TYPES: [(&str, f32); 10] = [
+    ("bedroom", 3.0),
+    ("bathroom", 2.0),
+    ("office", 1.5),
+    ("dining_room", 1.0),
+    ("laundry", 0.8),
+    ("hallway", 1.0),
+    ("rec_room", 0.4),
+    ("garage", 0.3),
+    ("kitchen", 0.3),
+    ("living_room", 0.3),
+];
+
+/// The six ObjectNav goal categories; every house holds each of them.
+pub const OBJECTNAV_GOALS: [&str; 6] = ["chair", "sofa", "bed", "toilet", "plant", "tv_monitor"];
+
+/// `ovexp-data synth` settings.
+#[derive(Debug, Clone)]
+pub struct SynthConfig {
+    pub count: usize,
+    pub seed: u64,
+    pub out: PathBuf,
+}
+
+/// One row of the room statistics.
+#[derive(Debug, Clone)]
+pub struct RoomStat {
+    pub category: String,
+    pub p_present: f32,
+    pub mean_count: f32,
+}
+
+/// Parsed room statistics: room type → categories.
+pub fn room_stats() -> &'static BTreeMap<String, Vec<RoomStat>> {
+    static S: OnceLock<BTreeMap<String, Vec<RoomStat>>> = OnceLock::new();
+    S.get_or_init(|| parse_room_stats(ROOM_STATS_TSV).expect("embedded room statistics are valid (tested)"))
+}
+
+fn parse_room_stats(text: &str) -> std::result::Result<BTreeMap<String, Vec<RoomStat>>, String> {
+    let mut out: BTreeMap<String, Vec<RoomStat>> = BTreeMap::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.starts_with("room_type") || line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split('\t').collect();
+        if f.len() != 6 {
+            return Err(format!("line {}: expected 6 fields", i + 1));
+        }
+        let p: f32 = f[4].parse().map_err(|_| format!("line {}: bad p_present", i + 1))?;
+        let m: f32 = f[5].parse().map_err(|_| format!("line {}: bad mean_count", i + 1))?;
+        out.entry(f[0].to_string()).or_default().push(RoomStat { category: f[1].to_string(), p_present: p, mean_count: m });
+    }
+    Ok(out)
+}
+
+/// A room of a generated house.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoomInfo {
+    pub region: i32,
+    pub room_type: String,
+    pub rect: Rect,
+}
+
+/// An instance of a generated house.
+#[derive(Debug, Clone, Serialize)]
+pub struct InstanceInfo {
+    pub id: u16,
+    pub raw_name: String,
+    /// Vocabulary category (or unseen-split category), `None` for structure and `other`.
+    pub category: Option<String>,
+    pub region: i32,
+    pub color: String,
+    /// World-frame bounds of the instance's geometry.
+    pub bounds: Aabb,
+    #[serde(skip)]
+    pub boxes: Vec<Aabb>,
+}
+
+/// A generated house (the content of `<id>.layout.json`, plus its geometry).
+#[derive(Debug, Clone, Serialize)]
+pub struct House {
+    pub id: String,
+    pub folder: String,
+    pub split: String,
+    pub seed: u64,
+    pub index: usize,
+    pub wall_height: f32,
+    pub footprint: Rect,
+    pub rooms: Vec<RoomInfo>,
+    pub doors: Vec<plan::Door>,
+    pub instances: Vec<InstanceInfo>,
+}
+
+/// Scene id of house `index` for `seed`: 11 characters like HM3D's (`TEEsavR23oF`).
+pub fn house_id(seed: u64, index: usize) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789";
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_1D5u64.wrapping_mul(index as u64 + 1));
+    (0..11).map(|_| A[rng.random_range(0..A.len())] as char).collect()
+}
+
+/// Split of house `index`: every fifth house is `val`, the others `train`.
+pub fn house_split(index: usize) -> &'static str {
+    if index % 5 == 4 { "val" } else { "train" }
+}
+
+/// Generates house `index` of the set made with `seed`.
+pub fn generate(seed: u64, index: usize, vocab: &Vocabulary) -> House {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64));
+    let n_rooms = rng.random_range(3..=14usize);
+    let area = n_rooms as f32 * rng.random_range(11.0..20.0f32);
+    let aspect = rng.random_range(1.0..1.7f32);
+    let mut w = (area * aspect).sqrt().clamp(6.0, 25.0);
+    let mut d = (area / w).clamp(6.0, 25.0);
+    if rng.random_bool(0.5) {
+        std::mem::swap(&mut w, &mut d);
+    }
+    let plan = make_plan(&mut rng, w, d, n_rooms);
+    let wall_height = rng.random_range(2.5..3.0f32);
+    let types = assign_room_types(&mut rng, &plan);
+    let id = house_id(seed, index);
+    let mut instances: Vec<InstanceInfo> = Vec::new();
+    let mut colors = HashSet::new();
+    // Structure: floors, ceilings, walls (split at openings), lintels as door frames.
+    let t = WALL_THICKNESS / 2.0;
+    for (r, rect) in plan.rooms.iter().enumerate() {
+        add_instance(&mut instances, &mut colors, &mut rng, "floor", None, r, vec![Aabb { min: [rect.x0, -0.1, rect.z0], max: [rect.x1, 0.0, rect.z1] }]);
+        add_instance(&mut instances, &mut colors, &mut rng, "ceiling", None, r, vec![Aabb { min: [rect.x0, wall_height, rect.z0], max: [rect.x1, wall_height + 0.1, rect.z1] }]);
+    }
+    for wall in &plan.walls {
+        let mut cursor = wall.from - t;
+        let mut pieces = Vec::new();
+        for &(lo, hi) in &wall.openings {
+            pieces.push((cursor, lo, 0.0, wall_height, "wall"));
+            pieces.push((lo, hi, DOOR_HEIGHT, wall_height, "door frame"));
+            cursor = hi;
+        }
+        pieces.push((cursor, wall.to + t, 0.0, wall_height, "wall"));
+        for (a, b, y0, y1, raw) in pieces {
+            if b - a < 1e-3 {
+                continue;
+            }
+            let bx = if wall.along_x {
+                Aabb { min: [a, y0, wall.at - t], max: [b, y1, wall.at + t] }
+            } else {
+                Aabb { min: [wall.at - t, y0, a], max: [wall.at + t, y1, b] }
+            };
+            add_instance(&mut instances, &mut colors, &mut rng, raw, None, wall.room, vec![bx]);
+        }
+    }
+    // Contents.
+    let wanted = choose_contents(&mut rng, &types, &plan, vocab);
+    for (r, rect) in plan.rooms.iter().enumerate() {
+        let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
+        let room = RoomSpace { interior: rect.shrink(t), height: wall_height, doors: &doors };
+        let mine: Vec<&(usize, String, String, String)> = wanted.iter().filter(|w| w.0 == r).collect();
+        let requests: Vec<Request> = mine
+            .iter()
+            .enumerate()
+            .map(|(i, (_, cat, _, mp))| Request { tag: i, shape: shape_for(cat, mp) })
+            .collect();
+        for Placement { tag, boxes } in furnish::furnish(&mut rng, &room, &[], &requests) {
+            let (_, cat, raw, _) = mine[tag];
+            add_instance(&mut instances, &mut colors, &mut rng, raw, Some(cat.clone()), r, boxes);
+        }
+    }
+    // A goal that did not fit where it was asked for goes to the roomiest room that takes it.
+    let mut by_area: Vec<usize> = (0..plan.rooms.len()).collect();
+    by_area.sort_by(|&a, &b| plan.rooms[b].area().total_cmp(&plan.rooms[a].area()).then(a.cmp(&b)));
+    for goal in OBJECTNAV_GOALS {
+        if instances.iter().any(|i| i.category.as_deref() == Some(goal)) {
+            continue;
+        }
+        let Some((_, c)) = vocab.find(goal) else { continue };
+        let raw = c.raw_names.first().map(|r| r.0.clone()).unwrap_or_else(|| goal.to_string());
+        let mp = c.mpcat40.clone();
+        for &r in &by_area {
+            let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
+            let room = RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &doors };
+            let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).flat_map(|i| i.boxes.iter().copied()).collect();
+            let mut shape = shape_for(goal, &mp);
+            shape.size = shape.size.map(|v| v * 0.85);
+            if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, shape }]).pop() {
+                add_instance(&mut instances, &mut colors, &mut rng, &raw, Some(goal.to_string()), r, p.boxes);
+                break;
+            }
+        }
+    }
+    House {
+        folder: format!("{index:05}-{id}"),
+        split: house_split(index).to_string(),
+        id,
+        seed,
+        index,
+        wall_height,
+        footprint: plan.footprint,
+        rooms: plan
+            .rooms
+            .iter()
+            .enumerate()
+            .map(|(i, r)| RoomInfo { region: i as i32, room_type: types[i].to_string(), rect: *r })
+            .collect(),
+        doors: plan.doors,
+        instances,
+    }
+}
+
+fn add_instance(
+    instances: &mut Vec<InstanceInfo>,
+    colors: &mut HashSet<u32>,
+    rng: &mut ChaCha8Rng,
+    raw: &str,
+    category: Option<String>,
+    region: usize,
+    boxes: Vec<Aabb>,
+) {
+    let color = loop {
+        let c = rng.random_range(1..0x100_0000u32);
+        if colors.insert(c) {
+            break c;
+        }
+    };
+    let bounds = union(&boxes);
+    instances.push(InstanceInfo {
+        id: instances.len() as u16 + 1,
+        raw_name: raw.to_string(),
+        category,
+        region: region as i32,
+        color: format!("{color:06X}"),
+        bounds,
+        boxes,
+    });
+}
+
+fn union(boxes: &[Aabb]) -> Aabb {
+    let mut u = boxes[0];
+    for b in &boxes[1..] {
+        for k in 0..3 {
+            u.min[k] = u.min[k].min(b.min[k]);
+            u.max[k] = u.max[k].max(b.max[k]);
+        }
+    }
+    u
+}
+
+fn assign_room_types(rng: &mut ChaCha8Rng, plan: &Plan) -> Vec<&'static str> {
+    let n = plan.rooms.len();
+    let mut by_area: Vec<usize> = (0..n).collect();
+    by_area.sort_by(|&a, &b| plan.rooms[b].area().total_cmp(&plan.rooms[a].area()).then(a.cmp(&b)));
+    let mut types = vec![""; n];
+    // largest → living room, then kitchen and bedroom; smallest → bathroom
+    let fixed = ["living_room", "kitchen", "bedroom"];
+    for (k, &r) in by_area.iter().take(fixed.len().min(n.saturating_sub(1))).enumerate() {
+        types[r] = fixed[k];
+    }
+    types[*by_area.last().expect("a plan has rooms")] = "bathroom";
+    let total: f32 = ROOM_TYPES.iter().map(|t| t.1).sum();
+    for ty in types.iter_mut().filter(|t| t.is_empty()) {
+        let mut x = rng.random_range(0.0..total);
+        *ty = ROOM_TYPES.iter().find(|(_, w)| {
+            x -= w;
+            x < 0.0
+        }).map(|t| t.0).unwrap_or("bedroom");
+    }
+    types
+}
+
+/// Chooses (room, category, raw name, mpcat40) for every object to place.
+fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vocabulary) -> Vec<(usize, String, String, String)> {
+    let stats = room_stats();
+    let mut out = Vec::new();
+    let pick_raw = |rng: &mut ChaCha8Rng, cat: &str| -> Option<(String, String)> {
+        let (_, c) = vocab.find(cat)?;
+        let total: u64 = c.raw_names.iter().map(|r| r.1.max(1)).sum();
+        let mut x = rng.random_range(0..total.max(1));
+        let raw = c.raw_names.iter().find(|r| {
+            let w = r.1.max(1);
+            if x < w {
+                true
+            } else {
+                x -= w;
+                false
+            }
+        });
+        Some((raw.map(|r| r.0.clone()).unwrap_or_else(|| c.name.clone()), c.mpcat40.clone()))
+    };
+    for (r, ty) in types.iter().enumerate() {
+        let area = plan.rooms[r].area();
+        let Some(list) = stats.get(*ty) else { continue };
+        for st in list {
+            if !rng.random_bool(st.p_present.clamp(0.0, 1.0) as f64) {
+                continue;
+            }
+            let Some((raw, mp)) = pick_raw(rng, &st.category) else { continue };
+            let shape = shape_for(&st.category, &mp);
+            let big = shape.size[0] * shape.size[1] > 0.5;
+            let cap = if big { 2 } else { (area / 3.0).clamp(2.0, 6.0) as usize };
+            let mut n = 1;
+            let cont = 1.0 - 1.0 / st.mean_count.max(1.0);
+            while n < cap && rng.random_bool(cont.clamp(0.0, 0.95) as f64) {
+                n += 1;
+            }
+            for k in 0..n {
+                let raw_k = if k == 0 { raw.clone() } else { pick_raw(rng, &st.category).map(|x| x.0).unwrap_or_else(|| raw.clone()) };
+                out.push((r, st.category.clone(), raw_k, mp.clone()));
+            }
+        }
+    }
+    // Every house holds the six ObjectNav goals, in a room where they belong.
+    let home = [
+        ("bed", "bedroom"),
+        ("toilet", "bathroom"),
+        ("sofa", "living_room"),
+        ("tv_monitor", "living_room"),
+        ("chair", "dining_room"),
+        ("plant", "living_room"),
+    ];
+    for (goal, room_type) in home {
+        if out.iter().any(|o| o.1 == goal) {
+            continue;
+        }
+        let r = types.iter().position(|t| *t == room_type).or_else(|| types.iter().position(|t| *t == "living_room")).unwrap_or(0);
+        if let Some((raw, mp)) = pick_raw(rng, goal) {
+            out.push((r, goal.to_string(), raw, mp));
+        }
+    }
+    // Several copies first in the request list so big furniture gets space before small items.
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+impl House {
+    /// The `semantic.txt` table of this house.
+    pub fn semantic_table(&self) -> SemanticTable {
+        SemanticTable::from_entries(self.instances.iter().map(|i| SemanticEntry {
+            id: i.id,
+            color: u32::from_str_radix(&i.color, 16).expect("colours are generated as 6 hex digits"),
+            raw_name: i.raw_name.clone(),
+            region: i.region,
+        }))
+    }
+
+    /// GLB bytes of this house (one node per room).
+    pub fn glb_bytes(&self) -> Vec<u8> {
+        let names: Vec<String> = self.rooms.iter().map(|r| format!("region_{}_{}", r.region, r.room_type)).collect();
+        let offsets: Vec<[f32; 3]> = self.rooms.iter().map(|r| [0.5 * (r.rect.x0 + r.rect.x1), 0.0, 0.5 * (r.rect.z0 + r.rect.z1)]).collect();
+        let parts: Vec<glb_writer::Part> = self
+            .instances
+            .iter()
+            .map(|i| glb_writer::Part {
+                node: i.region as usize,
+                color: u32::from_str_radix(&i.color, 16).expect("colours are 6 hex digits"),
+                boxes: &i.boxes,
+            })
+            .collect();
+        glb_writer::write_glb(&names, &offsets, &parts)
+    }
+
+    /// Folder of this house under a dataset root: `<root>/<split>/<NNNNN-id>`.
+    pub fn dir(&self, root: &Path) -> PathBuf {
+        root.join(&self.split).join(&self.folder)
+    }
+
+    /// Writes the house's three files under `root` (atomically, each).
+    pub fn write(&self, root: &Path) -> Result<PathBuf> {
+        let dir = self.dir(root);
+        crate::io::write_atomic(&dir.join(format!("{}.semantic.glb", self.id)), &self.glb_bytes())?;
+        crate::io::write_atomic(&dir.join(format!("{}.semantic.txt", self.id)), self.semantic_table().to_text().as_bytes())?;
+        let layout = serde_json::to_vec_pretty(self).map_err(|e| Error::format(&dir, e.to_string()))?;
+        crate::io::write_atomic(&dir.join(format!("{}.layout.json", self.id)), &layout)?;
+        Ok(dir)
+    }
+
+    /// Number of distinct categories (training or unseen) among the instances.
+    pub fn categories(&self) -> HashSet<&str> {
+        self.instances.iter().filter_map(|i| i.category.as_deref()).collect()
+    }
+}
+
+/// Summary of a `synth` run.
+#[derive(Debug, Clone, Default)]
+pub struct SynthSummary {
+    pub houses: usize,
+    pub instances: usize,
+    pub categories: usize,
+    pub bytes: u64,
+}
+
+/// `ovexp-data synth`: generates `count` houses in parallel and writes them under `out`.
+pub fn run(cfg: &SynthConfig, vocab: &Vocabulary) -> Result<SynthSummary> {
+    use rayon::prelude::*;
+    if cfg.count == 0 {
+        return Err(Error::Config("--count must be at least 1".into()));
+    }
+    let results: Vec<Result<(usize, HashSet<String>, u64)>> = (0..cfg.count)
+        .into_par_iter()
+        .map(|i| {
+            let h = generate(cfg.seed, i, vocab);
+            let dir = h.write(&cfg.out)?;
+            let bytes = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))?.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum();
+            Ok((h.instances.len(), h.categories().into_iter().map(String::from).collect(), bytes))
+        })
+        .collect();
+    let mut s = SynthSummary::default();
+    let mut cats = HashSet::new();
+    for r in results {
+        let (n, c, b) = r?;
+        s.houses += 1;
+        s.instances += n;
+        s.bytes += b;
+        cats.extend(c);
+    }
+    s.categories = cats.len();
+    Ok(s)
+}
+
+/// Labels of a house's categories as the vocabulary sees them (for tests and reports).
+pub fn category_label(vocab: &Vocabulary, name: &str) -> Label {
+    vocab.find(name).map(|(l, _)| l).unwrap_or(Label::Other)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn room_stats_parse_and_cover_every_room_type() {
+        let s = room_stats();
+        for (ty, _) in ROOM_TYPES {
+            assert!(s.get(ty).map(|v| !v.is_empty()).unwrap_or(false), "{ty}");
+        }
+        let v = Vocabulary::embedded();
+        for list in s.values() {
+            for st in list {
+                assert!(v.find(&st.category).is_some(), "{} is not a vocabulary category", st.category);
+            }
+        }
+        assert!(parse_room_stats("a\tb\tc\n").is_err());
+    }
+
+    #[test]
+    fn houses_have_goals_realistic_sizes_and_many_categories() {
+        let v = Vocabulary::embedded();
+        let mut all = HashSet::new();
+        for i in 0..6 {
+            let h = generate(3, i, v);
+            let w = h.footprint.width().max(h.footprint.depth());
+            assert!((6.0..=25.0).contains(&w), "{w}");
+            assert!((3..=14).contains(&h.rooms.len()));
+            assert!((2.5..=3.0).contains(&h.wall_height));
+            let cats = h.categories();
+            for g in ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"] {
+                assert!(cats.contains(g), "house {i} lacks {g}");
+            }
+            for inst in &h.instances {
+                if inst.category.as_deref() == Some("tv_monitor") && inst.bounds.extent()[1] > 0.3 && inst.bounds.min[1] > 0.5 {
+                    let c = 0.5 * (inst.bounds.min[1] + inst.bounds.max[1]);
+                    assert!((0.9..1.5).contains(&c), "wall tv centred at {c}");
+                }
+                if inst.category.as_deref() == Some("bed") {
+                    assert!((0.4..0.7).contains(&inst.bounds.max[1]), "bed height {}", inst.bounds.max[1]);
+                }
+            }
+            all.extend(cats.into_iter().map(String::from));
+        }
+        assert!(all.len() >= 60, "only {} categories over 6 houses", all.len());
+    }
+
+    #[test]
+    fn floor_furniture_does_not_overlap() {
+        let v = Vocabulary::embedded();
+        let h = generate(11, 2, v);
+        let floor: Vec<&InstanceInfo> = h.instances.iter().filter(|i| i.category.is_some() && i.bounds.min[1] <= 0.01).collect();
+        for (a, x) in floor.iter().enumerate() {
+            for y in &floor[a + 1..] {
+                let sep = (0..3).any(|k| x.bounds.max[k] <= y.bounds.min[k] + 1e-4 || y.bounds.max[k] <= x.bounds.min[k] + 1e-4);
+                assert!(sep, "{} and {} overlap", x.raw_name, y.raw_name);
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_gives_identical_bytes() {
+        let v = Vocabulary::embedded();
+        let a = generate(5, 1, v);
+        let b = generate(5, 1, v);
+        assert_eq!(a.glb_bytes(), b.glb_bytes());
+        assert_eq!(a.semantic_table().to_text(), b.semantic_table().to_text());
+        assert_ne!(generate(6, 1, v).glb_bytes(), a.glb_bytes());
+    }
+}

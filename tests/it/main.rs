@@ -1,0 +1,7 @@
+//! Integration tests, one binary (faster to link): each module says what it covers.
+
+mod util;
+
+mod cli_data;
+mod glb_reader;
+mod synth_roundtrip;

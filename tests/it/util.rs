@@ -1,0 +1,73 @@
+//! Helpers: temporary folders, hand-built GLB files.
+
+use std::path::Path;
+
+use serde_json::{Value, json};
+
+pub use ovexp::synth::glb_writer::{encode_png, glb_container};
+
+/// A GLB under construction: append binary data as buffer views and accessors.
+#[derive(Default)]
+pub struct GlbBuilder {
+    pub bin: Vec<u8>,
+    pub views: Vec<Value>,
+    pub accessors: Vec<Value>,
+}
+
+impl GlbBuilder {
+    pub fn view(&mut self, bytes: &[u8]) -> usize {
+        while self.bin.len() % 4 != 0 {
+            self.bin.push(0);
+        }
+        self.views.push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
+        self.bin.extend_from_slice(bytes);
+        self.views.len() - 1
+    }
+
+    pub fn f32_accessor(&mut self, data: &[f32], ty: &str, comps: usize) -> usize {
+        let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let v = self.view(&bytes);
+        let count = data.len() / comps;
+        let mut acc = json!({"bufferView": v, "componentType": 5126, "count": count, "type": ty});
+        if ty == "VEC3" {
+            let mut lo = [f32::MAX; 3];
+            let mut hi = [f32::MIN; 3];
+            for p in data.chunks(3) {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            acc["min"] = json!(lo);
+            acc["max"] = json!(hi);
+        }
+        self.accessors.push(acc);
+        self.accessors.len() - 1
+    }
+
+    pub fn u32_indices(&mut self, idx: &[u32]) -> usize {
+        let bytes: Vec<u8> = idx.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let v = self.view(&bytes);
+        self.accessors.push(json!({"bufferView": v, "componentType": 5125, "count": idx.len(), "type": "SCALAR"}));
+        self.accessors.len() - 1
+    }
+
+    /// Finishes: `doc` gets accessors, bufferViews and buffers filled in.
+    pub fn finish(mut self, mut doc: Value) -> Vec<u8> {
+        while self.bin.len() % 4 != 0 {
+            self.bin.push(0);
+        }
+        doc["asset"] = json!({"version": "2.0"});
+        doc["accessors"] = json!(self.accessors);
+        doc["bufferViews"] = json!(self.views);
+        doc["buffers"] = json!([{"byteLength": self.bin.len()}]);
+        glb_container(&serde_json::to_vec(&doc).unwrap(), &self.bin)
+    }
+}
+
+/// Writes `<dir>/<id>.semantic.glb` and `<dir>/<id>.semantic.txt`.
+pub fn write_scene(dir: &Path, id: &str, glb: &[u8], txt: &str) {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(dir.join(format!("{id}.semantic.glb")), glb).unwrap();
+    std::fs::write(dir.join(format!("{id}.semantic.txt")), txt).unwrap();
+}
