@@ -16,11 +16,8 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let reps = if quick { 3 } else { 10 };
     let vocab = Vocabulary::embedded();
-    // Find a house of about 20 m × 20 m among seeded houses.
-    let house = (0..400)
-        .map(|i| ovexp::synth::generate(0, i, vocab))
-        .find(|h| h.footprint.width() >= 18.0 && h.footprint.depth() >= 18.0)
-        .expect("some seeded house is at least 18 m × 18 m");
+    let size = ovexp::synth::HouseSize { width: 20.0, depth: 20.0, rooms: 14 };
+    let house = ovexp::synth::generate_sized(0, 0, vocab, Some(size));
     let dir = tempfile::tempdir().expect("temporary folder");
     let path = house.write(dir.path()).expect("write house");
     let glb = path.join(format!("{}.semantic.glb", house.id));

@@ -190,13 +190,23 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
         rank(a).cmp(&rank(b)).then((b.shape.size[0] * b.shape.size[1]).total_cmp(&(a.shape.size[0] * a.shape.size[1]))).then(a.tag.cmp(&b.tag))
     });
     let r = room.interior;
-    // Door keep-out zones: 1 m into the room in front of each opening.
+    // Door keep-out zones: the opening plus 0.1 m each side, 0.8 m deep into the room.
     let keep_out: Vec<Rect> = room
         .doors
         .iter()
         .map(|&([x, z], w)| {
-            let h = w / 2.0 + 0.15;
-            Rect { x0: x - h.max(0.9), z0: z - h.max(0.9), x1: x + h.max(0.9), z1: z + h.max(0.9) }
+            let h = w / 2.0 + 0.1;
+            let (dx0, dx1, dz0, dz1) = (x - r.x0, r.x1 - x, z - r.z0, r.z1 - z);
+            let m = dx0.abs().min(dx1.abs()).min(dz0.abs()).min(dz1.abs());
+            if m == dz0.abs() {
+                Rect { x0: x - h, z0: r.z0 - 0.2, x1: x + h, z1: r.z0 + 0.8 }
+            } else if m == dz1.abs() {
+                Rect { x0: x - h, z0: r.z1 - 0.8, x1: x + h, z1: r.z1 + 0.2 }
+            } else if m == dx0.abs() {
+                Rect { x0: r.x0 - 0.2, z0: z - h, x1: r.x0 + 0.8, z1: z + h }
+            } else {
+                Rect { x0: r.x1 - 0.8, z0: z - h, x1: r.x1 + 0.2, z1: z + h }
+            }
         })
         .collect();
     let mut floor: Vec<Footprint> = existing

@@ -136,17 +136,34 @@ pub fn house_split(index: usize) -> &'static str {
     if index % 5 == 4 { "val" } else { "train" }
 }
 
+/// Footprint and room count forced on a house (benchmarks, tests); `None` = sampled.
+#[derive(Debug, Clone, Copy)]
+pub struct HouseSize {
+    pub width: f32,
+    pub depth: f32,
+    pub rooms: usize,
+}
+
 /// Generates house `index` of the set made with `seed`.
 pub fn generate(seed: u64, index: usize, vocab: &Vocabulary) -> House {
+    generate_sized(seed, index, vocab, None)
+}
+
+/// [`generate`] with an optional forced footprint (clamped to 6–25 m and 3–14 rooms).
+pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<HouseSize>) -> House {
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64));
     let n_rooms = rng.random_range(3..=14usize);
-    let area = n_rooms as f32 * rng.random_range(11.0..20.0f32);
+    let area = n_rooms as f32 * rng.random_range(11.0..26.0f32);
     let aspect = rng.random_range(1.0..1.7f32);
     let mut w = (area * aspect).sqrt().clamp(6.0, 25.0);
     let mut d = (area / w).clamp(6.0, 25.0);
     if rng.random_bool(0.5) {
         std::mem::swap(&mut w, &mut d);
     }
+    let (w, d, n_rooms) = match size {
+        Some(s) => (s.width.clamp(6.0, 25.0), s.depth.clamp(6.0, 25.0), s.rooms.clamp(3, 14)),
+        None => (w, d, n_rooms),
+    };
     let plan = make_plan(&mut rng, w, d, n_rooms);
     let wall_height = rng.random_range(2.5..3.0f32);
     let types = assign_room_types(&mut rng, &plan);
@@ -206,15 +223,17 @@ pub fn generate(seed: u64, index: usize, vocab: &Vocabulary) -> House {
         let Some((_, c)) = vocab.find(goal) else { continue };
         let raw = c.raw_names.first().map(|r| r.0.clone()).unwrap_or_else(|| goal.to_string());
         let mp = c.mpcat40.clone();
-        for &r in &by_area {
-            let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
-            let room = RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &doors };
-            let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).flat_map(|i| i.boxes.iter().copied()).collect();
-            let mut shape = shape_for(goal, &mp);
-            shape.size = shape.size.map(|v| v * 0.85);
-            if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, shape }]).pop() {
-                add_instance(&mut instances, &mut colors, &mut rng, &raw, Some(goal.to_string()), r, p.boxes);
-                break;
+        'rooms: for scale in [0.85f32, 0.7, 0.6] {
+            for &r in &by_area {
+                let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
+                let room = RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &doors };
+                let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).map(|i| i.bounds).collect();
+                let mut shape = shape_for(goal, &mp);
+                shape.size = shape.size.map(|v| v * scale);
+                if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, shape }]).pop() {
+                    add_instance(&mut instances, &mut colors, &mut rng, &raw, Some(goal.to_string()), r, p.boxes);
+                    break 'rooms;
+                }
             }
         }
     }
@@ -499,14 +518,27 @@ mod tests {
     }
 
     #[test]
-    fn floor_furniture_does_not_overlap() {
+    fn floor_furniture_does_not_overlap_and_goals_are_present_over_many_seeds() {
         let v = Vocabulary::embedded();
-        let h = generate(11, 2, v);
+        for i in 0..60 {
+            let h = generate(11, i, v);
+            let cats = h.categories();
+            for g in OBJECTNAV_GOALS {
+                assert!(cats.contains(g), "house {i} lacks {g}");
+            }
+            assert_no_floor_overlap(&h);
+        }
+        let big = generate_sized(1, 0, v, Some(HouseSize { width: 25.0, depth: 25.0, rooms: 14 }));
+        assert_eq!(big.rooms.len(), 14);
+        assert_no_floor_overlap(&big);
+    }
+
+    fn assert_no_floor_overlap(h: &House) {
         let floor: Vec<&InstanceInfo> = h.instances.iter().filter(|i| i.category.is_some() && i.bounds.min[1] <= 0.01).collect();
         for (a, x) in floor.iter().enumerate() {
             for y in &floor[a + 1..] {
                 let sep = (0..3).any(|k| x.bounds.max[k] <= y.bounds.min[k] + 1e-4 || y.bounds.max[k] <= x.bounds.min[k] + 1e-4);
-                assert!(sep, "{} and {} overlap", x.raw_name, y.raw_name);
+                assert!(sep, "{}: {} and {} overlap", h.id, x.raw_name, y.raw_name);
             }
         }
     }
