@@ -178,3 +178,114 @@ pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result
     }
     c.save_png(path)
 }
+
+/// Colours of a categorical map cell: unexplored white, explored light grey, obstacle dark grey,
+/// categories by palette (strongest category wins).
+fn map_pixels(map: &crate::mapping::CategoricalMap) -> Vec<[u8; 3]> {
+    let n = map.frame.size * map.frame.size;
+    let mut px = vec![[255u8; 3]; n];
+    for i in 0..n {
+        if map.explored[i] > 0 {
+            px[i] = [225, 225, 225];
+        }
+        if map.obstacle[i] >= 128 {
+            px[i] = [90, 90, 90];
+        }
+    }
+    let mut best: std::collections::HashMap<u32, (u8, u16)> = std::collections::HashMap::new();
+    for (&(c, k), &v) in &map.semantic {
+        let e = best.entry(c).or_insert((0, k));
+        if v > e.0 || (v == e.0 && k < e.1) {
+            *e = (v, k);
+        }
+    }
+    for (c, (v, k)) in best {
+        if v > 0 {
+            px[c as usize] = category_color(k as usize);
+        }
+    }
+    px
+}
+
+/// Bounding box (rows, cols) of the explored or occupied area, padded, for cropping renders.
+fn content_box(maps: &[&crate::mapping::CategoricalMap]) -> (usize, usize, usize, usize) {
+    let m = maps[0].frame.size;
+    let (mut r0, mut r1, mut c0, mut c1) = (m, 0, m, 0);
+    for map in maps {
+        for i in 0..m * m {
+            if map.explored[i] > 0 || map.obstacle[i] > 0 {
+                let (r, c) = (i / m, i % m);
+                r0 = r0.min(r);
+                r1 = r1.max(r);
+                c0 = c0.min(c);
+                c1 = c1.max(c);
+            }
+        }
+    }
+    if r0 > r1 {
+        return (0, m - 1, 0, m - 1);
+    }
+    (r0.saturating_sub(10), (r1 + 10).min(m - 1), c0.saturating_sub(10), (c1 + 10).min(m - 1))
+}
+
+/// Draws map snapshots side by side (cropped to the explored area) with the trajectory up to each
+/// snapshot's step in red and a category legend; used by `ovexp-data render`.
+pub fn render_maps(
+    panels: &[(&crate::mapping::CategoricalMap, &str, usize)],
+    trajectory: &[crate::sim::Pose],
+    vocab_names: &[String],
+    title: &str,
+    path: &Path,
+) -> Result<()> {
+    let maps: Vec<&crate::mapping::CategoricalMap> = panels.iter().map(|p| p.0).collect();
+    let (r0, r1, c0, c1) = content_box(&maps);
+    let (h, w) = (r1 - r0 + 1, c1 - c0 + 1);
+    let scale = ((420 / h.max(w).max(1)).clamp(1, 4)) as i64;
+    let (pw, ph) = (w as i64 * scale, h as i64 * scale);
+    let mut present = std::collections::BTreeSet::new();
+    for m in &maps {
+        for &(_, k) in m.semantic.keys() {
+            present.insert(k);
+        }
+    }
+    let legend_rows = present.len() as i64 + 3;
+    let cols_per_row = panels.len().min(5) as i64;
+    let rows = (panels.len() as i64 + cols_per_row - 1) / cols_per_row;
+    let width = (cols_per_row * (pw + 10) + 10).max(400) + 260;
+    let height = (30 + rows * (ph + 30)).max(30 + legend_rows.min(60) * 16) + 10;
+    let mut c = Canvas::new(width as u32, height as u32, [255, 255, 255]);
+    c.text(6, 8, title, 2, [0, 0, 0]);
+    let frame = maps[0].frame;
+    for (i, (map, label, upto)) in panels.iter().enumerate() {
+        let (ox, oy) = (10 + (i as i64 % cols_per_row) * (pw + 10), 30 + (i as i64 / cols_per_row) * (ph + 30));
+        let px = map_pixels(map);
+        for r in r0..=r1 {
+            for col in c0..=c1 {
+                c.fill(ox + (col - c0) as i64 * scale, oy + 16 + (r - r0) as i64 * scale, scale, scale, px[r * frame.size + col]);
+            }
+        }
+        for p in trajectory.iter().take(upto + 1) {
+            if let Some(cell) = frame.cell_of(p.x, p.z) {
+                let (r, col) = (cell as usize / frame.size, cell as usize % frame.size);
+                if (r0..=r1).contains(&r) && (c0..=c1).contains(&col) {
+                    c.fill(ox + (col - c0) as i64 * scale - 1, oy + 16 + (r - r0) as i64 * scale - 1, scale + 1, scale + 1, [220, 20, 20]);
+                }
+            }
+        }
+        c.text(ox, oy, label, 2, [0, 0, 0]);
+    }
+    let lx = cols_per_row * (pw + 10) + 20;
+    let mut y = 30;
+    for (name, col) in [("obstacle", [90, 90, 90]), ("explored", [225, 225, 225]), ("trajectory", [220, 20, 20])] {
+        c.fill(lx, y + 1, 12, 12, col);
+        c.text(lx + 16, y, name, 2, [0, 0, 0]);
+        y += 16;
+    }
+    for k in present.iter().take(57) {
+        c.fill(lx, y + 1, 12, 12, category_color(*k as usize));
+        let name: String = vocab_names.get(*k as usize).map(|s| s.chars().take(18).collect()).unwrap_or_default();
+        c.text(lx + 16, y, &name, 2, [0, 0, 0]);
+        y += 16;
+    }
+    c.save_png(path)
+}

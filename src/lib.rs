@@ -21,10 +21,14 @@
 //! (see [`scene::mesh_to_world`]).
 
 pub mod error;
+pub mod factory;
 pub mod inspect;
 pub mod io;
+pub mod mapping;
 pub mod render;
 pub mod scene;
+pub mod sim;
+pub mod store;
 pub mod synth;
 pub mod vocab;
 

@@ -1,4 +1,5 @@
-//! `ovexp-data`: scenes in, training data out. Subcommands: `synth` (procedural HM3DSem-style
+//! `ovexp-data`: scenes in, training data out. Subcommands: `generate` (exploration episodes →
+//! compressed categorical maps), `verify`, `render`, `merge`, `synth` (procedural HM3DSem-style
 //! houses) and `inspect` (scene summaries and top-down renders).
 
 use std::path::{Path, PathBuf};
@@ -7,7 +8,9 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 
+use ovexp::factory::{GenerateConfig, GenerateJob};
 use ovexp::scene::{self, LoadOptions};
+use ovexp::store::Dataset;
 use ovexp::vocab::Vocabulary;
 
 #[derive(Parser)]
@@ -19,6 +22,62 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Explore scenes and write compressed categorical semantic maps (the training data).
+    Generate {
+        /// Scenes: a scene folder, a .semantic.glb, or a dataset root (default: procedural houses).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// Output dataset folder (rerun the same command to resume).
+        #[arg(long)]
+        out: PathBuf,
+        /// Procedural houses to generate when --scenes is not given.
+        #[arg(long, default_value_t = 20)]
+        houses: usize,
+        #[arg(long)]
+        episodes_per_scene: Option<usize>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Steps per episode (default 500).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Map side in cells (default 960 = 48 m at 5 cm).
+        #[arg(long)]
+        map_size: Option<usize>,
+        /// JSON file with a full generation config (fields as in manifest.json `config`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Worker threads (default: all cores). Output does not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Do part K of N (scenes i with i % N == K), e.g. `--shard 3/16` in a job array.
+        #[arg(long, value_parser = parse_part)]
+        shard: Option<(usize, usize)>,
+        /// Vocabulary JSON (default: the embedded hm3dsem-ovexp92).
+        #[arg(long)]
+        vocab: Option<PathBuf>,
+    },
+    /// Check every record's checksum and decode it.
+    Verify {
+        dir: PathBuf,
+    },
+    /// Draw a sample (map, trajectory) or an episode's snapshot strip as PNG.
+    Render {
+        dir: PathBuf,
+        /// Global sample index (input snapshots in manifest order).
+        #[arg(long, conflicts_with = "episode")]
+        sample: Option<usize>,
+        /// Episode index: all its snapshots side by side, plus the ground truth.
+        #[arg(long)]
+        episode: Option<usize>,
+        #[arg(long)]
+        png: PathBuf,
+    },
+    /// Join part folders made with --shard K/N into one dataset.
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        parts: Vec<PathBuf>,
+    },
     /// Generate procedural HM3DSem-style houses in HM3DSem format.
     Synth {
         /// Number of houses.
@@ -81,8 +140,100 @@ fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn parse_part(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 0/4")?;
+    let (k, n): (usize, usize) = (k.parse().map_err(|_| "K is not a number")?, n.parse().map_err(|_| "N is not a number")?);
+    if n == 0 || k >= n {
+        return Err(format!("need 0 <= K < N, got {k}/{n}"));
+    }
+    Ok((k, n))
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Generate { scenes, out, houses, episodes_per_scene, seed, steps, map_size, config, threads, shard, vocab } => {
+            set_threads(threads)?;
+            let vocab = load_vocab(&vocab)?;
+            let mut cfg: GenerateConfig = match &config {
+                Some(p) => serde_json::from_str(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)
+                    .with_context(|| format!("{}: not a valid generation config", p.display()))?,
+                None => GenerateConfig::default(),
+            };
+            if let Some(e) = episodes_per_scene {
+                cfg.episodes_per_scene = e;
+            }
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            if let Some(s) = steps {
+                cfg.steps = s;
+                cfg.inputs_until = cfg.inputs_until.min(s / 2);
+            }
+            if let Some(m) = map_size {
+                cfg.map.size = m;
+            }
+            let job = GenerateJob { config: cfg, scenes, houses, out: out.clone(), part: shard, progress: true };
+            let r = ovexp::factory::generate(&job, &vocab)?;
+            let s = &r.summary;
+            eprintln!(
+                "generate: scenes {} ok / {} failed, {} episodes ({} run, {} resumed), {} maps ({} snapshots skipped), {:.1} MB, {:.1} s, {:.0} steps/s → {}",
+                s.scenes_ok,
+                s.scenes_failed,
+                s.episodes,
+                r.episodes_run,
+                r.episodes_resumed,
+                s.maps,
+                s.skipped_snapshots,
+                s.bytes as f64 / 1e6,
+                r.seconds,
+                r.steps_simulated as f64 / r.seconds.max(1e-9),
+                out.display()
+            );
+            for (id, e) in &r.failed {
+                eprintln!("generate: scene {id} failed: {e}");
+            }
+            Ok(if r.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Verify { dir } => {
+            let d = Dataset::open(&dir)?;
+            let n = d.verify()?;
+            println!("verify: {n} records, {} maps, all checksums and decodes ok ({})", d.manifest.summary.maps, dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Render { dir, sample, episode, png } => {
+            let d = Dataset::open(&dir)?;
+            let names = &d.manifest.vocab.categories;
+            match (sample, episode) {
+                (Some(i), _) => {
+                    let samples = d.samples(None);
+                    let s = *samples.get(i).with_context(|| format!("sample {i} does not exist ({} samples)", samples.len()))?;
+                    let maps = d.read_episode(s.episode)?;
+                    let step = maps.steps[s.snapshot] as usize;
+                    let e = &d.manifest.episodes[s.episode];
+                    let title = format!("{} episode {} step {}", e.scene, e.episode, step);
+                    let panels = [(&maps.snapshots[s.snapshot], format!("step {step}"), step)];
+                    let panels: Vec<_> = panels.iter().map(|(m, l, u)| (*m, l.as_str(), *u)).collect();
+                    ovexp::inspect::render_maps(&panels, &maps.trajectory, names, &title, &png)?;
+                }
+                (None, Some(i)) => {
+                    let maps = d.read_episode(i)?;
+                    let e = &d.manifest.episodes[i];
+                    let labels: Vec<String> = maps.steps.iter().map(|s| format!("step {s}")).chain(["ground truth".to_string()]).collect();
+                    let mut panels: Vec<(&ovexp::mapping::CategoricalMap, &str, usize)> =
+                        maps.snapshots.iter().zip(&labels).zip(&maps.steps).map(|((m, l), s)| (m, l.as_str(), *s as usize)).collect();
+                    panels.push((&maps.ground_truth, labels.last().expect("label"), 0));
+                    ovexp::inspect::render_maps(&panels, &maps.trajectory, names, &format!("{} episode {}", e.scene, e.episode), &png)?;
+                }
+                (None, None) => bail!("give --sample I or --episode E"),
+            }
+            eprintln!("wrote {}", png.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Merge { out, parts } => {
+            let s = ovexp::factory::merge(&parts, &out)?;
+            eprintln!("merge: {} scenes, {} episodes, {} maps → {}", s.scenes_ok + s.scenes_failed, s.episodes, s.maps, out.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Synth { count, seed, out, threads } => {
             set_threads(threads)?;
             let vocab = Vocabulary::embedded();

@@ -3,5 +3,6 @@
 mod util;
 
 mod cli_data;
+mod factory;
 mod glb_reader;
 mod synth_roundtrip;

@@ -1,0 +1,570 @@
+//! The map factory (`ovexp-data generate`): scenes in, compressed categorical maps out.
+//!
+//! For each scene, `episodes_per_scene` goal-agnostic agents explore from seeded random
+//! navigable starts for 500 steps (the explorer plans on its own map); a snapshot of the map is
+//! taken every 25 steps, the first half (steps 25–250) kept as inputs, plus the final (step 500)
+//! map and a full-scene ground truth in the same frame (paper Sec. 3.2.1, PEANUT
+//! `collect_maps.py`). Snapshots with fewer than 4000 explored cells are skipped (PEANUT's filter).
+//!
+//! Work is crash-safe and resumable: each finished episode is written to `parts/<scene>/` and
+//! each finished scene to `shards/<scene>.shard` + `.json` atomically; `manifest.json` is
+//! written last. Rerunning the same command skips what is done. Output does not depend on the
+//! thread count: every episode has its own seed and results are assembled in order.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
+use crate::scene::{self, LoadOptions, Scene, SceneSource};
+use crate::sim::explore::{ExploreConfig, Explorer};
+use crate::sim::sensor::{self, CameraConfig, SpanScene};
+use crate::sim::{AgentConfig, NavGrid, Pose};
+use crate::store::{DatasetSummary, EpisodeEntry, MANIFEST_FORMAT, MANIFEST_VERSION, Manifest, RecordEncoder, SceneEntry, VocabInfo};
+use crate::vocab::Vocabulary;
+use crate::{Error, Result};
+
+/// Everything that determines a dataset's content. Defaults are the paper's / PEANUT's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GenerateConfig {
+    pub seed: u64,
+    pub episodes_per_scene: usize,
+    /// Episode length (PEANUT `max_episode_length 500`).
+    pub steps: usize,
+    /// Snapshot interval (PEANUT `save_steps = range(25, 525, 25)`).
+    pub snapshot_every: usize,
+    /// Inputs are the snapshots up to this step (the first half, PEANUT `t_idx ∈ 0..9`).
+    pub inputs_until: usize,
+    /// Input snapshots with fewer explored cells are skipped (PEANUT: 4000).
+    pub min_explored_cells: usize,
+    /// Fraction of scenes without a split folder that go to `val`.
+    pub val_fraction: f32,
+    pub zstd_level: i32,
+    pub voxel_size: f32,
+    pub agent: AgentConfig,
+    pub camera: CameraConfig,
+    pub map: MapConfig,
+    pub explore: ExploreConfig,
+}
+
+impl Default for GenerateConfig {
+    fn default() -> Self {
+        GenerateConfig {
+            seed: 0,
+            episodes_per_scene: 10,
+            steps: 500,
+            snapshot_every: 25,
+            inputs_until: 250,
+            min_explored_cells: 4000,
+            val_fraction: 0.2,
+            zstd_level: 3,
+            voxel_size: 0.05,
+            agent: AgentConfig::default(),
+            camera: CameraConfig::default(),
+            map: MapConfig::default(),
+            explore: ExploreConfig::default(),
+        }
+    }
+}
+
+impl GenerateConfig {
+    /// Rejects values that cannot work, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Config(m));
+        if self.episodes_per_scene == 0 {
+            return bad("episodes_per_scene must be at least 1".into());
+        }
+        if self.snapshot_every == 0 || self.steps < self.snapshot_every {
+            return bad(format!("snapshot_every ({}) must be in 1..=steps ({})", self.snapshot_every, self.steps));
+        }
+        if self.inputs_until > self.steps {
+            return bad(format!("inputs_until ({}) exceeds steps ({})", self.inputs_until, self.steps));
+        }
+        if !(self.map.size >= 16 && self.map.size <= 4096) || !(self.map.cell > 0.0) {
+            return bad(format!("map size {} / cell {} m are not usable", self.map.size, self.map.cell));
+        }
+        if self.map.size % self.explore.coarse.max(1) != 0 {
+            return bad(format!("map size {} must be a multiple of explore.coarse {}", self.map.size, self.explore.coarse));
+        }
+        if self.camera.width == 0 || self.camera.height == 0 || !(self.camera.hfov_degrees > 1.0 && self.camera.hfov_degrees < 179.0) {
+            return bad("camera width/height must be positive and hfov_degrees in (1, 179)".into());
+        }
+        if !(0.0..=1.0).contains(&self.val_fraction) {
+            return bad(format!("val_fraction {} is outside [0, 1]", self.val_fraction));
+        }
+        if !(1..=22).contains(&self.zstd_level) {
+            return bad(format!("zstd_level {} is outside 1..=22", self.zstd_level));
+        }
+        Ok(())
+    }
+
+    /// Steps whose snapshot is stored: inputs (multiples of `snapshot_every` up to
+    /// `inputs_until`) and the final step.
+    pub fn snapshot_steps(&self) -> Vec<u32> {
+        let mut v: Vec<u32> = (1..=self.inputs_until / self.snapshot_every).map(|k| (k * self.snapshot_every) as u32).collect();
+        v.push(self.steps as u32);
+        v
+    }
+}
+
+/// A generation job.
+#[derive(Debug, Clone)]
+pub struct GenerateJob {
+    pub config: GenerateConfig,
+    /// Scene path (folder, GLB or dataset root); `None` = generate procedural houses first.
+    pub scenes: Option<PathBuf>,
+    /// Number of procedural houses when `scenes` is `None`.
+    pub houses: usize,
+    pub out: PathBuf,
+    /// `(K, N)`: this job does scenes `i` with `i % N == K`.
+    pub part: Option<(usize, usize)>,
+    /// Print progress lines / a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct GenerateReport {
+    pub summary: DatasetSummary,
+    pub episodes_run: usize,
+    pub episodes_resumed: usize,
+    pub steps_simulated: usize,
+    pub seconds: f64,
+    pub failed: Vec<(String, String)>,
+}
+
+/// Per-scene result file `shards/<scene>.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct SceneResult {
+    scene: SceneEntry,
+    episodes: Vec<EpisodeEntry>,
+}
+
+/// Exclusive lock on an output folder: `.lock` holding the owner's pid.
+pub struct DirLock {
+    path: PathBuf,
+}
+
+impl DirLock {
+    /// Takes the lock or explains who holds it. A lock left by a dead process is taken over.
+    pub fn acquire(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let path = dir.join(".lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    let _ = writeln!(f, "{}", std::process::id());
+                    return Ok(DirLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
+                    let alive = pid.map(|p| Path::new(&format!("/proc/{p}")).exists()).unwrap_or(false);
+                    if alive {
+                        return Err(Error::format(
+                            &path,
+                            format!("output folder is in use by process {} (another ovexp-data run); wait for it or use another --out", pid.unwrap_or(0)),
+                        ));
+                    }
+                    let _ = std::fs::remove_file(&path); // stale
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::format(&path, "could not take the lock"))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+fn hash_seed(parts: &[&[u8]]) -> u64 {
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update((p.len() as u64).to_le_bytes());
+        h.update(p);
+    }
+    u64::from_le_bytes(h.finalize()[..8].try_into().expect("8 bytes"))
+}
+
+/// Split of a scene found outside split folders: deterministic by id.
+fn split_for(src: &SceneSource, val_fraction: f32) -> String {
+    if let Some(s) = &src.split {
+        return if s == "train" { "train".into() } else { "val".into() };
+    }
+    let u = (hash_seed(&[src.id.as_bytes()]) >> 11) as f64 / (1u64 << 53) as f64;
+    if u < val_fraction as f64 { "val".into() } else { "train".into() }
+}
+
+/// The inputs a running episode needs.
+pub struct EpisodeWorld<'a> {
+    pub scene: &'a Scene,
+    pub nav: &'a NavGrid,
+    pub spans: &'a SpanScene,
+    pub labels: &'a [crate::vocab::Label],
+    pub categories: usize,
+}
+
+/// One explored episode: its manifest entry (without shard location) and compressed record.
+pub struct EpisodeOutput {
+    pub entry: EpisodeEntry,
+    pub record: Vec<u8>,
+    pub steps: usize,
+}
+
+/// Runs one exploration episode and encodes its record.
+pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, episode: u32) -> Result<EpisodeOutput> {
+    let seed = hash_seed(&[&cfg.seed.to_le_bytes(), scene_id.as_bytes(), &episode.to_le_bytes()]);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cells = world.nav.navigable_cells();
+    if cells.is_empty() {
+        return Err(Error::Config(format!("scene {scene_id} has no navigable floor for a {} m agent", cfg.agent.radius)));
+    }
+    let c = cells[rng.random_range(0..cells.len())];
+    let (x, z) = world.nav.center(c);
+    let mut pose = Pose { x, z, heading: rng.random_range(-std::f32::consts::PI..std::f32::consts::PI) };
+    let start = pose;
+    let frame = MapFrame { center_x: x, center_z: z, size: cfg.map.size, cell: cfg.map.cell };
+    let mut map = CategoricalMap::new(frame, world.categories);
+    let mut explorer = Explorer::new(cfg.explore, ChaCha8Rng::seed_from_u64(rng.random()));
+    let mut hits = Vec::with_capacity(cfg.camera.width * cfg.camera.height);
+    let mut scratch = FrameCounts::default();
+    let floor = world.nav.floor;
+    let mut observe = |map: &mut CategoricalMap, pose: Pose, hits: &mut Vec<sensor::Hit>| {
+        hits.clear();
+        sensor::render(world.spans, &cfg.camera, pose, floor, hits);
+        map.integrate(&cfg.map, cfg.camera.camera_height, hits, world.labels, floor, (pose.x, pose.z), &mut scratch);
+    };
+    observe(&mut map, pose, &mut hits);
+    let mut trajectory = vec![pose];
+    let mut enc = RecordEncoder::new(frame, world.categories);
+    let wanted = cfg.snapshot_steps();
+    let mut stored = Vec::new();
+    let mut skipped = 0u32;
+    let mut collided = false;
+    for step in 1..=cfg.steps {
+        let action = explorer.act(&map, pose, collided);
+        let (p, c) = world.nav.step(pose, action, &cfg.agent);
+        pose = p;
+        collided = c;
+        observe(&mut map, pose, &mut hits);
+        trajectory.push(pose);
+        if wanted.contains(&(step as u32)) {
+            let is_input = step != cfg.steps;
+            if is_input && map.explored_cells() < cfg.min_explored_cells {
+                skipped += 1;
+            } else {
+                enc.push(step as u32, &map);
+                stored.push(step as u32);
+            }
+        }
+    }
+    let gt = CategoricalMap::ground_truth(world.scene, frame, world.categories, &cfg.map, cfg.camera.camera_height, floor);
+    let record = enc.finish(&gt, &trajectory, cfg.zstd_level);
+    let entry = EpisodeEntry {
+        scene: scene_id.to_string(),
+        episode,
+        seed,
+        start,
+        shard: String::new(),
+        offset: 0,
+        length: record.len() as u64,
+        crc32: crc32fast::hash(&record),
+        steps: stored,
+        skipped_snapshots: skipped,
+        explored_cells_final: map.explored_cells() as u64,
+    };
+    Ok(EpisodeOutput { entry, record, steps: cfg.steps })
+}
+
+fn vocab_info(vocab: &Vocabulary) -> VocabInfo {
+    VocabInfo {
+        name: vocab.name().to_string(),
+        hash: vocab.hash().to_string(),
+        other: vocab.other().to_string(),
+        categories: vocab.categories().iter().map(|c| c.name.clone()).collect(),
+    }
+}
+
+/// `ovexp-data generate`.
+pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport> {
+    let t0 = Instant::now();
+    let cfg = &job.config;
+    cfg.validate()?;
+    let _lock = DirLock::acquire(&job.out)?;
+    // The folder's config must match (a different config means a different dataset).
+    let cfg_path = job.out.join("config.json");
+    let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?;
+    let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses});
+    if cfg_path.exists() {
+        let old: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, e.to_string()))?;
+        if old != identity {
+            return Err(Error::format(&cfg_path, "this folder was generated with different settings (config, vocabulary or scenes); use a new --out or the same options"));
+        }
+    } else {
+        crate::io::write_atomic(&cfg_path, &serde_json::to_vec_pretty(&identity).expect("JSON values serialise"))?;
+    }
+    // Scenes.
+    let scene_root = match &job.scenes {
+        Some(p) => p.clone(),
+        None => {
+            let root = job.out.join("houses");
+            let missing = (0..job.houses).any(|i| {
+                let id = crate::synth::house_id(cfg.seed, i);
+                !root.join(crate::synth::house_split(i)).join(format!("{i:05}-{id}")).join(format!("{id}.semantic.txt")).exists()
+            });
+            if missing {
+                crate::synth::run(&crate::synth::SynthConfig { count: job.houses, seed: cfg.seed, out: root.clone() }, vocab)?;
+            }
+            root
+        }
+    };
+    let mut sources = scene::discover(&scene_root)?;
+    if job.scenes.is_none() {
+        sources.retain(|s| s.folder.split('-').next().and_then(|n| n.parse::<usize>().ok()).map(|i| i < job.houses).unwrap_or(false));
+    }
+    if let Some((k, n)) = job.part {
+        if n == 0 || k >= n {
+            return Err(Error::Config(format!("--shard {k}/{n}: need K < N")));
+        }
+        sources = sources.into_iter().enumerate().filter(|(i, _)| i % n == k).map(|(_, s)| s).collect();
+    }
+    let shards_dir = job.out.join("shards");
+    std::fs::create_dir_all(&shards_dir).map_err(|e| Error::io(&shards_dir, e))?;
+    let total_eps = sources.len() * cfg.episodes_per_scene;
+    let done = AtomicUsize::new(0);
+    let resumed = AtomicUsize::new(0);
+    let progress = Progress::new(job.progress, total_eps as u64);
+    let results: Vec<std::result::Result<SceneResult, (SceneEntry, String)>> = sources
+        .par_iter()
+        .map(|src| {
+            let split = split_for(src, cfg.val_fraction);
+            let entry = SceneEntry {
+                id: src.id.clone(),
+                split,
+                source: src.glb.strip_prefix(&job.out).unwrap_or(&src.glb).display().to_string(),
+                status: "ok".into(),
+                error: None,
+                shard: Some(format!("{}.shard", src.id)),
+                navigable_m2: 0.0,
+            };
+            let meta_path = shards_dir.join(format!("{}.json", src.id));
+            if let Some(r) = load_finished(&meta_path, &shards_dir, &entry, cfg.episodes_per_scene) {
+                resumed.fetch_add(r.episodes.len(), Ordering::Relaxed);
+                progress.inc(r.episodes.len() as u64, 0);
+                return Ok(r);
+            }
+            run_scene(src, entry.clone(), cfg, vocab, &shards_dir, &job.out, &progress, &done, &resumed).map_err(|e| {
+                progress.inc(cfg.episodes_per_scene as u64, 0);
+                (entry, e.to_string())
+            })
+        })
+        .collect();
+    progress.finish();
+    let mut manifest = Manifest {
+        format: MANIFEST_FORMAT.into(),
+        format_version: MANIFEST_VERSION,
+        generator: concat!("ovexp ", env!("CARGO_PKG_VERSION")).into(),
+        config: serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?,
+        vocab: vocab_info(vocab),
+        part: job.part.map(|(k, n)| format!("{k}/{n}")),
+        scenes: Vec::new(),
+        episodes: Vec::new(),
+        summary: DatasetSummary::default(),
+    };
+    let mut report = GenerateReport::default();
+    for r in results {
+        match r {
+            Ok(sr) => {
+                manifest.scenes.push(sr.scene);
+                manifest.episodes.extend(sr.episodes);
+            }
+            Err((mut entry, msg)) => {
+                entry.status = "failed".into();
+                entry.shard = None;
+                entry.error = Some(msg.clone());
+                report.failed.push((entry.id.clone(), msg));
+                manifest.scenes.push(entry);
+            }
+        }
+    }
+    manifest.summarize();
+    crate::io::write_atomic(&job.out.join("manifest.json"), &serde_json::to_vec_pretty(&manifest).expect("JSON values serialise"))?;
+    let _ = std::fs::remove_dir(job.out.join("parts"));
+    report.summary = manifest.summary.clone();
+    report.episodes_run = done.load(Ordering::Relaxed);
+    report.episodes_resumed = resumed.load(Ordering::Relaxed);
+    report.steps_simulated = report.episodes_run * cfg.steps;
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+fn load_finished(meta: &Path, shards: &Path, entry: &SceneEntry, episodes: usize) -> Option<SceneResult> {
+    let r: SceneResult = serde_json::from_str(&std::fs::read_to_string(meta).ok()?).ok()?;
+    let len = std::fs::metadata(shards.join(entry.shard.as_deref()?)).ok()?.len();
+    let end = r.episodes.iter().map(|e| e.offset + e.length).max().unwrap_or(0);
+    (r.scene.id == entry.id && r.episodes.len() == episodes && end == len).then_some(r)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_scene(
+    src: &SceneSource,
+    mut entry: SceneEntry,
+    cfg: &GenerateConfig,
+    vocab: &Vocabulary,
+    shards_dir: &Path,
+    out: &Path,
+    progress: &Progress,
+    done: &AtomicUsize,
+    resumed: &AtomicUsize,
+) -> Result<SceneResult> {
+    let scene = scene::load(src, vocab, &LoadOptions { voxel_size: cfg.voxel_size })?;
+    let nav = NavGrid::build(&scene, &cfg.agent);
+    entry.navigable_m2 = nav.area();
+    if nav.navigable_cells().is_empty() {
+        return Err(Error::format(&src.glb, "no navigable floor found for the agent (is the scene Z-up metres?)"));
+    }
+    let spans = SpanScene::from_scene(&scene);
+    let labels = scene.label_table();
+    let world = EpisodeWorld { scene: &scene, nav: &nav, spans: &spans, labels: &labels, categories: vocab.len() };
+    let parts = out.join("parts").join(&src.id);
+    let outputs: Vec<Result<(EpisodeEntry, Vec<u8>)>> = (0..cfg.episodes_per_scene as u32)
+        .into_par_iter()
+        .map(|e| {
+            let rec_path = parts.join(format!("{e:05}.rec"));
+            let meta_path = parts.join(format!("{e:05}.json"));
+            if let (Ok(rec), Ok(meta)) = (std::fs::read(&rec_path), std::fs::read_to_string(&meta_path)) {
+                if let Ok(m) = serde_json::from_str::<EpisodeEntry>(&meta) {
+                    if m.crc32 == crc32fast::hash(&rec) && m.length == rec.len() as u64 {
+                        resumed.fetch_add(1, Ordering::Relaxed);
+                        progress.inc(1, 0);
+                        return Ok((m, rec));
+                    }
+                }
+            }
+            let o = run_episode(&world, cfg, &src.id, e)?;
+            crate::io::write_atomic(&rec_path, &o.record)?;
+            crate::io::write_atomic(&meta_path, &serde_json::to_vec(&o.entry).expect("JSON values serialise"))?;
+            done.fetch_add(1, Ordering::Relaxed);
+            progress.inc(1, o.entry.steps.len().saturating_sub(1) as u64);
+            Ok((o.entry, o.record))
+        })
+        .collect();
+    let shard_name = entry.shard.clone().expect("ok scenes have a shard");
+    let mut shard = Vec::new();
+    let mut episodes = Vec::new();
+    for o in outputs {
+        let (mut e, rec) = o?;
+        e.shard = shard_name.clone();
+        e.offset = shard.len() as u64;
+        e.length = rec.len() as u64;
+        shard.extend_from_slice(&rec);
+        episodes.push(e);
+    }
+    crate::io::write_atomic(&shards_dir.join(&shard_name), &shard)?;
+    let result = SceneResult { scene: entry, episodes };
+    crate::io::write_atomic(&shards_dir.join(format!("{}.json", src.id)), &serde_json::to_vec_pretty(&result).expect("JSON values serialise"))?;
+    let _ = std::fs::remove_dir_all(&parts);
+    Ok(result)
+}
+
+/// Progress on stderr: an indicatif bar on a terminal, plain lines otherwise.
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    plain: bool,
+    total: u64,
+    count: AtomicUsize,
+    maps: AtomicUsize,
+    start: Instant,
+}
+
+impl Progress {
+    pub fn new(enabled: bool, total: u64) -> Self {
+        use std::io::IsTerminal;
+        let tty = std::io::stderr().is_terminal();
+        let bar = (enabled && tty).then(|| {
+            let b = indicatif::ProgressBar::new(total);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  ETA {eta}").expect("valid template"),
+            );
+            b
+        });
+        Progress { bar, plain: enabled && !tty, total, count: AtomicUsize::new(0), maps: AtomicUsize::new(0), start: Instant::now() }
+    }
+
+    fn inc(&self, episodes: u64, maps: u64) {
+        let n = self.count.fetch_add(episodes as usize, Ordering::Relaxed) as u64 + episodes;
+        let m = self.maps.fetch_add(maps as usize, Ordering::Relaxed) as u64 + maps;
+        let rate = m as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
+        if let Some(b) = &self.bar {
+            b.set_position(n);
+            b.set_message(format!("{m} maps, {rate:.1} maps/s"));
+        } else if self.plain && episodes > 0 {
+            let step = (self.total / 20).max(1);
+            if n / step != (n - episodes) / step || n == self.total {
+                eprintln!("generate: {n}/{} episodes, {m} maps, {rate:.1} maps/s", self.total);
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// `ovexp-data merge`: joins part folders (`--shard K/N` runs) into `out`.
+pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
+    let _lock = DirLock::acquire(out)?;
+    let mut merged: Option<Manifest> = None;
+    let shards = out.join("shards");
+    std::fs::create_dir_all(&shards).map_err(|e| Error::io(&shards, e))?;
+    let mut seen = BTreeMap::new();
+    for p in parts {
+        let d = crate::store::Dataset::open(p)?;
+        let m = d.manifest.clone();
+        if let Some(base) = &merged {
+            if base.config != m.config || base.vocab != m.vocab {
+                return Err(Error::format(p.join("manifest.json"), "made with a different config or vocabulary than the first part"));
+            }
+        }
+        for s in &m.scenes {
+            if let Some(prev) = seen.insert(s.id.clone(), p.clone()) {
+                return Err(Error::format(p.join("manifest.json"), format!("scene {} is also in {}", s.id, prev.display())));
+            }
+            if let Some(sh) = &s.shard {
+                let (from, to) = (d.shard_path(sh), shards.join(sh));
+                if std::fs::hard_link(&from, &to).is_err() {
+                    let bytes = crate::io::read(&from)?;
+                    crate::io::write_atomic(&to, &bytes)?;
+                }
+            }
+        }
+        match &mut merged {
+            None => merged = Some(Manifest { part: None, ..m }),
+            Some(base) => {
+                base.scenes.extend(m.scenes);
+                base.episodes.extend(m.episodes);
+            }
+        }
+    }
+    let mut m = merged.ok_or_else(|| Error::Config("merge needs at least one part folder".into()))?;
+    m.scenes.sort_by(|a, b| a.id.cmp(&b.id));
+    let order: BTreeMap<String, usize> = m.scenes.iter().enumerate().map(|(i, s)| (s.id.clone(), i)).collect();
+    m.episodes.sort_by_key(|e| (order[&e.scene], e.episode));
+    m.summarize();
+    crate::io::write_atomic(&out.join("manifest.json"), &serde_json::to_vec_pretty(&m).expect("JSON values serialise"))?;
+    Ok(m.summary)
+}

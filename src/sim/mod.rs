@@ -1,0 +1,331 @@
+//! The top-down simulator: where an agent can stand ([`NavGrid`]), how it moves (discrete
+//! ObjectNav actions with collision), what it sees ([`sensor`]) and how far things are
+//! ([`geodesic_distance`]).
+//!
+//! Conventions (Habitat): the agent is a cylinder of radius 0.18 m and height 0.88 m standing on
+//! the scene's lowest floor; heading 0 faces −z, positive turns are counter-clockwise seen from
+//! above (`turn_left`); `move_forward` is 0.25 m and does not slide along walls.
+
+pub mod explore;
+pub mod sensor;
+
+use std::collections::BinaryHeap;
+
+use crate::scene::{EMPTY, Scene};
+
+/// Agent and action settings (ObjectNav HM3D v1, habitat-lab `objectnav_hm3d.yaml`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Agent radius (m).
+    pub radius: f32,
+    /// Agent height = camera height (m).
+    pub height: f32,
+    /// Obstacles lower than this above the floor are stepped over (m).
+    pub max_climb: f32,
+    /// `move_forward` distance (m).
+    pub forward_step: f32,
+    /// `turn_left` / `turn_right` angle (degrees).
+    pub turn_degrees: f32,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig { radius: 0.18, height: 0.88, max_climb: 0.1, forward_step: 0.25, turn_degrees: 30.0 }
+    }
+}
+
+/// Discrete actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Action {
+    Stop,
+    MoveForward,
+    TurnLeft,
+    TurnRight,
+}
+
+/// Agent pose on the floor plane: world `x`, `z` (m) and heading (radians, 0 = facing −z).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Pose {
+    pub x: f32,
+    pub z: f32,
+    pub heading: f32,
+}
+
+impl Pose {
+    /// Unit forward direction `(dx, dz)`.
+    #[inline]
+    pub fn forward(&self) -> (f32, f32) {
+        (-self.heading.sin(), -self.heading.cos())
+    }
+}
+
+/// Where the agent can stand: a 2D grid over the scene's x–z plane (the scene's voxel columns),
+/// `true` where the floor is present, nothing blocks the body between `max_climb` and the agent
+/// height within the agent radius, and the cell belongs to the largest connected such region.
+#[derive(Debug, Clone)]
+pub struct NavGrid {
+    /// World x, z of cell (0, 0)'s corner.
+    pub origin: [f32; 2],
+    pub cell: f32,
+    /// Cells along x and z.
+    pub width: usize,
+    pub depth: usize,
+    /// Row-major (`z * width + x`).
+    pub navigable: Vec<bool>,
+    /// Floor height (world y) the grid was built for.
+    pub floor: f32,
+}
+
+impl NavGrid {
+    /// Builds the grid for the lowest floor of `scene` (or the scene's bottom if no floor was found).
+    pub fn build(scene: &Scene, agent: &AgentConfig) -> NavGrid {
+        let g = &scene.grid;
+        let floor = scene.floors.first().copied().unwrap_or(scene.bounds.min[1]);
+        let yi = |h: f32| ((h - g.origin[1]) / g.size).floor();
+        let clamp = |v: f32| v.max(0.0).min(g.dims[1] as f32) as usize;
+        let floor_lo = clamp(yi(floor - 0.15));
+        let floor_hi = clamp(yi(floor + agent.max_climb) + 1.0);
+        let body_lo = clamp(yi(floor + agent.max_climb) + 1.0);
+        let body_hi = clamp(yi(floor + agent.height) + 1.0);
+        let (w, d) = (g.dims[0], g.dims[2]);
+        let mut standable = vec![false; w * d];
+        for z in 0..d {
+            for x in 0..w {
+                let col = g.column(x, z);
+                let has_floor = col[floor_lo..floor_hi].iter().any(|&v| v != EMPTY);
+                let blocked = col[body_lo..body_hi].iter().any(|&v| v != EMPTY);
+                standable[z * w + x] = has_floor && !blocked;
+            }
+        }
+        // Erode by the agent radius: a cell is free if no blocked cell lies within the radius.
+        let r = agent.radius / g.size;
+        let ri = r.ceil() as isize;
+        let disk: Vec<(isize, isize)> = (-ri..=ri)
+            .flat_map(|dz| (-ri..=ri).map(move |dx| (dx, dz)))
+            .filter(|&(dx, dz)| ((dx * dx + dz * dz) as f32) <= r * r)
+            .collect();
+        let mut free = standable.clone();
+        for z in 0..d as isize {
+            for x in 0..w as isize {
+                if standable[(z as usize) * w + x as usize] {
+                    continue;
+                }
+                for &(dx, dz) in &disk {
+                    let (xx, zz) = (x + dx, z + dz);
+                    if xx >= 0 && zz >= 0 && (xx as usize) < w && (zz as usize) < d {
+                        free[zz as usize * w + xx as usize] = false;
+                    }
+                }
+            }
+        }
+        let navigable = largest_component(&free, w, d);
+        NavGrid { origin: [g.origin[0], g.origin[2]], cell: g.size, width: w, depth: d, navigable, floor }
+    }
+
+    /// Cell index of world point `(x, z)`, if inside the grid.
+    #[inline]
+    pub fn cell_of(&self, x: f32, z: f32) -> Option<usize> {
+        let i = ((x - self.origin[0]) / self.cell).floor();
+        let j = ((z - self.origin[1]) / self.cell).floor();
+        if i >= 0.0 && j >= 0.0 && (i as usize) < self.width && (j as usize) < self.depth {
+            Some(j as usize * self.width + i as usize)
+        } else {
+            None
+        }
+    }
+
+    /// World centre `(x, z)` of a cell.
+    #[inline]
+    pub fn center(&self, cell: usize) -> (f32, f32) {
+        (self.origin[0] + ((cell % self.width) as f32 + 0.5) * self.cell, self.origin[1] + ((cell / self.width) as f32 + 0.5) * self.cell)
+    }
+
+    /// True if the agent can stand at world `(x, z)`.
+    #[inline]
+    pub fn is_navigable(&self, x: f32, z: f32) -> bool {
+        self.cell_of(x, z).map(|c| self.navigable[c]).unwrap_or(false)
+    }
+
+    /// Navigable cell indices.
+    pub fn navigable_cells(&self) -> Vec<usize> {
+        (0..self.navigable.len()).filter(|&c| self.navigable[c]).collect()
+    }
+
+    /// Navigable area in m².
+    pub fn area(&self) -> f32 {
+        self.navigable.iter().filter(|&&n| n).count() as f32 * self.cell * self.cell
+    }
+
+    /// Applies `action` to `pose`; returns the new pose and whether a forward move was blocked
+    /// (then the pose is unchanged: no sliding).
+    pub fn step(&self, pose: Pose, action: Action, agent: &AgentConfig) -> (Pose, bool) {
+        let turn = agent.turn_degrees.to_radians();
+        match action {
+            Action::Stop => (pose, false),
+            Action::TurnLeft => (Pose { heading: wrap_angle(pose.heading + turn), ..pose }, false),
+            Action::TurnRight => (Pose { heading: wrap_angle(pose.heading - turn), ..pose }, false),
+            Action::MoveForward => {
+                let (dx, dz) = pose.forward();
+                let n = ((agent.forward_step / (0.5 * self.cell)).ceil() as usize).max(1);
+                for k in 1..=n {
+                    let t = agent.forward_step * k as f32 / n as f32;
+                    if !self.is_navigable(pose.x + dx * t, pose.z + dz * t) {
+                        return (pose, true);
+                    }
+                }
+                (Pose { x: pose.x + dx * agent.forward_step, z: pose.z + dz * agent.forward_step, ..pose }, false)
+            }
+        }
+    }
+}
+
+/// Wraps an angle to `[-π, π)`.
+pub fn wrap_angle(a: f32) -> f32 {
+    let two_pi = std::f32::consts::TAU;
+    let mut r = (a + std::f32::consts::PI).rem_euclid(two_pi) - std::f32::consts::PI;
+    if r >= std::f32::consts::PI {
+        r -= two_pi;
+    }
+    r
+}
+
+/// Largest 4-connected component of `mask` (row-major `w × d`).
+pub fn largest_component(mask: &[bool], w: usize, d: usize) -> Vec<bool> {
+    let mut label = vec![u32::MAX; mask.len()];
+    let mut best = (0usize, u32::MAX);
+    let mut next = 0u32;
+    let mut stack = Vec::new();
+    for s in 0..mask.len() {
+        if !mask[s] || label[s] != u32::MAX {
+            continue;
+        }
+        let mut size = 0usize;
+        label[s] = next;
+        stack.push(s);
+        while let Some(c) = stack.pop() {
+            size += 1;
+            let (x, z) = (c % w, c / w);
+            let mut visit = |n: usize| {
+                if mask[n] && label[n] == u32::MAX {
+                    label[n] = next;
+                    stack.push(n);
+                }
+            };
+            if x > 0 {
+                visit(c - 1);
+            }
+            if x + 1 < w {
+                visit(c + 1);
+            }
+            if z > 0 {
+                visit(c - w);
+            }
+            if z + 1 < d {
+                visit(c + w);
+            }
+        }
+        if size > best.0 {
+            best = (size, next);
+        }
+        next += 1;
+    }
+    label.iter().map(|&l| l == best.1 && best.1 != u32::MAX).collect()
+}
+
+/// Exact geodesic distance (in cells) on an 8-connected grid from a set of source cells:
+/// Dijkstra with step costs 1 and √2, no corner cutting past blocked cells. `f32::INFINITY`
+/// where unreachable. `passable` is row-major `w × d`.
+pub fn geodesic_distance(passable: &[bool], w: usize, d: usize, sources: &[usize]) -> Vec<f32> {
+    #[derive(PartialEq)]
+    struct Item(f32, usize);
+    impl Eq for Item {}
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+            o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+        }
+    }
+    let mut dist = vec![f32::INFINITY; passable.len()];
+    let mut heap = BinaryHeap::new();
+    for &s in sources {
+        if s < passable.len() && passable[s] && dist[s] > 0.0 {
+            dist[s] = 0.0;
+            heap.push(Item(0.0, s));
+        }
+    }
+    const DIAG: f32 = std::f32::consts::SQRT_2;
+    while let Some(Item(dc, c)) = heap.pop() {
+        if dc > dist[c] {
+            continue;
+        }
+        let (x, z) = ((c % w) as isize, (c / w) as isize);
+        for (dx, dz) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+            let (nx, nz) = (x + dx, z + dz);
+            if nx < 0 || nz < 0 || nx as usize >= w || nz as usize >= d {
+                continue;
+            }
+            let n = nz as usize * w + nx as usize;
+            if !passable[n] {
+                continue;
+            }
+            let cost = if dx != 0 && dz != 0 {
+                // no corner cutting
+                if !passable[z as usize * w + nx as usize] || !passable[nz as usize * w + x as usize] {
+                    continue;
+                }
+                DIAG
+            } else {
+                1.0
+            };
+            let nd = dc + cost;
+            if nd < dist[n] {
+                dist[n] = nd;
+                heap.push(Item(nd, n));
+            }
+        }
+    }
+    dist
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn geodesic_goes_around_a_wall() {
+        // 5×5 grid, wall at x = 2 for z = 0..4 (gap at z = 4)
+        let (w, d) = (5, 5);
+        let mut m = vec![true; w * d];
+        for z in 0..4 {
+            m[z * w + 2] = false;
+        }
+        let dist = geodesic_distance(&m, w, d, &[0]);
+        // from (0,0) to (4,0): down to z=4 around the wall and back up
+        let to = 4;
+        assert!(dist[to] > 8.0 && dist[to] < 11.0, "{}", dist[to]);
+        assert_eq!(dist[2], f32::INFINITY);
+        let straight = geodesic_distance(&vec![true; 25], 5, 5, &[0]);
+        assert!((straight[24] - 4.0 * std::f32::consts::SQRT_2).abs() < 1e-5);
+    }
+
+    #[test]
+    fn wrap_angle_stays_in_range() {
+        for k in -20..20 {
+            let a = wrap_angle(k as f32 * 1.3);
+            assert!((-std::f32::consts::PI..std::f32::consts::PI).contains(&a));
+            assert!(((a - k as f32 * 1.3) / std::f32::consts::TAU).fract().abs() < 1e-4 || ((a - k as f32 * 1.3) / std::f32::consts::TAU).fract().abs() > 1.0 - 1e-4);
+        }
+    }
+
+    #[test]
+    fn largest_component_keeps_the_big_region() {
+        let m = vec![true, true, false, true, true, true, false, false, false, false, false, false];
+        let l = largest_component(&m, 4, 3);
+        assert_eq!(l.iter().filter(|&&v| v).count(), 4, "{l:?}"); // cells 0,1 + 4,5 connected via 0-4,1-5
+    }
+}

@@ -1,0 +1,222 @@
+//! Dataset folders: the manifest, shard files and random-access reading of samples.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{EpisodeMaps, decode_record};
+use crate::sim::Pose;
+use crate::{Error, Result};
+
+/// Manifest format name and version.
+pub const MANIFEST_FORMAT: &str = "ovexp-maps";
+pub const MANIFEST_VERSION: u32 = 1;
+
+/// The vocabulary a dataset was made with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VocabInfo {
+    pub name: String,
+    /// [`crate::vocab::Vocabulary::hash`].
+    pub hash: String,
+    pub other: String,
+    /// Category names in channel order (channel `2 + i`).
+    pub categories: Vec<String>,
+}
+
+/// One scene of a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneEntry {
+    pub id: String,
+    /// `train` or `val` (no scene is in both).
+    pub split: String,
+    /// Where the scene was read from.
+    pub source: String,
+    /// `ok` or `failed`.
+    pub status: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Shard file name under `shards/` (ok scenes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
+    #[serde(default)]
+    pub navigable_m2: f32,
+}
+
+/// One episode record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeEntry {
+    pub scene: String,
+    pub episode: u32,
+    pub seed: u64,
+    pub start: Pose,
+    /// Shard file name under `shards/`.
+    pub shard: String,
+    pub offset: u64,
+    pub length: u64,
+    /// CRC32 of the compressed record bytes.
+    pub crc32: u32,
+    /// Steps of the stored snapshots; the last is the final map, the others are inputs.
+    pub steps: Vec<u32>,
+    /// Input snapshots dropped for too little explored area.
+    pub skipped_snapshots: u32,
+    pub explored_cells_final: u64,
+}
+
+/// Totals of a dataset.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSummary {
+    pub scenes_ok: usize,
+    pub scenes_failed: usize,
+    pub episodes: usize,
+    /// Input maps (samples).
+    pub maps: usize,
+    pub skipped_snapshots: usize,
+    pub bytes: u64,
+}
+
+/// `manifest.json`: everything needed to read and reproduce a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub format_version: u32,
+    /// `ovexp <version>`.
+    pub generator: String,
+    /// The full generation config (see `factory::GenerateConfig`), as JSON.
+    pub config: serde_json::Value,
+    pub vocab: VocabInfo,
+    /// `K/N` when this folder holds one part of a split job (`--shard K/N`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<String>,
+    pub scenes: Vec<SceneEntry>,
+    pub episodes: Vec<EpisodeEntry>,
+    pub summary: DatasetSummary,
+}
+
+impl Manifest {
+    /// Recomputes the summary from scenes and episodes.
+    pub fn summarize(&mut self) {
+        self.summary = DatasetSummary {
+            scenes_ok: self.scenes.iter().filter(|s| s.status == "ok").count(),
+            scenes_failed: self.scenes.iter().filter(|s| s.status != "ok").count(),
+            episodes: self.episodes.len(),
+            maps: self.episodes.iter().map(|e| e.steps.len().saturating_sub(1)).sum(),
+            skipped_snapshots: self.episodes.iter().map(|e| e.skipped_snapshots as usize).sum(),
+            bytes: self.episodes.iter().map(|e| e.length).sum(),
+        };
+    }
+}
+
+/// A sample: input snapshot `snapshot` of episode `episode` (indices into the manifest).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampleRef {
+    pub episode: usize,
+    pub snapshot: usize,
+}
+
+/// An opened dataset folder.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Dataset {
+    /// Opens `root/manifest.json`.
+    pub fn open(root: &Path) -> Result<Self> {
+        let path = root.join("manifest.json");
+        let text = crate::io::read_text(&path)?;
+        let manifest: Manifest = serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a valid manifest: {e}")))?;
+        if manifest.format != MANIFEST_FORMAT || manifest.format_version != MANIFEST_VERSION {
+            return Err(Error::format(
+                &path,
+                format!("format {} v{}; this build reads {MANIFEST_FORMAT} v{MANIFEST_VERSION}", manifest.format, manifest.format_version),
+            ));
+        }
+        for (i, e) in manifest.episodes.iter().enumerate() {
+            if e.shard.contains('/') || e.shard.contains("..") || e.steps.is_empty() {
+                return Err(Error::format(&path, format!("episode record {i} ({} #{}) is malformed", e.scene, e.episode)));
+            }
+        }
+        Ok(Dataset { root: root.to_path_buf(), manifest })
+    }
+
+    /// Split of a scene (`train`, `val`), if known.
+    pub fn scene_split(&self, scene: &str) -> Option<&str> {
+        self.manifest.scenes.iter().find(|s| s.id == scene).map(|s| s.split.as_str())
+    }
+
+    /// Every input sample, optionally of one split only.
+    pub fn samples(&self, split: Option<&str>) -> Vec<SampleRef> {
+        let mut out = Vec::new();
+        for (i, e) in self.manifest.episodes.iter().enumerate() {
+            if let Some(s) = split {
+                if self.scene_split(&e.scene) != Some(s) {
+                    continue;
+                }
+            }
+            for k in 0..e.steps.len().saturating_sub(1) {
+                out.push(SampleRef { episode: i, snapshot: k });
+            }
+        }
+        out
+    }
+
+    /// Path of a shard file.
+    pub fn shard_path(&self, shard: &str) -> PathBuf {
+        self.root.join("shards").join(shard)
+    }
+
+    /// The compressed bytes of episode `i`, checked against the manifest's CRC32.
+    pub fn read_record(&self, i: usize) -> Result<Vec<u8>> {
+        use std::io::{Read, Seek, SeekFrom};
+        let e = self.manifest.episodes.get(i).ok_or_else(|| Error::Config(format!("episode {i} does not exist")))?;
+        let path = self.shard_path(&e.shard);
+        let what = format!("record {} episode {} (scene {})", i, e.episode, e.scene);
+        let mut f = File::open(&path).map_err(|err| Error::io(&path, err))?;
+        let len = f.metadata().map_err(|err| Error::io(&path, err))?.len();
+        if e.offset.checked_add(e.length).map(|end| end > len).unwrap_or(true) {
+            return Err(Error::format(&path, format!("{what}: shard is truncated ({len} bytes, record ends at {})", e.offset + e.length)));
+        }
+        f.seek(SeekFrom::Start(e.offset)).map_err(|err| Error::io(&path, err))?;
+        let mut buf = vec![0u8; e.length as usize];
+        f.read_exact(&mut buf).map_err(|err| Error::io(&path, err))?;
+        let crc = crc32fast::hash(&buf);
+        if crc != e.crc32 {
+            return Err(Error::format(&path, format!("{what}: checksum mismatch (stored {:08x}, found {crc:08x}); the shard is corrupt, regenerate the scene", e.crc32)));
+        }
+        Ok(buf)
+    }
+
+    /// Decodes episode `i` (all its snapshots).
+    pub fn read_episode(&self, i: usize) -> Result<EpisodeMaps> {
+        let bytes = self.read_record(i)?;
+        let e = &self.manifest.episodes[i];
+        let maps = decode_record(&bytes)
+            .map_err(|m| Error::format(self.shard_path(&e.shard), format!("record {i} episode {} (scene {}): {m}", e.episode, e.scene)))?;
+        if maps.steps != e.steps {
+            return Err(Error::format(self.shard_path(&e.shard), format!("record {i}: snapshot steps differ from the manifest")));
+        }
+        if maps.categories != self.manifest.vocab.categories.len() {
+            return Err(Error::format(self.shard_path(&e.shard), format!("record {i}: {} categories, manifest has {}", maps.categories, self.manifest.vocab.categories.len())));
+        }
+        Ok(maps)
+    }
+
+    /// Dense `(N + 2) × M × M` u8 input map of a sample.
+    pub fn sample_dense(&self, s: SampleRef) -> Result<Vec<u8>> {
+        let maps = self.read_episode(s.episode)?;
+        maps.snapshots
+            .get(s.snapshot)
+            .map(|m| m.to_dense())
+            .ok_or_else(|| Error::Config(format!("episode {} has no snapshot {}", s.episode, s.snapshot)))
+    }
+
+    /// Checks every record's checksum and decodes it; returns the number of records checked.
+    pub fn verify(&self) -> Result<usize> {
+        for i in 0..self.manifest.episodes.len() {
+            self.read_episode(i)?;
+        }
+        Ok(self.manifest.episodes.len())
+    }
+}

@@ -1,0 +1,157 @@
+//! The map factory end to end on small procedural houses: snapshot schedule, growth, thread-count
+//! independence, corruption detection, kill-and-resume, part jobs and merge.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ovexp::factory::{GenerateConfig, GenerateJob, generate, merge};
+use ovexp::store::Dataset;
+use ovexp::vocab::Vocabulary;
+
+fn small_config() -> GenerateConfig {
+    let mut c = GenerateConfig::default();
+    c.steps = 100;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 2;
+    c.map.size = 480;
+    c.min_explored_cells = 500;
+    c
+}
+
+fn job(out: &Path, houses: usize) -> GenerateJob {
+    GenerateJob { config: small_config(), scenes: None, houses, out: out.to_path_buf(), part: None, progress: false }
+}
+
+fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("shards"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| (p.file_name().unwrap().into(), std::fs::read(&p).unwrap()))
+        .collect();
+    v.push(("manifest.json".into(), std::fs::read(dir.join("manifest.json")).unwrap()));
+    v.sort();
+    v
+}
+
+#[test]
+fn snapshots_follow_the_schedule_grow_and_verify() {
+    assert_eq!(GenerateConfig::default().snapshot_steps(), vec![25, 50, 75, 100, 125, 150, 175, 200, 225, 250, 500]);
+    let dir = tempfile::tempdir().unwrap();
+    let r = generate(&job(dir.path(), 2), Vocabulary::embedded()).unwrap();
+    assert_eq!(r.summary.scenes_ok, 2);
+    assert_eq!(r.summary.episodes, 4);
+    let d = Dataset::open(dir.path()).unwrap();
+    assert_eq!(d.verify().unwrap(), 4);
+    let mut maps = 0;
+    for (i, e) in d.manifest.episodes.iter().enumerate() {
+        assert_eq!(e.steps.last(), Some(&100), "final map stored");
+        assert_eq!(e.steps.len() - 1 + e.skipped_snapshots as usize, 2, "inputs 25 and 50, stored or skipped");
+        assert!(e.steps.iter().all(|s| [25, 50, 100].contains(s)));
+        let ep = d.read_episode(i).unwrap();
+        maps += ep.snapshots.len() - 1;
+        for w in ep.snapshots.windows(2) {
+            assert!(w[1].explored.iter().zip(&w[0].explored).all(|(b, a)| b >= a), "explored only grows");
+            assert!(w[0].semantic.iter().all(|(k, v)| w[1].semantic.get(k).copied().unwrap_or(0) >= *v));
+        }
+        assert!(ep.ground_truth.semantic.len() > 100, "ground truth holds the scene's objects");
+        assert_eq!(ep.trajectory.len(), 101);
+        let dense = d.sample_dense(ovexp::store::SampleRef { episode: i, snapshot: 0 });
+        if !ep.snapshots.is_empty() && e.steps.len() > 1 {
+            assert_eq!(dense.unwrap().len(), 94 * 480 * 480);
+        }
+    }
+    assert_eq!(maps, r.summary.maps);
+    assert_eq!(d.samples(None).len(), maps);
+    // train/val by scene, disjoint
+    for s in &d.manifest.scenes {
+        assert!(s.split == "train" || s.split == "val");
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_identical_bytes() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    pool(1).install(|| generate(&job(a.path(), 2), Vocabulary::embedded()).unwrap());
+    pool(2).install(|| generate(&job(b.path(), 2), Vocabulary::embedded()).unwrap());
+    assert!(files(a.path()) == files(b.path()), "datasets differ between 1 and 2 threads");
+}
+
+#[test]
+fn a_flipped_byte_is_detected_and_the_record_named() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    let d = Dataset::open(dir.path()).unwrap();
+    let e = d.manifest.episodes[1].clone();
+    let shard = d.shard_path(&e.shard);
+    let mut bytes = std::fs::read(&shard).unwrap();
+    bytes[(e.offset + e.length / 2) as usize] ^= 0x20;
+    std::fs::write(&shard, &bytes).unwrap();
+    let err = d.verify().unwrap_err().to_string();
+    assert!(err.contains("record 1") && err.contains(&e.scene) && err.contains("checksum"), "{err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_ovexp-data")).arg("verify").arg(dir.path()).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("record 1"));
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_dataset() {
+    let reference = tempfile::tempdir().unwrap();
+    let cfg_dir = tempfile::tempdir().unwrap();
+    let cfg_path = cfg_dir.path().join("gen.json");
+    std::fs::write(&cfg_path, serde_json::to_vec(&small_config()).unwrap()).unwrap();
+    let cli = |out: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ovexp-data"));
+        c.args(["generate", "--houses", "3", "--config"]).arg(&cfg_path).arg("--out").arg(out);
+        c
+    };
+    assert!(cli(reference.path()).status().unwrap().success());
+    let killed = tempfile::tempdir().unwrap();
+    let mut interrupted = 0;
+    for delay_ms in [300u64, 900, 1700] {
+        let mut child = cli(killed.path()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill(); // SIGKILL
+        let status = child.wait().unwrap();
+        interrupted += (!status.success()) as usize;
+    }
+    assert!(interrupted >= 1, "no kill landed during a run; the runs are too fast for this test");
+    let out = cli(killed.path()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(files(reference.path()) == files(killed.path()), "resumed dataset differs from an uninterrupted run");
+    assert!(Dataset::open(killed.path()).unwrap().verify().is_ok());
+    assert!(!killed.path().join("parts").exists() || std::fs::read_dir(killed.path().join("parts")).unwrap().next().is_none());
+}
+
+#[test]
+fn part_jobs_merge_into_the_full_dataset() {
+    let full = tempfile::tempdir().unwrap();
+    generate(&job(full.path(), 3), Vocabulary::embedded()).unwrap();
+    let parts: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
+    for (k, p) in parts.iter().enumerate() {
+        let mut j = job(p.path(), 3);
+        j.part = Some((k, 2));
+        generate(&j, Vocabulary::embedded()).unwrap();
+    }
+    let merged = tempfile::tempdir().unwrap();
+    let paths: Vec<PathBuf> = parts.iter().map(|p| p.path().to_path_buf()).collect();
+    let s = merge(&paths, merged.path()).unwrap();
+    assert_eq!(s.episodes, 6);
+    let (a, b) = (Dataset::open(full.path()).unwrap(), Dataset::open(merged.path()).unwrap());
+    let key = |d: &Dataset| {
+        let mut v: Vec<_> = d.manifest.episodes.iter().map(|e| (e.scene.clone(), e.episode, e.crc32, e.steps.clone())).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(key(&a), key(&b));
+    assert_eq!(b.verify().unwrap(), 6);
+}
+
+#[test]
+fn a_second_writer_is_refused_with_the_holders_pid() {
+    let dir = tempfile::tempdir().unwrap();
+    let _lock = ovexp::factory::DirLock::acquire(dir.path()).unwrap();
+    let err = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(err.contains(&std::process::id().to_string()) && err.contains("in use"), "{err}");
+}
