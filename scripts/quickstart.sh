@@ -4,6 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-datasets/synth}
 run() { cargo run --quiet --bin "$1" -- "${@:2}"; }
-run ovexp-data synth --count 8 --seed 0 --out "$OUT"
-run ovexp-data inspect "$OUT" --png "$OUT/top.png" | grep -E "^scene|floors|categories  "
-echo "quickstart: houses and top-down renders in $OUT/"
+run ovexp-data generate --out "$OUT/maps" --houses 8 --episodes-per-scene 4 --seed 0
+run ovexp-data verify "$OUT/maps"
+run ovexp-data render "$OUT/maps" --episode 0 --png "$OUT/episode0.png"
+run ovexp-data inspect "$OUT/maps/houses" --png "$OUT/top.png" | grep -E "^scene|categories  "
+echo "quickstart: maps in $OUT/maps, renders in $OUT/"

@@ -1,0 +1,102 @@
+//! Map-factory benchmark: simulator steps/s (sensor 160×120 + mapping + exploration) on one
+//! thread and on all threads, and bytes per stored 960×960 map against PEANUT's storage
+//! (`numpy.savez_compressed` of the dense uint8 array = DEFLATE at zlib's default level).
+//! Prints one JSON line per figure. Run: `cargo bench --bench factory [-- --quick]`.
+
+use std::io::Write;
+use std::time::Instant;
+
+use ovexp::factory::{EpisodeWorld, GenerateConfig, run_episode};
+use ovexp::scene::{self, LoadOptions, SceneSource};
+use ovexp::sim::NavGrid;
+use ovexp::sim::sensor::SpanScene;
+use ovexp::vocab::Vocabulary;
+use rayon::prelude::*;
+
+fn line(name: &str, config: &str, v: &[f64], unit: &str, threads: usize) {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    println!(
+        "{{\"name\":\"{name}\",\"config\":{config},\"median\":{:.4},\"min\":{:.4},\"max\":{:.4},\"unit\":\"{unit}\",\"threads\":{threads},\"backend\":\"cpu\"}}",
+        s[s.len() / 2],
+        s[0],
+        s[s.len() - 1]
+    );
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let vocab = Vocabulary::embedded();
+    let cfg = GenerateConfig { steps: if quick { 100 } else { 500 }, ..GenerateConfig::default() };
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let house = ovexp::synth::generate(0, 1, vocab);
+    let path = house.write(dir.path()).expect("write house");
+    let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
+    let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
+    let nav = NavGrid::build(&sc, &cfg.agent);
+    let spans = SpanScene::from_scene(&sc);
+    let labels = sc.label_table();
+    let world = EpisodeWorld { scene: &sc, nav: &nav, spans: &spans, labels: &labels, categories: vocab.len() };
+    let config = format!(
+        "{{\"house\":\"{}\",\"footprint_m\":[{:.1},{:.1}],\"camera\":[{},{}],\"map\":{},\"steps\":{}}}",
+        house.id,
+        house.footprint.width(),
+        house.footprint.depth(),
+        cfg.camera.width,
+        cfg.camera.height,
+        cfg.map.size,
+        cfg.steps
+    );
+    let episodes = if quick { 2 } else { 4 };
+    // One thread.
+    let mut one = Vec::new();
+    let mut outputs = Vec::new();
+    for e in 0..episodes {
+        let t = Instant::now();
+        let o = run_episode(&world, &cfg, &house.id, e).unwrap();
+        one.push(o.steps as f64 / t.elapsed().as_secs_f64());
+        outputs.push(o);
+    }
+    line("factory.steps_per_s", &config, &one, "steps/s", 1);
+    // All threads: episodes in parallel.
+    let threads = rayon::current_num_threads();
+    let mut all = Vec::new();
+    for _ in 0..if quick { 1 } else { 2 } {
+        let t = Instant::now();
+        let steps: usize = (0..(episodes as u32 * threads as u32)).into_par_iter().map(|e| run_episode(&world, &cfg, &house.id, 100 + e).unwrap().steps).sum();
+        all.push(steps as f64 / t.elapsed().as_secs_f64());
+    }
+    line("factory.steps_per_s", &config, &all, "steps/s", threads);
+    let m1 = one.iter().sum::<f64>() / one.len() as f64;
+    let mt = all.iter().sum::<f64>() / all.len() as f64;
+    line("factory.thread_speedup", &config, &[mt / m1], "x", threads);
+    // Storage: bytes per stored map (record bytes / maps) and the dense DEFLATE equivalent.
+    let mut ours = Vec::new();
+    let mut peanut = Vec::new();
+    let mut dense_mb = Vec::new();
+    for o in &outputs {
+        let maps = ovexp::store::decode_record(&o.record).unwrap();
+        ours.push(o.record.len() as f64 / (maps.snapshots.len() + 1) as f64);
+        for m in maps.snapshots.iter().take(if quick { 1 } else { 3 }) {
+            let dense = m.to_dense();
+            dense_mb.push(dense.len() as f64 / 1e6);
+            let mut enc = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
+            enc.write_all(&dense).unwrap();
+            peanut.push(enc.finish().unwrap().len() as f64);
+        }
+    }
+    // A final map encoded on its own (no earlier snapshot to delta against).
+    let mut alone = Vec::new();
+    for o in &outputs {
+        let maps = ovexp::store::decode_record(&o.record).unwrap();
+        let last = maps.snapshots.last().unwrap();
+        let mut enc = ovexp::store::RecordEncoder::new(maps.frame, maps.categories);
+        enc.push(500, last);
+        let empty = ovexp::mapping::CategoricalMap::new(maps.frame, maps.categories);
+        alone.push(enc.finish(&empty, &[], cfg.zstd_level).len() as f64);
+    }
+    line("store.bytes_per_map", &config, &ours, "bytes", 1);
+    line("store.bytes_per_standalone_final_map", &config, &alone, "bytes", 1);
+    line("store.peanut_savez_bytes_per_map", &config, &peanut, "bytes", 1);
+    line("store.dense_mb_per_map", &config, &dense_mb, "MB", 1);
+}
