@@ -96,14 +96,44 @@ impl SpanScene {
     }
 }
 
+/// Camera intrinsics and pose in the floor plane: focal length `f` (pixels), centre
+/// `(cx, cy) = ((W-1)/2, (H-1)/2)` (SemExp `depth_utils`), height `cam_y`, forward `(fx, fz)`
+/// and right `(rx, rz)` unit vectors.
+struct Pinhole {
+    w: usize,
+    h: usize,
+    f: f32,
+    cx: f32,
+    cy: f32,
+    cam_y: f32,
+    fx: f32,
+    fz: f32,
+    rx: f32,
+    rz: f32,
+}
+
+impl Pinhole {
+    fn new(cam: &CameraConfig, pose: Pose, floor: f32) -> Self {
+        let (w, h) = (cam.width, cam.height);
+        let (fx, fz) = pose.forward();
+        Pinhole {
+            w,
+            h,
+            f: (w as f32 / 2.0) / (cam.hfov_degrees.to_radians() / 2.0).tan(),
+            cx: (w as f32 - 1.0) / 2.0,
+            cy: (h as f32 - 1.0) / 2.0,
+            cam_y: floor + cam.camera_height,
+            fx,
+            fz,
+            rx: pose.heading.cos(),
+            rz: -pose.heading.sin(),
+        }
+    }
+}
+
 /// Renders the depth camera at `pose` on a floor at height `floor`; appends valid hits to `out`.
 pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out: &mut Vec<Hit>) {
-    let (w, h) = (cam.width, cam.height);
-    let f = (w as f32 / 2.0) / (cam.hfov_degrees.to_radians() / 2.0).tan();
-    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-    let cam_y = floor + cam.camera_height;
-    let (fx, fz) = pose.forward();
-    let (rx, rz) = (pose.heading.cos(), -pose.heading.sin());
+    let Pinhole { w, h, f, cx, cy, cam_y, fx, fz, rx, rz } = Pinhole::new(cam, pose, floor);
     let mut hit = vec![false; h];
     for u in 0..w {
         let xc = (u as f32 - cx) / f;
@@ -193,12 +223,7 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
 
 /// Reference renderer: one 3D ray march per pixel in steps of `size / 20` (slow; for tests).
 pub fn render_reference(grid: &VoxelGrid, cam: &CameraConfig, pose: Pose, floor: f32) -> Vec<Option<(u16, f32)>> {
-    let (w, h) = (cam.width, cam.height);
-    let f = (w as f32 / 2.0) / (cam.hfov_degrees.to_radians() / 2.0).tan();
-    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-    let cam_y = floor + cam.camera_height;
-    let (fx, fz) = pose.forward();
-    let (rx, rz) = (pose.heading.cos(), -pose.heading.sin());
+    let Pinhole { w, h, f, cx, cy, cam_y, fx, fz, rx, rz } = Pinhole::new(cam, pose, floor);
     let mut out = vec![None; w * h];
     for v in 0..h {
         for u in 0..w {

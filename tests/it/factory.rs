@@ -155,3 +155,43 @@ fn a_second_writer_is_refused_with_the_holders_pid() {
     let err = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
     assert!(err.contains(&std::process::id().to_string()) && err.contains("in use"), "{err}");
 }
+
+#[test]
+fn a_bad_scene_is_reported_and_skipped_and_bad_configs_are_refused() {
+    let scenes = tempfile::tempdir().unwrap();
+    let vocab = Vocabulary::embedded();
+    for i in 0..2 {
+        ovexp::synth::generate(5, i, vocab).write(scenes.path()).unwrap();
+    }
+    // break the second house's descriptor
+    let bad = ovexp::synth::generate(5, 1, vocab);
+    let txt = bad.dir(scenes.path()).join(format!("{}.semantic.txt", bad.id));
+    std::fs::write(&txt, "not a descriptor\n").unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let mut j = job(out.path(), 0);
+    j.scenes = Some(scenes.path().to_path_buf());
+    let r = generate(&j, vocab).unwrap();
+    assert_eq!((r.summary.scenes_ok, r.summary.scenes_failed), (1, 1));
+    assert!(r.failed[0].1.contains("semantic.txt"), "{:?}", r.failed);
+    let d = Dataset::open(out.path()).unwrap();
+    assert!(d.manifest.scenes.iter().any(|s| s.status == "failed" && s.error.as_deref().unwrap_or("").contains(":1:")));
+    // rerunning with another config on the same folder is refused
+    let mut j2 = j.clone();
+    j2.config.steps = 60;
+    let e = generate(&j2, vocab).unwrap_err().to_string();
+    assert!(e.contains("config.json") && e.contains("different settings"), "{e}");
+    // invalid values name the field
+    let mut j3 = job(tempfile::tempdir().unwrap().path(), 1);
+    j3.config.snapshot_every = 0;
+    assert!(generate(&j3, vocab).unwrap_err().to_string().contains("snapshot_every"));
+    // a corrupt manifest is a clear error naming the file
+    std::fs::write(out.path().join("manifest.json"), b"{\"format\":").unwrap();
+    let e = Dataset::open(out.path()).unwrap_err().to_string();
+    assert!(e.contains("manifest.json"), "{e}");
+    // unknown config fields are refused by the CLI with exit code 1
+    let cfg = out.path().join("bad.json");
+    std::fs::write(&cfg, br#"{"stepz": 3}"#).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ovexp-data")).args(["generate", "--out"]).arg(out.path().join("x")).arg("--config").arg(&cfg).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("stepz"));
+}
