@@ -20,6 +20,7 @@
 //! mesh coordinates `(x, y, z)` to world `(x, z, -y)` after applying node transforms
 //! (see [`scene::mesh_to_world`]).
 
+pub mod embed;
 pub mod error;
 pub mod factory;
 pub mod inspect;

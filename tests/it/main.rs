@@ -3,6 +3,7 @@
 mod util;
 
 mod cli_data;
+mod embed;
 mod factory;
 mod glb_reader;
 mod synth_roundtrip;

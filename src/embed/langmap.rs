@@ -1,0 +1,378 @@
+//! Language maps (paper Eq. 1) and vision maps (Eq. 2).
+//!
+//! **Eq. 1.** From a categorical map `M` (N categories), each cell's language feature is
+//! `M_L = Σ_i M_i f_i / Σ_i M_i`, `f_i` the text embedding of category `i`; explored cells
+//! holding no category are weighted fully to `other`; unexplored cells are zero. The output has
+//! `C + 2` channels: obstacle, explored, then the `C` feature dimensions. Language maps are built
+//! on the fly from the stored categorical maps, never stored.
+//!
+//! **Fast path.** The patch embedding is linear, so `PE(M_L) = PE'(S)` where `S` holds the
+//! per-cell class weights (`N` categories + `other`, summing to 1 on explored cells) and
+//! `W' = W·E` folds the table into the patch weights ([`fold_patch_weights`]). [`ClassWeights`]
+//! is `S` in sparse form (most cells hold one class), built in a few milliseconds for 960².
+//!
+//! **Eq. 2.** [`VisionMapAccumulator`] keeps a per-cell running mean of C-dim point features
+//! (`M_t = (M_{t-1}·N_{t-1} + m_t) / (N_{t-1} + 1)`) with a count map, for maps built from
+//! external dense features (LSeg). Every map records its encoder id; pairing it with goal
+//! embeddings from another encoder is an error ([`check_same_encoder`]).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::mapping::CategoricalMap;
+use crate::{Error, Result};
+
+/// Per-cell class weights `S` of Eq. 1 in sparse form. Classes `0..N` are the categories, `N` is
+/// `other`. On an explored cell the weights sum to 1; elsewhere there are none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassWeights {
+    pub size: usize,
+    pub classes: usize,
+    /// Obstacle and explored confidences in `[0, 1]`, row-major `M × M`.
+    pub obstacle: Vec<f32>,
+    pub explored: Vec<f32>,
+    /// `(cell, class, weight)` sorted by cell then class.
+    pub entries: Vec<(u32, u16, f32)>,
+}
+
+impl ClassWeights {
+    /// Builds `S` from a categorical map (`N = map.categories`, class `N` = `other`).
+    pub fn from_map(map: &CategoricalMap) -> Self {
+        let n = map.frame.size * map.frame.size;
+        let other = map.categories as u16;
+        let sem = map.semantic_sorted();
+        let mut entries = Vec::with_capacity(sem.len() + n / 8);
+        let mut j = 0;
+        for cell in 0..n as u32 {
+            let start = j;
+            let mut total = 0u32;
+            while j < sem.len() && sem[j].0 == cell {
+                total += sem[j].2 as u32;
+                j += 1;
+            }
+            if total > 0 {
+                for &(c, k, v) in &sem[start..j] {
+                    if v > 0 {
+                        entries.push((c, k, v as f32 / total as f32));
+                    }
+                }
+            } else if map.explored[cell as usize] > 0 {
+                entries.push((cell, other, 1.0));
+            }
+        }
+        ClassWeights {
+            size: map.frame.size,
+            classes: map.categories + 1,
+            obstacle: map.obstacle.iter().map(|&v| v as f32 / 255.0).collect(),
+            explored: map.explored.iter().map(|&v| v as f32 / 255.0).collect(),
+            entries,
+        }
+    }
+
+    /// Dense `(classes + 2) × h × w` crop at rows `r0..r0+h`, columns `c0..c0+w`
+    /// (obstacle, explored, then one channel per class).
+    pub fn dense_crop(&self, r0: usize, c0: usize, h: usize, w: usize) -> Vec<f32> {
+        let plane = h * w;
+        let mut out = vec![0f32; (self.classes + 2) * plane];
+        for r in 0..h {
+            for c in 0..w {
+                let i = (r0 + r) * self.size + c0 + c;
+                out[r * w + c] = self.obstacle[i];
+                out[plane + r * w + c] = self.explored[i];
+            }
+        }
+        for &(cell, k, v) in &self.entries {
+            let (r, c) = (cell as usize / self.size, cell as usize % self.size);
+            if r >= r0 && r < r0 + h && c >= c0 && c < c0 + w {
+                out[(2 + k as usize) * plane + (r - r0) * w + (c - c0)] = v;
+            }
+        }
+        out
+    }
+}
+
+/// Explicit Eq. 1 on a crop: `(C + 2) × h × w` with `table` the `[N + 1, C]` class embeddings
+/// (N categories in map order, then `other`).
+pub fn language_map(weights: &ClassWeights, table: &[f32], dim: usize, r0: usize, c0: usize, h: usize, w: usize) -> Vec<f32> {
+    assert_eq!(table.len(), weights.classes * dim, "table must be [N + 1, C]");
+    let plane = h * w;
+    let mut out = vec![0f32; (dim + 2) * plane];
+    for r in 0..h {
+        for c in 0..w {
+            let i = (r0 + r) * weights.size + c0 + c;
+            out[r * w + c] = weights.obstacle[i];
+            out[plane + r * w + c] = weights.explored[i];
+        }
+    }
+    for &(cell, k, v) in &weights.entries {
+        let (r, c) = (cell as usize / weights.size, cell as usize % weights.size);
+        if r >= r0 && r < r0 + h && c >= c0 && c < c0 + w {
+            let f = &table[k as usize * dim..(k as usize + 1) * dim];
+            let p = (r - r0) * w + (c - c0);
+            for (d, fd) in f.iter().enumerate() {
+                out[(2 + d) * plane + p] += v * fd;
+            }
+        }
+    }
+    out
+}
+
+/// Reference Eq. 1 straight from the categorical map, one cell at a time (for tests).
+pub fn language_map_reference(map: &CategoricalMap, table: &[f32], dim: usize) -> Vec<f32> {
+    let m = map.frame.size;
+    let plane = m * m;
+    let mut out = vec![0f32; (dim + 2) * plane];
+    for cell in 0..plane {
+        out[cell] = map.obstacle[cell] as f32 / 255.0;
+        out[plane + cell] = map.explored[cell] as f32 / 255.0;
+        let mut num = vec![0f32; dim];
+        let mut den = 0f32;
+        for k in 0..map.categories {
+            let mi = map.semantic.get(&(cell as u32, k as u16)).copied().unwrap_or(0) as f32 / 255.0;
+            for d in 0..dim {
+                num[d] += mi * table[k * dim + d];
+            }
+            den += mi;
+        }
+        let feature: Vec<f32> = if den > 0.0 {
+            num.iter().map(|v| v / den).collect()
+        } else if map.explored[cell] > 0 {
+            table[map.categories * dim..(map.categories + 1) * dim].to_vec()
+        } else {
+            vec![0.0; dim]
+        };
+        for d in 0..dim {
+            out[(2 + d) * plane + cell] = feature[d];
+        }
+    }
+    out
+}
+
+/// Folds a class-embedding table into patch weights: `W` is `[O, C + 2, P, P]` (obstacle,
+/// explored, C features), `table` `[K, C]`; returns `W'` `[O, K + 2, P, P]` with
+/// `W'[o, 2 + k] = Σ_c W[o, 2 + c] · table[k, c]` and the first two channels copied.
+pub fn fold_patch_weights(w: &[f32], out_ch: usize, dim: usize, patch: usize, table: &[f32], classes: usize) -> Vec<f32> {
+    let pp = patch * patch;
+    assert_eq!(w.len(), out_ch * (dim + 2) * pp, "W must be [O, C + 2, P, P]");
+    assert_eq!(table.len(), classes * dim, "table must be [K, C]");
+    let mut out = vec![0f32; out_ch * (classes + 2) * pp];
+    for o in 0..out_ch {
+        let src = &w[o * (dim + 2) * pp..(o + 1) * (dim + 2) * pp];
+        let dst = &mut out[o * (classes + 2) * pp..(o + 1) * (classes + 2) * pp];
+        dst[..2 * pp].copy_from_slice(&src[..2 * pp]);
+        for k in 0..classes {
+            let f = &table[k * dim..(k + 1) * dim];
+            let d = &mut dst[(2 + k) * pp..(3 + k) * pp];
+            for (c, fc) in f.iter().enumerate() {
+                let s = &src[(2 + c) * pp..(3 + c) * pp];
+                for (x, y) in d.iter_mut().zip(s) {
+                    *x += fc * y;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Errors unless a map's encoder and the goal embeddings' encoder are the same.
+pub fn check_same_encoder(map_encoder: &str, goal_encoder: &str, what: &Path) -> Result<()> {
+    if map_encoder != goal_encoder {
+        return Err(Error::format(
+            what,
+            format!("map features come from encoder {map_encoder:?} but goal embeddings from {goal_encoder:?}; embed goals with the map's encoder"),
+        ));
+    }
+    Ok(())
+}
+
+/// Running-mean accumulator for vision maps (Eq. 2).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisionMapAccumulator {
+    pub size: usize,
+    pub dim: usize,
+    pub encoder: String,
+    /// `C × M × M` running means.
+    pub mean: Vec<f32>,
+    /// Points averaged per cell.
+    pub count: Vec<u32>,
+    pub obstacle: Vec<f32>,
+    pub explored: Vec<f32>,
+}
+
+impl VisionMapAccumulator {
+    pub fn new(size: usize, dim: usize, encoder: &str) -> Self {
+        let n = size * size;
+        VisionMapAccumulator { size, dim, encoder: encoder.into(), mean: vec![0.0; dim * n], count: vec![0; n], obstacle: vec![0.0; n], explored: vec![0.0; n] }
+    }
+
+    /// Adds one point feature `m_t` to `cell`: `M_t = (M_{t-1} N_{t-1} + m_t) / (N_{t-1} + 1)`.
+    pub fn add(&mut self, cell: usize, feature: &[f32]) {
+        let n = self.size * self.size;
+        let c = self.count[cell] as f32;
+        for (d, f) in feature.iter().enumerate().take(self.dim) {
+            let m = &mut self.mean[d * n + cell];
+            *m = (*m * c + f) / (c + 1.0);
+        }
+        self.count[cell] += 1;
+        self.explored[cell] = 1.0;
+    }
+
+    /// The `(C + 2) × M × M` map (obstacle, explored, features).
+    pub fn to_map(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity((self.dim + 2) * self.size * self.size);
+        out.extend_from_slice(&self.obstacle);
+        out.extend_from_slice(&self.explored);
+        out.extend_from_slice(&self.mean);
+        out
+    }
+
+    /// Saves as safetensors: `map` `[C + 2, M, M]` F32 with metadata `encoder`.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let data: Vec<u8> = self.to_map().iter().flat_map(|v| v.to_le_bytes()).collect();
+        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.dim + 2, self.size, self.size], &data).expect("shape");
+        let meta: std::collections::HashMap<String, String> = [("encoder".to_string(), self.encoder.clone())].into_iter().collect();
+        let bytes = safetensors::serialize([("map", view)], Some(meta)).expect("serialise");
+        crate::io::write_atomic(path, &bytes)
+    }
+}
+
+/// A `(C + 2) × M × M` feature map loaded from safetensors (tensor `map`, metadata `encoder`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureMap {
+    pub channels: usize,
+    pub size: usize,
+    pub data: Vec<f32>,
+    pub encoder: String,
+}
+
+impl FeatureMap {
+    /// Loads and validates (square, ≥ 3 channels, finite, encoder recorded).
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes = crate::io::read(path)?;
+        let bad = |m: String| Error::format(path, m);
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        let t = st.tensor("map").map_err(|_| bad("no `map` tensor".into()))?;
+        let s = t.shape().to_vec();
+        if t.dtype() != safetensors::Dtype::F32 || s.len() != 3 || s[1] != s[2] || s[0] < 3 {
+            return Err(bad(format!("`map` must be F32 [C + 2, M, M], found {:?} {s:?}", t.dtype())));
+        }
+        let data: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        if data.iter().any(|v| !v.is_finite()) {
+            return Err(bad("the map holds NaN or infinite values".into()));
+        }
+        let encoder = meta.metadata().as_ref().and_then(|m| m.get("encoder").cloned()).ok_or_else(|| bad("metadata `encoder` is missing: every map must record its encoder".into()))?;
+        Ok(FeatureMap { channels: s[0], size: s[1], data, encoder })
+    }
+}
+
+/// Class-embedding matrix `[N + 1, C]` for a vocabulary: its categories in map order, then `other`.
+pub fn class_table(table: &super::EmbeddingTable, categories: &[String], other: &str) -> Result<Vec<f32>> {
+    let mut out = Vec::with_capacity((categories.len() + 1) * table.dim);
+    for name in categories.iter().map(String::as_str).chain([other]) {
+        out.extend_from_slice(table.get(name)?);
+    }
+    Ok(out)
+}
+
+/// Names → rows helper used in tests and reports.
+pub fn rows_by_name(table: &super::EmbeddingTable) -> BTreeMap<&str, &[f32]> {
+    table.names.iter().enumerate().map(|(i, n)| (n.as_str(), &table.vectors[i * table.dim..(i + 1) * table.dim])).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::MapFrame;
+    use rand::{RngExt, SeedableRng};
+
+    fn random_map(seed: u64, size: usize, n: usize) -> CategoricalMap {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut m = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size, cell: 0.05 }, n);
+        for c in 0..size * size {
+            if rng.random_bool(0.6) {
+                m.explored[c] = rng.random_range(1..=255);
+                if rng.random_bool(0.2) {
+                    m.obstacle[c] = 255;
+                }
+                for _ in 0..rng.random_range(0..3) {
+                    m.semantic.insert((c as u32, rng.random_range(0..n as u16)), rng.random_range(1..=255));
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn sparse_eq1_matches_the_per_cell_reference() {
+        let (n, dim, size) = (6, 5, 24);
+        let map = random_map(3, size, n);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let table: Vec<f32> = (0..(n + 1) * dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let fast = language_map(&ClassWeights::from_map(&map), &table, dim, 0, 0, size, size);
+        let slow = language_map_reference(&map, &table, dim);
+        for (a, b) in fast.iter().zip(&slow) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    /// Stride = kernel = P convolution, `x` `[Cin, H, W]`, `w` `[O, Cin, P, P]` → `[O, H/P, W/P]`.
+    fn patch_conv(x: &[f32], cin: usize, h: usize, wd: usize, w: &[f32], o: usize, p: usize) -> Vec<f32> {
+        let (ho, wo) = (h / p, wd / p);
+        let mut out = vec![0f32; o * ho * wo];
+        for oc in 0..o {
+            for i in 0..ho {
+                for j in 0..wo {
+                    let mut s = 0f32;
+                    for c in 0..cin {
+                        for a in 0..p {
+                            for b in 0..p {
+                                s += x[c * h * wd + (i * p + a) * wd + j * p + b] * w[((oc * cin + c) * p + a) * p + b];
+                            }
+                        }
+                    }
+                    out[(oc * ho + i) * wo + j] = s;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn folded_patch_embedding_equals_the_explicit_language_map_path() {
+        let (n, dim, size, p, o) = (7, 12, 32, 8, 5);
+        let map = random_map(11, size, n);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let table: Vec<f32> = (0..(n + 1) * dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let w: Vec<f32> = (0..o * (dim + 2) * p * p).map(|_| rng.random_range(-0.1..0.1)).collect();
+        let s = ClassWeights::from_map(&map);
+        let explicit = patch_conv(&language_map(&s, &table, dim, 0, 0, size, size), dim + 2, size, size, &w, o, p);
+        let folded_w = fold_patch_weights(&w, o, dim, p, &table, n + 1);
+        let folded = patch_conv(&s.dense_crop(0, 0, size, size), n + 3, size, size, &folded_w, o, p);
+        for (a, b) in explicit.iter().zip(&folded) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn eq2_running_mean_equals_the_direct_mean() {
+        let mut acc = VisionMapAccumulator::new(4, 3, "lseg-vit-l16");
+        let feats = [[1.0f32, 2.0, 3.0], [3.0, 0.0, -1.0], [2.0, 4.0, 1.0]];
+        for f in &feats {
+            acc.add(5, f);
+        }
+        let n = 16;
+        for d in 0..3 {
+            let direct = feats.iter().map(|f| f[d]).sum::<f32>() / 3.0;
+            assert!((acc.mean[d * n + 5] - direct).abs() < 1e-6);
+        }
+        assert_eq!(acc.count[5], 3);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.safetensors");
+        acc.save(&p).unwrap();
+        let m = FeatureMap::load(&p).unwrap();
+        assert_eq!((m.channels, m.size, m.encoder.as_str()), (5, 4, "lseg-vit-l16"));
+        assert_eq!(m.data, acc.to_map());
+        assert!(check_same_encoder(&m.encoder, "sentence-transformers/all-MiniLM-L6-v2", &p).unwrap_err().to_string().contains("encoder"));
+    }
+}
