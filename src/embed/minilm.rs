@@ -15,6 +15,8 @@ use std::path::Path;
 
 use burn::tensor::activation::{gelu, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
+
+use super::layers::{LayerNorm, Linear, Weights};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use unicode_normalization::UnicodeNormalization;
@@ -55,35 +57,6 @@ impl Default for BertConfig {
     }
 }
 
-struct Linear {
-    /// `[in, out]` (HF stores `[out, in]`).
-    w: Tensor<2>,
-    b: Tensor<1>,
-}
-
-impl Linear {
-    /// `[L, in]` → `[L, out]`.
-    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        x.matmul(self.w.clone()) + self.b.clone().unsqueeze::<2>()
-    }
-}
-
-struct LayerNorm {
-    gamma: Tensor<1>,
-    beta: Tensor<1>,
-    eps: f64,
-}
-
-impl LayerNorm {
-    /// Normalises each row of `[L, H]`.
-    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let mean = x.clone().mean_dim(1);
-        let centered = x - mean;
-        let var = centered.clone().powf_scalar(2.0).mean_dim(1);
-        centered / (var + self.eps).sqrt() * self.gamma.clone().unsqueeze::<2>() + self.beta.clone().unsqueeze::<2>()
-    }
-}
-
 struct Layer {
     query: Linear,
     key: Linear,
@@ -108,20 +81,6 @@ pub struct SentenceEncoder {
     tokenizer: Option<WordPiece>,
 }
 
-fn tensor_from(st: &safetensors::SafeTensors, names: &[String], device: &Device, path: &Path) -> Result<(Vec<f32>, Vec<usize>)> {
-    let _ = device;
-    for n in names {
-        if let Ok(t) = st.tensor(n) {
-            if t.dtype() != safetensors::Dtype::F32 {
-                return Err(Error::format(path, format!("tensor {n} is {:?}, expected F32", t.dtype())));
-            }
-            let v: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-            return Ok((v, t.shape().to_vec()));
-        }
-    }
-    Err(Error::format(path, format!("missing tensor {}; is this a BERT model.safetensors?", names[0])))
-}
-
 impl SentenceEncoder {
     /// Loads `dir/model.safetensors` + `dir/config.json` (+ `vocab.txt` or `tokenizer.json`).
     pub fn load(dir: &Path, device: &Device) -> Result<Self> {
@@ -138,31 +97,14 @@ impl SentenceEncoder {
     pub fn from_safetensors(path: &Path, config: BertConfig, tokenizer: Option<WordPiece>, device: &Device) -> Result<Self> {
         let bytes = crate::io::read(path)?;
         let sha = crate::io::hex(&Sha256::digest(&bytes));
-        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::format(path, format!("not a safetensors file: {e}")))?;
         let h = config.hidden_size;
         if config.num_attention_heads == 0 || h % config.num_attention_heads != 0 {
             return Err(Error::format(path, "hidden_size must be a multiple of num_attention_heads"));
         }
-        let get = |name: &str, shape: &[usize]| -> Result<Tensor<2>> {
-            let (v, s) = tensor_from(&st, &[name.to_string(), format!("bert.{name}")], device, path)?;
-            if s != shape {
-                return Err(Error::format(path, format!("tensor {name} has shape {s:?}, config says {shape:?}")));
-            }
-            Ok(Tensor::<2>::from_data(TensorData::new(v, [s[0], s[1]]), device))
-        };
-        let vec1 = |name: &str, n: usize| -> Result<Tensor<1>> {
-            let (v, s) = tensor_from(&st, &[name.to_string(), format!("bert.{name}")], device, path)?;
-            if s != [n] {
-                return Err(Error::format(path, format!("tensor {name} has shape {s:?}, expected [{n}]")));
-            }
-            Ok(Tensor::<1>::from_data(TensorData::new(v, [n]), device))
-        };
-        let linear = |prefix: &str, n_in: usize, n_out: usize| -> Result<Linear> {
-            Ok(Linear { w: get(&format!("{prefix}.weight"), &[n_out, n_in])?.transpose(), b: vec1(&format!("{prefix}.bias"), n_out)? })
-        };
-        let norm = |prefix: &str| -> Result<LayerNorm> {
-            Ok(LayerNorm { gamma: vec1(&format!("{prefix}.weight"), h)?, beta: vec1(&format!("{prefix}.bias"), h)?, eps: config.layer_norm_eps })
-        };
+        let wt = Weights::new(&bytes, path, device, &["", "bert."])?;
+        let eps = config.layer_norm_eps;
+        let linear = |p: &str, i: usize, o: usize| wt.linear(p, i, o, true);
+        let norm = |p: &str| wt.norm(p, h, eps);
         let mut layers = Vec::new();
         for i in 0..config.num_hidden_layers {
             let p = format!("encoder.layer.{i}");
@@ -178,9 +120,9 @@ impl SentenceEncoder {
             });
         }
         Ok(SentenceEncoder {
-            word_embeddings: get("embeddings.word_embeddings.weight", &[config.vocab_size, h])?,
-            position_embeddings: get("embeddings.position_embeddings.weight", &[config.max_position_embeddings, h])?,
-            token_type_embeddings: get("embeddings.token_type_embeddings.weight", &[config.type_vocab_size, h])?,
+            word_embeddings: wt.mat("embeddings.word_embeddings.weight", [config.vocab_size, h])?,
+            position_embeddings: wt.mat("embeddings.position_embeddings.weight", [config.max_position_embeddings, h])?,
+            token_type_embeddings: wt.mat("embeddings.token_type_embeddings.weight", [config.type_vocab_size, h])?,
             embeddings_norm: norm("embeddings.LayerNorm")?,
             layers,
             tokenizer,

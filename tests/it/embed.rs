@@ -46,3 +46,51 @@ fn minilm_real_weights_match_sentence_transformers() {
         assert!(d < 1e-4, "{text}: max |Δ| = {d}");
     }
 }
+
+fn clip_vocab() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/clip/bpe_simple_vocab_16e6.txt.gz")
+}
+
+#[test]
+fn clip_tokenizer_matches_openai_and_hf_on_the_committed_cases() {
+    let tok = ovexp::embed::clip::ClipTokenizer::load_merges(&clip_vocab()).unwrap();
+    let cases: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixtures().join("clip_tokens.json")).unwrap()).unwrap();
+    let cases = cases["cases"].as_array().unwrap();
+    assert!(cases.len() >= 16);
+    for case in cases {
+        let text = case["text"].as_str().unwrap();
+        let ids: Vec<u32> = case["ids"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+        assert_eq!(tok.encode(text), ids, "{text:?}");
+    }
+}
+
+#[test]
+fn tiny_random_clip_text_model_matches_transformers() {
+    use ovexp::embed::clip::{ClipTextConfig, ClipTextEncoder};
+    let dir = fixtures().join("clip_tiny");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    let cfg = ClipTextConfig::from_json(&v).unwrap();
+    let enc = ClipTextEncoder::from_safetensors(&dir.join("model.safetensors"), cfg, "tiny-random-clip-text (not CLIP)", None, &Device::flex()).unwrap();
+    let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
+    for case in expected["cases"].as_array().unwrap() {
+        let ids: Vec<u32> = case["ids"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+        let got = enc.embed_ids(&ids, false).unwrap();
+        let d = max_abs_diff(&got, case["text_embeds"].as_array().unwrap());
+        assert!(d < 1e-4, "{} ids: max |Δ| = {d}", ids.len());
+    }
+    assert!(enc.unused.iter().all(|n| !n.starts_with("text_model.encoder")), "{:?}", enc.unused);
+}
+
+/// Needs real weights: `OVEXP_CLIP_DIR=<folder with openai/clip-vit-base-patch32 model.safetensors,
+/// config.json and tokenizer.json or bpe_simple_vocab_16e6.txt.gz> cargo test -- --ignored`.
+#[test]
+#[ignore]
+fn clip_real_weights_rank_synonyms_first() {
+    let dir = std::env::var("OVEXP_CLIP_DIR").expect("set OVEXP_CLIP_DIR");
+    let enc = ovexp::embed::clip::ClipTextEncoder::load(Path::new(&dir), &Device::flex()).unwrap();
+    let e = |t: &str| enc.embed(t, true).unwrap();
+    let cos = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
+    let (sofa, couch, toilet) = (e("a photo of a sofa"), e("a photo of a couch"), e("a photo of a toilet"));
+    assert!(cos(&sofa, &couch) > cos(&sofa, &toilet));
+    assert!(enc.unused.iter().any(|n| n.starts_with("vision_model")), "vision keys are reported as unused");
+}
