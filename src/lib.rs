@@ -11,6 +11,11 @@
 //! | [`scene`] | indoor scenes as labelled 5 cm voxels: HM3DSem `.semantic.{glb,txt}` reader |
 //! | [`vocab`] | the training vocabulary (92 HM3DSem categories + `other`) and goal splits |
 //! | [`synth`] | procedural HM3DSem-style houses written in HM3DSem format |
+//! | [`sim`] | navigable grid, discrete actions, depth sensor, frontier explorer, geodesics |
+//! | [`mapping`] | categorical semantic maps (SemExp/PEANUT procedure) |
+//! | [`store`] | compressed map records, shards, manifest, random-access dataset reader |
+//! | [`factory`] | `ovexp-data generate`: exploration episodes → dataset folder |
+//! | [`embed`] | text encoders (MiniLM, CLIP) in burn, embedding tables, language maps (Eq. 1, 2) |
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
 //! | [`io`] | atomic file writes (temporary file + fsync + rename) |

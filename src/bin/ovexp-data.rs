@@ -78,6 +78,27 @@ enum Command {
         out: PathBuf,
         parts: Vec<PathBuf>,
     },
+    /// Embed category names with a text encoder into an embedding table (safetensors).
+    Embed {
+        #[arg(long, value_enum)]
+        encoder: EncoderArg,
+        /// Weights folder: model.safetensors + config.json + tokenizer (vocab.txt / tokenizer.json /
+        /// bpe_simple_vocab_16e6.txt.gz).
+        #[arg(long)]
+        weights: PathBuf,
+        /// Text file with one name per line (`#` comments allowed).
+        #[arg(long, conflicts_with = "vocab")]
+        names: Option<PathBuf>,
+        /// A vocabulary: `hm3dsem-ovexp92` (embedded) or a vocabulary JSON path; embeds every
+        /// category, `other`, every goal-split name and the ObjectNav goals' raw names.
+        #[arg(long)]
+        vocab: Option<String>,
+        /// Prompt template; `{}` is replaced by the name (`_` read as a space).
+        #[arg(long, default_value = "{}")]
+        prompt: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Generate procedural HM3DSem-style houses in HM3DSem format.
     Synth {
         /// Number of houses.
@@ -140,6 +161,12 @@ fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum EncoderArg {
+    Minilm,
+    Clip,
+}
+
 fn parse_part(s: &str) -> Result<(usize, usize), String> {
     let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 0/4")?;
     let (k, n): (usize, usize) = (k.parse().map_err(|_| "K is not a number")?, n.parse().map_err(|_| "N is not a number")?);
@@ -193,6 +220,40 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 eprintln!("generate: scene {id} failed: {e}");
             }
             Ok(if r.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Embed { encoder, weights, names, vocab, prompt, out } => {
+            let list: Vec<String> = match (names, vocab) {
+                (Some(p), _) => std::fs::read_to_string(&p)
+                    .with_context(|| format!("reading {}", p.display()))?
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty() && !l.starts_with('#'))
+                    .map(String::from)
+                    .collect(),
+                (None, Some(v)) => {
+                    let voc = if v == Vocabulary::embedded().name() { Vocabulary::embedded().clone() } else { Vocabulary::load(Path::new(&v))? };
+                    ovexp::embed::vocabulary_names(&voc)
+                }
+                (None, None) => bail!("give --names FILE or --vocab NAME"),
+            };
+            let kind = match encoder {
+                EncoderArg::Minilm => ovexp::embed::EncoderKind::MiniLm,
+                EncoderArg::Clip => ovexp::embed::EncoderKind::Clip,
+            };
+            let command: Vec<String> = std::iter::once("ovexp-data".to_string()).chain(std::env::args().skip(1)).collect();
+            let t0 = std::time::Instant::now();
+            let table = ovexp::embed::build_table(kind, &weights, &list, &prompt, &command.join(" "))?;
+            table.save(&out)?;
+            eprintln!(
+                "embed: {} names × {} dims with {} (weights sha256 {}) in {:.2} s → {}",
+                table.names.len(),
+                table.dim,
+                table.encoder,
+                &table.weights_sha256[..12],
+                t0.elapsed().as_secs_f64(),
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Command::Verify { dir } => {
             let d = Dataset::open(&dir)?;
