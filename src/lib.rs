@@ -31,6 +31,7 @@ pub mod factory;
 pub mod inspect;
 pub mod io;
 pub mod mapping;
+pub mod model;
 pub mod render;
 pub mod scene;
 pub mod sim;

@@ -5,5 +5,6 @@ mod util;
 mod cli_data;
 mod embed;
 mod factory;
+mod model;
 mod glb_reader;
 mod synth_roundtrip;

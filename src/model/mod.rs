@@ -1,0 +1,366 @@
+//! The OVExp goal predictor (paper Sec. 3.4): patch embedding of a `(C + 2)`-channel language
+//! map, FiLM conditioning on the goal embedding, a small transformer, and a convolutional decoder
+//! back to a per-cell goal logit map.
+//!
+//! Parameters are named and laid out as the PyTorch reference (`tests/reference/ovexp_model.py`):
+//! `patch_embed.{weight [D, C+2, P, P], bias}`, `pos_embed [n, D]`, `film.{h,gamma,beta}.*`,
+//! `encoder.layers.{i}.*` exactly as `torch.nn.TransformerEncoderLayer` (fused
+//! `self_attn.in_proj_weight [3d, d]`), `decoder.{conv,up1,up2}.*`; linear weights `[out, in]`.
+//! Checkpoints ([`checkpoint`]) are safetensors with these names, loadable by `load_state_dict`.
+
+pub mod checkpoint;
+
+use burn::module::{Module, Param};
+use burn::nn::{Dropout, DropoutConfig};
+use burn::tensor::activation::{relu, softmax};
+use burn::tensor::module::{conv2d, conv_transpose2d};
+use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
+use burn::tensor::{Device, Distribution, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// Architecture settings. Defaults are the paper's (Sec. 3.4, 4.2): P = 16, D = 512, hidden 64,
+/// 2 layers, 8 heads, feed-forward 512, dropout 0.1, post-norm, ReLU, crop 720.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Text-embedding dimension C (MiniLM 384, CLIP 512).
+    pub embed_dim: usize,
+    /// Patch size P (the paper's ablation: 16, 24, 36).
+    pub patch: usize,
+    /// Patch-embedding width D.
+    pub patch_dim: usize,
+    /// FiLM / transformer width d'.
+    pub hidden: usize,
+    pub layers: usize,
+    pub heads: usize,
+    pub feed_forward: usize,
+    pub dropout: f64,
+    /// `relu` (PyTorch default) or `gelu`.
+    pub activation: String,
+    /// Input side (the training crop); the positional embedding has `(crop / P)²` rows.
+    pub crop: usize,
+    /// Decoder widths: conv 3×3 (hidden → decoder_channels[0]), then up1 → decoder_channels[1].
+    pub decoder_channels: [usize; 2],
+    /// Kernel = stride of the two transposed convolutions; their product must equal P.
+    pub up_strides: [usize; 2],
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            embed_dim: 384,
+            patch: 16,
+            patch_dim: 512,
+            hidden: 64,
+            layers: 2,
+            heads: 8,
+            feed_forward: 512,
+            dropout: 0.1,
+            activation: "relu".into(),
+            crop: 720,
+            decoder_channels: [64, 32],
+            up_strides: [4, 4],
+        }
+    }
+}
+
+impl ModelConfig {
+    /// The config for patch size `p` with matching decoder strides (16 = 4×4, 24 = 4×6, 36 = 6×6).
+    pub fn with_patch(mut self, p: usize) -> Self {
+        self.patch = p;
+        self.up_strides = match p {
+            16 => [4, 4],
+            24 => [4, 6],
+            36 => [6, 6],
+            8 => [2, 4],
+            _ => [p, 1],
+        };
+        self
+    }
+
+    /// Tokens per side.
+    pub fn grid(&self) -> usize {
+        self.crop / self.patch
+    }
+
+    /// Checks the values, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Config(m));
+        if self.patch == 0 || self.crop % self.patch != 0 {
+            return bad(format!("model.crop ({}) must be a multiple of model.patch ({})", self.crop, self.patch));
+        }
+        if self.up_strides[0] * self.up_strides[1] != self.patch {
+            return bad(format!("model.up_strides {:?} must multiply to model.patch ({})", self.up_strides, self.patch));
+        }
+        if self.heads == 0 || self.hidden % self.heads != 0 {
+            return bad(format!("model.hidden ({}) must be a multiple of model.heads ({})", self.hidden, self.heads));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("model.dropout {} is outside [0, 1)", self.dropout));
+        }
+        if !matches!(self.activation.as_str(), "relu" | "gelu") {
+            return bad(format!("model.activation {:?}: use relu or gelu", self.activation));
+        }
+        if self.embed_dim == 0 || self.patch_dim == 0 || self.layers == 0 || self.feed_forward == 0 {
+            return bad("model dimensions must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// A freshly initialised model (PyTorch's default initialisation).
+    pub fn init(&self, device: &Device) -> GoalPredictor {
+        let p = self.patch;
+        let cin = self.embed_dim + 2;
+        let n = self.grid() * self.grid();
+        let [c0, c1] = self.decoder_channels;
+        GoalPredictor {
+            patch_embed: Conv::init(self.patch_dim, cin, p, device),
+            pos_embed: Param::from_tensor(Tensor::random([n, self.patch_dim], Distribution::Normal(0.0, 0.02), device)),
+            film: Film {
+                h: Dense::init(self.patch_dim, self.hidden, device),
+                gamma: Dense::init(self.embed_dim, self.hidden, device),
+                beta: Dense::init(self.embed_dim, self.hidden, device),
+            },
+            encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, device)).collect() },
+            decoder: Decoder {
+                conv: Conv::init(c0, self.hidden, 3, device),
+                up1: ConvT::init(c0, c1, self.up_strides[0], device),
+                up2: ConvT::init(c1, 1, self.up_strides[1], device),
+            },
+            patch: p,
+            up_strides: self.up_strides,
+            gelu: self.activation == "gelu",
+        }
+    }
+}
+
+fn uniform<const D: usize>(shape: [usize; D], fan_in: usize, device: &Device) -> Param<Tensor<D>> {
+    let k = 1.0 / (fan_in.max(1) as f64).sqrt();
+    Param::from_tensor(Tensor::random(shape, Distribution::Uniform(-k, k), device))
+}
+
+/// A linear layer in PyTorch layout: `weight [out, in]`, `bias [out]`.
+#[derive(Module, Debug)]
+pub struct Dense {
+    pub weight: Param<Tensor<2>>,
+    pub bias: Param<Tensor<1>>,
+}
+
+impl Dense {
+    fn init(n_in: usize, n_out: usize, device: &Device) -> Self {
+        Dense { weight: uniform([n_out, n_in], n_in, device), bias: uniform([n_out], n_in, device) }
+    }
+
+    /// `[B, L, in]` → `[B, L, out]`.
+    pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
+        let [b, l, i] = x.dims();
+        let out = self.weight.val().dims()[0];
+        self.forward2(x.reshape([b * l, i])).reshape([b, l, out])
+    }
+
+    /// `[B, in]` → `[B, out]`.
+    pub fn forward2(&self, x: Tensor<2>) -> Tensor<2> {
+        x.matmul(self.weight.val().transpose()) + self.bias.val().unsqueeze::<2>()
+    }
+}
+
+/// A convolution (`weight [out, in, k, k]`), stride 1 with same padding for k = 3, or stride = k.
+#[derive(Module, Debug)]
+pub struct Conv {
+    pub weight: Param<Tensor<4>>,
+    pub bias: Param<Tensor<1>>,
+}
+
+impl Conv {
+    fn init(out: usize, cin: usize, k: usize, device: &Device) -> Self {
+        Conv { weight: uniform([out, cin, k, k], cin * k * k, device), bias: uniform([out], cin * k * k, device) }
+    }
+}
+
+/// A transposed convolution, kernel = stride (`weight [in, out, k, k]`, PyTorch layout).
+#[derive(Module, Debug)]
+pub struct ConvT {
+    pub weight: Param<Tensor<4>>,
+    pub bias: Param<Tensor<1>>,
+}
+
+impl ConvT {
+    fn init(cin: usize, out: usize, k: usize, device: &Device) -> Self {
+        // PyTorch computes fan_in of a ConvTranspose weight [in, out, k, k] as out·k·k.
+        ConvT { weight: uniform([cin, out, k, k], out * k * k, device), bias: uniform([out], out * k * k, device) }
+    }
+
+    /// `[B, in, H, W]` → `[B, out, kH, kW]`.
+    pub fn forward(&self, x: Tensor<4>, k: usize) -> Tensor<4> {
+        conv_transpose2d(x, self.weight.val(), Some(self.bias.val()), ConvTransposeOptions::new([k, k], [0, 0], [0, 0], [1, 1], 1))
+    }
+}
+
+/// Layer norm (`weight`, `bias`; eps 1e-5 as PyTorch).
+#[derive(Module, Debug)]
+pub struct Norm {
+    pub weight: Param<Tensor<1>>,
+    pub bias: Param<Tensor<1>>,
+}
+
+impl Norm {
+    fn init(n: usize, device: &Device) -> Self {
+        Norm { weight: Param::from_tensor(Tensor::ones([n], device)), bias: Param::from_tensor(Tensor::zeros([n], device)) }
+    }
+
+    /// Normalises the last dimension of `[B, L, H]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let mean = x.clone().mean_dim(2);
+        let c = x - mean;
+        let var = c.clone().powf_scalar(2.0).mean_dim(2);
+        c / (var + 1e-5).sqrt() * self.weight.val().unsqueeze::<3>() + self.bias.val().unsqueeze::<3>()
+    }
+}
+
+/// FiLM (paper Eq. 4): `F = γ(g) ⊙ h(tokens) + β(g)`.
+#[derive(Module, Debug)]
+pub struct Film {
+    pub h: Dense,
+    pub gamma: Dense,
+    pub beta: Dense,
+}
+
+/// Multi-head self-attention with PyTorch's fused input projection.
+#[derive(Module, Debug)]
+pub struct SelfAttention {
+    /// `[3d, d]`: query, key, value projections stacked.
+    pub in_proj_weight: Param<Tensor<2>>,
+    pub in_proj_bias: Param<Tensor<1>>,
+    pub out_proj: Dense,
+}
+
+/// `torch.nn.TransformerEncoderLayer` (post-norm by default).
+#[derive(Module, Debug)]
+pub struct EncoderLayer {
+    pub self_attn: SelfAttention,
+    pub linear1: Dense,
+    pub linear2: Dense,
+    pub norm1: Norm,
+    pub norm2: Norm,
+    pub dropout: Dropout,
+    pub heads: usize,
+}
+
+impl EncoderLayer {
+    fn init(cfg: &ModelConfig, device: &Device) -> Self {
+        let d = cfg.hidden;
+        let a = (6.0 / (d + 3 * d) as f64).sqrt(); // xavier_uniform on [3d, d]
+        EncoderLayer {
+            self_attn: SelfAttention {
+                in_proj_weight: Param::from_tensor(Tensor::random([3 * d, d], Distribution::Uniform(-a, a), device)),
+                in_proj_bias: Param::from_tensor(Tensor::zeros([3 * d], device)),
+                out_proj: Dense { weight: uniform([d, d], d, device), bias: Param::from_tensor(Tensor::zeros([d], device)) },
+            },
+            linear1: Dense::init(d, cfg.feed_forward, device),
+            linear2: Dense::init(cfg.feed_forward, d, device),
+            norm1: Norm::init(d, device),
+            norm2: Norm::init(d, device),
+            dropout: DropoutConfig::new(cfg.dropout).init(),
+            heads: cfg.heads,
+        }
+    }
+
+    /// # Shapes
+    /// `[B, n, d]` → `[B, n, d]`.
+    pub fn forward(&self, x: Tensor<3>, gelu: bool) -> Tensor<3> {
+        let [b, n, d] = x.dims();
+        let h = self.heads;
+        let hd = d / h;
+        let w = self.self_attn.in_proj_weight.val();
+        let bias = self.self_attn.in_proj_bias.val();
+        let qkv = x.clone().reshape([b * n, d]).matmul(w.transpose()) + bias.unsqueeze::<2>(); // [B·n, 3d]
+        let qkv = qkv.reshape([b, n, 3, h, hd]);
+        let part = |i: usize| qkv.clone().narrow(2, i, 1).reshape([b, n, h, hd]).swap_dims(1, 2); // [B, h, n, hd]
+        let (q, k, v) = (part(0), part(1), part(2));
+        let att = softmax(q.matmul(k.swap_dims(2, 3)) * (1.0 / (hd as f64).sqrt()), 3); // [B, h, n, n]
+        let att = self.dropout.forward(att);
+        let ctx = att.matmul(v).swap_dims(1, 2).reshape([b, n, d]);
+        let x = self.norm1.forward(x + self.dropout.forward(self.self_attn.out_proj.forward3(ctx)));
+        let inner = self.linear1.forward3(x.clone());
+        let inner = if gelu { burn::tensor::activation::gelu(inner) } else { relu(inner) };
+        let ff = self.linear2.forward3(self.dropout.forward(inner));
+        self.norm2.forward(x + self.dropout.forward(ff))
+    }
+}
+
+/// The transformer: `layers` encoder layers.
+#[derive(Module, Debug)]
+pub struct Encoder {
+    pub layers: Vec<EncoderLayer>,
+}
+
+/// Conv 3×3 + ReLU, ConvT + ReLU, ConvT.
+#[derive(Module, Debug)]
+pub struct Decoder {
+    pub conv: Conv,
+    pub up1: ConvT,
+    pub up2: ConvT,
+}
+
+/// The goal predictor.
+#[derive(Module, Debug)]
+pub struct GoalPredictor {
+    pub patch_embed: Conv,
+    pub pos_embed: Param<Tensor<2>>,
+    pub film: Film,
+    pub encoder: Encoder,
+    pub decoder: Decoder,
+    pub patch: usize,
+    pub up_strides: [usize; 2],
+    pub gelu: bool,
+}
+
+impl GoalPredictor {
+    /// Logits from a `(C + 2)`-channel map (language or vision map).
+    ///
+    /// # Shapes
+    /// map `[B, C + 2, M, M]`, goal `[B, C]` → logits `[B, 1, M, M]`.
+    pub fn forward(&self, map: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
+        let tokens = conv2d(map, self.patch_embed.weight.val(), Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
+        self.from_patches(tokens, goal)
+    }
+
+    /// The training fast path: logits from class weights `S` (obstacle, explored, K class
+    /// weights) with the class-embedding table folded into the patch weights (`W' = W·E`).
+    /// Gradients reach the full `W`.
+    ///
+    /// # Shapes
+    /// weights `[B, K + 2, M, M]`, goal `[B, C]`, table `[K, C]` → logits `[B, 1, M, M]`.
+    pub fn forward_folded(&self, weights: Tensor<4>, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
+        let w = self.patch_embed.weight.val(); // [D, C + 2, P, P]
+        let [d, cin, p, _] = w.dims();
+        let c = cin - 2;
+        let k = table.dims()[0];
+        let feat = w.clone().narrow(1, 2, c).reshape([d, c, p * p]).swap_dims(1, 2); // [D, P², C]
+        let folded = feat.matmul(table.transpose().unsqueeze::<3>()).swap_dims(1, 2).reshape([d, k, p, p]); // [D, K, P, P]
+        let w2 = Tensor::cat(vec![w.narrow(1, 0, 2), folded], 1); // [D, K + 2, P, P]
+        let tokens = conv2d(weights, w2, Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
+        self.from_patches(tokens, goal)
+    }
+
+    /// # Shapes
+    /// tokens `[B, D, h, h]`, goal `[B, C]` → `[B, 1, h·P, h·P]`.
+    fn from_patches(&self, tokens: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
+        let [b, d, gh, gw] = tokens.dims();
+        let t = tokens.reshape([b, d, gh * gw]).swap_dims(1, 2) + self.pos_embed.val().unsqueeze::<3>(); // [B, n, D]
+        let h = self.film.h.forward3(t); // [B, n, d']
+        let gamma = self.film.gamma.forward2(goal.clone()).unsqueeze_dim::<3>(1); // [B, 1, d']
+        let beta = self.film.beta.forward2(goal).unsqueeze_dim::<3>(1);
+        let mut z = gamma * h + beta;
+        for layer in &self.encoder.layers {
+            z = layer.forward(z, self.gelu);
+        }
+        let hidden = z.dims()[2];
+        let z = z.swap_dims(1, 2).reshape([b, hidden, gh, gw]); // [B, d', h, h]
+        let z = relu(conv2d(z, self.decoder.conv.weight.val(), Some(self.decoder.conv.bias.val()), ConvOptions::new([1, 1], [1, 1], [1, 1], 1)));
+        let z = relu(self.decoder.up1.forward(z, self.up_strides[0]));
+        self.decoder.up2.forward(z, self.up_strides[1])
+    }
+}
