@@ -37,6 +37,7 @@ pub mod scene;
 pub mod sim;
 pub mod store;
 pub mod synth;
+pub mod train;
 pub mod vocab;
 
 pub use error::{Error, Result};

@@ -1,8 +1,7 @@
-//! `ovexp-train`: trains the OVExp goal predictor on language maps.
-//!
-//! The `fit` subcommand lands with the goal-predictor work (model, loader, optimiser); until
-//! then this binary answers every call with a clear message instead of pretending to train.
+//! `ovexp-train`: trains the OVExp goal predictor on language maps built on the fly from a
+//! dataset made by `ovexp-data generate`.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -16,20 +15,56 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train from a TOML config (not available in this version).
+    /// Train from a TOML config (train_configs/demo.toml, train_configs/paper.toml).
     Fit {
-        /// Training config (train_configs/*.toml).
-        config: std::path::PathBuf,
+        config: PathBuf,
+        /// Dataset folder (overrides [data] dir).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Run folder for checkpoints, config.json and metrics.jsonl.
+        #[arg(long, default_value = "checkpoints/run")]
+        out: PathBuf,
+        /// Stop after N optimisation steps (smoke test of any config).
+        #[arg(long)]
+        max_steps: Option<usize>,
+        /// Worker threads for decoding and augmentation (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
     },
 }
 
 fn main() -> ExitCode {
-    let Cli { command: Command::Fit { config } } = Cli::parse();
+    let Cli { command: Command::Fit { config, data, out, max_steps, threads } } = Cli::parse();
+    match run(config, data, out, max_steps, threads) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ovexp-train: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(t) = threads {
+        anyhow::ensure!(t >= 1, "--threads must be at least 1");
+        rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
+    }
+    let mut cfg = ovexp::train::TrainConfig::load(&config)?;
+    if let Some(d) = data {
+        cfg.data.dir = d;
+    }
+    let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true };
+    let r = ovexp::train::fit(&job, ovexp::vocab::Vocabulary::embedded())?;
     eprintln!(
-        "ovexp-train: error: `fit` is not available in ovexp {} yet; {} was not read. \
-         Today the toolkit generates and inspects scenes (`ovexp-data synth`, `ovexp-data inspect`).",
-        env!("CARGO_PKG_VERSION"),
-        config.display()
+        "fit: {} steps, {} samples in {:.1} s ({:.2} samples/s), loss {:.4} → {:.4}, best val {} → {}",
+        r.steps,
+        r.samples,
+        r.seconds,
+        r.samples as f64 / r.seconds.max(1e-9),
+        r.first_loss,
+        r.last_loss,
+        r.best_val_loss.map(|v| format!("{v:.4}")).unwrap_or_else(|| "n/a".into()),
+        out.display()
     );
-    ExitCode::from(2)
+    Ok(())
 }

@@ -8,3 +8,4 @@ mod factory;
 mod model;
 mod glb_reader;
 mod synth_roundtrip;
+mod train;

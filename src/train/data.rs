@@ -1,0 +1,237 @@
+//! Training samples: goal choice (federated: one goal per sample among the categories its target
+//! holds), PEANUT's target, open-vocabulary exclusion, and augmentation (random crop, flips,
+//! rotation) applied identically to input and target in the class-weight space, before the
+//! (folded) embedding.
+
+use std::f32::consts::PI;
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::embed::langmap::ClassWeights;
+use crate::mapping::CategoricalMap;
+use crate::store::{EpisodeMaps, SampleRef};
+
+/// Where targets come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetKind {
+    /// PEANUT: the goal's channel of the episode's final map × (1 − explored at input time).
+    Final,
+    /// The full-scene ground-truth map × (1 − explored at input time).
+    FullScene,
+}
+
+/// Augmentation settings (paper Sec. 4.2: random crop 960 → 720, flips, rotations).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AugmentConfig {
+    pub flip: bool,
+    /// Rotation by an angle uniform in [−180°, 180°) about the crop centre.
+    pub rotate: bool,
+    /// Random crop offset; `false` = centre crop.
+    pub random_crop: bool,
+}
+
+impl Default for AugmentConfig {
+    fn default() -> Self {
+        AugmentConfig { flip: true, rotate: true, random_crop: true }
+    }
+}
+
+/// A prepared sample: class weights `[K + 2, c, c]` (obstacle, explored, N categories, other),
+/// target `[c, c]`, the goal category.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    pub input: Vec<f32>,
+    pub target: Vec<f32>,
+    pub goal: u16,
+}
+
+/// The geometric part of an augmentation: output pixel → source map coordinates.
+#[derive(Debug, Clone, Copy)]
+pub struct Warp {
+    pub crop: usize,
+    /// Source coordinates of the crop centre (row, col).
+    pub center: (f32, f32),
+    pub angle: f32,
+    pub flip_h: bool,
+    pub flip_v: bool,
+}
+
+impl Warp {
+    /// Samples a warp for a map of side `size`.
+    pub fn sample(rng: &mut ChaCha8Rng, size: usize, crop: usize, aug: &AugmentConfig) -> Warp {
+        let half = size as f32 / 2.0;
+        let slack = (size - crop) as f32 / 2.0;
+        let center = if aug.random_crop && slack > 0.0 {
+            (half + rng.random_range(-slack..=slack), half + rng.random_range(-slack..=slack))
+        } else {
+            (half, half)
+        };
+        Warp {
+            crop,
+            center,
+            angle: if aug.rotate { rng.random_range(-PI..PI) } else { 0.0 },
+            flip_h: aug.flip && rng.random_bool(0.5),
+            flip_v: aug.flip && rng.random_bool(0.5),
+        }
+    }
+
+    /// Source (row, col) in map pixels of the centre of output pixel (r, c).
+    #[inline]
+    pub fn source(&self, r: usize, c: usize) -> (f32, f32) {
+        let h = self.crop as f32 / 2.0;
+        let mut y = r as f32 + 0.5 - h;
+        let mut x = c as f32 + 0.5 - h;
+        if self.flip_h {
+            x = -x;
+        }
+        if self.flip_v {
+            y = -y;
+        }
+        let (s, co) = self.angle.sin_cos();
+        let (xr, yr) = (co * x - s * y, s * x + co * y);
+        (self.center.0 + yr - 0.5, self.center.1 + xr - 0.5)
+    }
+}
+
+/// Per-cell index into sorted sparse entries.
+fn offsets(entries: &[(u32, u16, f32)], n: usize) -> Vec<u32> {
+    let mut off = vec![0u32; n + 1];
+    for &(c, _, _) in entries {
+        off[c as usize + 1] += 1;
+    }
+    for i in 0..n {
+        off[i + 1] += off[i];
+    }
+    off
+}
+
+/// Warps class weights bilinearly into a dense `[K + 2, c, c]` array.
+pub fn warp_inputs(s: &ClassWeights, w: &Warp) -> Vec<f32> {
+    let c = w.crop;
+    let plane = c * c;
+    let m = s.size;
+    let off = offsets(&s.entries, m * m);
+    let mut out = vec![0f32; (s.classes + 2) * plane];
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = w.source(r, col);
+            let (y0, x0) = (sy.floor(), sx.floor());
+            let (fy, fx) = (sy - y0, sx - x0);
+            let p = r * c + col;
+            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+                    continue;
+                }
+                let i = yy as usize * m + xx as usize;
+                out[p] += wt * s.obstacle[i];
+                out[plane + p] += wt * s.explored[i];
+                for &(_, k, v) in &s.entries[off[i] as usize..off[i + 1] as usize] {
+                    out[(2 + k as usize) * plane + p] += wt * v;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Nearest-neighbour warp of a dense `M × M` plane.
+pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
+    let c = w.crop;
+    let mut out = vec![0f32; c * c];
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = w.source(r, col);
+            let (yy, xx) = ((sy + 0.5).floor() as i64, (sx + 0.5).floor() as i64);
+            if yy >= 0 && xx >= 0 && yy < m as i64 && xx < m as i64 {
+                out[r * c + col] = plane[yy as usize * m + xx as usize];
+            }
+        }
+    }
+    out
+}
+
+/// Removes `excluded` categories from a map (open-vocabulary setting): their cells become `other`.
+pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> CategoricalMap {
+    let mut m = map.clone();
+    m.semantic.retain(|&(_, k), _| !excluded.get(k as usize).copied().unwrap_or(false));
+    m
+}
+
+/// Prepares sample `s` of `maps` with its own RNG (deterministic per sample, epoch and seed).
+pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind, excluded: &[bool], aug: &AugmentConfig, rng: &mut ChaCha8Rng) -> Prepared {
+    let input = &maps.snapshots[s.snapshot];
+    let source = match target {
+        TargetKind::Final => maps.snapshots.last().expect("a record has its final map"),
+        TargetKind::FullScene => &maps.ground_truth,
+    };
+    let m = input.frame.size;
+    // Goal: a category (not excluded) present in the target where the input is unexplored.
+    let mut present: Vec<u16> = source
+        .semantic
+        .iter()
+        .filter(|&(&(c, k), &v)| v > 0 && input.explored[c as usize] == 0 && !excluded.get(k as usize).copied().unwrap_or(false))
+        .map(|(&(_, k), _)| k)
+        .collect();
+    present.sort_unstable();
+    present.dedup();
+    let goal = if present.is_empty() {
+        // nothing left to find: a negative example for a random allowed category
+        let allowed: Vec<u16> = (0..maps.categories as u16).filter(|&k| !excluded.get(k as usize).copied().unwrap_or(false)).collect();
+        allowed[rng.random_range(0..allowed.len())]
+    } else {
+        present[rng.random_range(0..present.len())]
+    };
+    let mut plane = vec![0f32; m * m];
+    for (&(c, k), &v) in &source.semantic {
+        if k == goal && input.explored[c as usize] == 0 {
+            plane[c as usize] = v as f32 / 255.0;
+        }
+    }
+    let warp = Warp::sample(rng, m, crop, aug);
+    let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
+    Prepared { input: warp_inputs(&weights, &warp), target: warp_nearest(&plane, m, &warp), goal }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::MapFrame;
+    use rand::SeedableRng;
+
+    #[test]
+    fn a_marked_cell_moves_with_its_label() {
+        // input: one explored cell with category 2; target: the same cell marked.
+        let m = 64;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut map = CategoricalMap::new(frame, 4);
+        let cell = 20 * m + 37;
+        map.explored[cell] = 255;
+        map.semantic.insert((cell as u32, 2), 255);
+        let s = ClassWeights::from_map(&map);
+        let mut plane = vec![0f32; m * m];
+        plane[cell] = 1.0;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..50 {
+            let w = Warp::sample(&mut rng, m, 48, &AugmentConfig::default());
+            let input = warp_inputs(&s, &w);
+            let target = warp_nearest(&plane, m, &w);
+            let plane_len = 48 * 48;
+            let cat = &input[(2 + 2) * plane_len..(3 + 2) * plane_len];
+            match target.iter().position(|&v| v > 0.0) {
+                Some(t) => {
+                    // the category's bilinear footprint covers the target pixel
+                    assert!(cat[t] > 0.0, "target pixel {t} has no input category weight");
+                    let (best, _) = cat.iter().enumerate().fold((0, 0f32), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+                    let (tr, tc, br, bc) = (t / 48, t % 48, best / 48, best % 48);
+                    assert!(tr.abs_diff(br) <= 1 && tc.abs_diff(bc) <= 1, "input peak {best} vs target {t}");
+                }
+                None => assert!(cat.iter().all(|&v| v < 0.5), "label left the crop but the input kept it"),
+            }
+        }
+    }
+}

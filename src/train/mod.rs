@@ -1,0 +1,358 @@
+//! `ovexp-train fit`: text-only training of the goal predictor on language maps built on the fly
+//! from the factory's categorical maps (folded fast path), with BCE, AdamW and a cosine schedule
+//! (paper Sec. 3.4, 4.2).
+
+pub mod data;
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
+use std::time::Instant;
+
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::activation::log_sigmoid;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{SeedableRng, seq::SliceRandom};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::embed::EmbeddingTable;
+use crate::model::{GoalPredictor, ModelConfig, checkpoint};
+use crate::store::{Dataset, SampleRef};
+use crate::vocab::Vocabulary;
+use crate::{Error, Result};
+use data::{AugmentConfig, TargetKind, prepare};
+
+/// Optimisation settings. Defaults are the paper's (Sec. 4.2): AdamW lr 1e-4, weight decay
+/// 1e-4, cosine decay, 20 epochs, batch 8.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimConfig {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub min_lr: f64,
+    pub weight_decay: f64,
+    pub warmup_steps: usize,
+    /// Gradient-norm clipping (none by default).
+    pub grad_clip: Option<f64>,
+    /// BCE `pos_weight` (none by default, as PEANUT).
+    pub pos_weight: Option<f64>,
+    pub seed: u64,
+}
+
+impl Default for OptimConfig {
+    fn default() -> Self {
+        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0 }
+    }
+}
+
+/// What the model is trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DataConfig {
+    /// Dataset folder from `ovexp-data generate`.
+    pub dir: PathBuf,
+    /// Embedding table (default: the shipped MiniLM table).
+    pub table: PathBuf,
+    pub target: TargetKind,
+    /// Goal split removed from inputs (they become `other`) and goals — the open-vocabulary
+    /// setting (e.g. `objectnav6`).
+    pub exclude: Option<String>,
+    pub augment: AugmentConfig,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        DataConfig {
+            dir: PathBuf::from("datasets/synth/maps"),
+            table: PathBuf::from("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors"),
+            target: TargetKind::Final,
+            exclude: None,
+            augment: AugmentConfig::default(),
+        }
+    }
+}
+
+/// A training config file (TOML): `[data]`, `[model]`, `[optim]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub data: DataConfig,
+    pub model: ModelConfig,
+    pub optim: OptimConfig,
+}
+
+impl TrainConfig {
+    /// Parses a TOML config, naming the file in errors.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::io::read_text(path)?;
+        toml::from_str(&text).map_err(|e| Error::format(path, format!("not a valid training config: {e}")))
+    }
+}
+
+/// `fit` options from the command line.
+#[derive(Debug, Clone)]
+pub struct FitJob {
+    pub config: TrainConfig,
+    pub out: PathBuf,
+    pub max_steps: Option<usize>,
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct FitReport {
+    pub steps: usize,
+    pub samples: usize,
+    pub seconds: f64,
+    pub first_loss: f64,
+    pub last_loss: f64,
+    pub best_val_loss: Option<f64>,
+}
+
+/// One epoch's metrics (a line of `metrics.jsonl`).
+#[derive(Debug, Clone, Serialize)]
+struct EpochMetrics {
+    epoch: usize,
+    step: usize,
+    train_loss: f64,
+    val_loss: Option<f64>,
+    lr: f64,
+    samples_per_s: f64,
+    seconds: f64,
+}
+
+/// Cosine decay with linear warm-up.
+pub fn learning_rate(o: &OptimConfig, step: usize, total: usize) -> f64 {
+    if step < o.warmup_steps {
+        return o.lr * (step + 1) as f64 / o.warmup_steps as f64;
+    }
+    let t = (step - o.warmup_steps) as f64 / (total.saturating_sub(o.warmup_steps)).max(1) as f64;
+    o.min_lr + 0.5 * (o.lr - o.min_lr) * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos())
+}
+
+/// BCE with logits on float targets, mean over cells; optional `pos_weight`.
+pub fn bce_with_logits(logits: Tensor<4>, target: Tensor<4>, pos_weight: Option<f64>) -> Tensor<1> {
+    let neg_log_sig = log_sigmoid(logits.clone()).neg(); // softplus(−x)
+    let l = match pos_weight {
+        None => (target.clone().neg() + 1.0) * logits + neg_log_sig,
+        Some(p) => (target.clone().neg() + 1.0) * logits + (target * (p - 1.0) + 1.0) * neg_log_sig,
+    };
+    l.mean()
+}
+
+struct Batch {
+    input: Vec<f32>,
+    target: Vec<f32>,
+    goal: Vec<f32>,
+    n: usize,
+}
+
+/// Checks a config against its data before any training, naming what is wrong.
+pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: &Vocabulary) -> Result<Vec<bool>> {
+    cfg.model.validate()?;
+    let m = ds.manifest.config.get("map").and_then(|v| v.get("size")).and_then(|v| v.as_u64()).unwrap_or(0) as usize;
+    if cfg.model.crop > m {
+        return Err(Error::Config(format!("model.crop ({}) is larger than the dataset's maps ({m})", cfg.model.crop)));
+    }
+    if table.dim != cfg.model.embed_dim {
+        return Err(Error::Config(format!(
+            "model.embed_dim is {} but the table {} holds {}-d embeddings from {}; set model.embed_dim = {}",
+            cfg.model.embed_dim,
+            cfg.data.table.display(),
+            table.dim,
+            table.encoder,
+            table.dim
+        )));
+    }
+    for name in ds.manifest.vocab.categories.iter().chain([&ds.manifest.vocab.other]) {
+        table.get(name)?;
+    }
+    if cfg.optim.batch_size == 0 || cfg.optim.epochs == 0 || !(cfg.optim.lr > 0.0 && cfg.optim.lr <= 1.0) {
+        return Err(Error::Config("optim.batch_size and optim.epochs must be ≥ 1 and optim.lr in (0, 1]".into()));
+    }
+    let mut excluded = vec![false; ds.manifest.vocab.categories.len()];
+    if let Some(split) = &cfg.data.exclude {
+        for name in vocab.split(split)? {
+            if let Some(i) = ds.manifest.vocab.categories.iter().position(|c| c == name) {
+                excluded[i] = true;
+            }
+        }
+    }
+    Ok(excluded)
+}
+
+fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String]) -> Result<Batch> {
+    let prepared: Vec<Result<data::Prepared>> = refs
+        .par_iter()
+        .map(|&(s, seed)| {
+            let maps = ds.read_episode(s.episode)?;
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            Ok(prepare(&maps, s, cfg.model.crop, cfg.data.target, excluded, &cfg.data.augment, &mut rng))
+        })
+        .collect();
+    let mut b = Batch { input: Vec::new(), target: Vec::new(), goal: Vec::new(), n: 0 };
+    for p in prepared {
+        let p = p?;
+        b.input.extend_from_slice(&p.input);
+        b.target.extend_from_slice(&p.target);
+        b.goal.extend_from_slice(table.get(&names[p.goal as usize])?);
+        b.n += 1;
+    }
+    Ok(b)
+}
+
+/// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`.
+pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
+    let cfg = &job.config;
+    let ds = Dataset::open(&cfg.data.dir)?;
+    let table = EmbeddingTable::load(&cfg.data.table)?;
+    let excluded = validate(cfg, &ds, &table, vocab)?;
+    let names = ds.manifest.vocab.categories.clone();
+    let train: Vec<SampleRef> = ds.samples(Some("train"));
+    let val: Vec<SampleRef> = ds.samples(Some("val"));
+    if train.is_empty() {
+        return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
+    }
+    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
+    let k = names.len() + 1;
+    let c = cfg.model.crop;
+    let device = Device::flex().autodiff();
+    device.seed(cfg.optim.seed);
+    let mut model: GoalPredictor = cfg.model.init(&device);
+    let mut optim = {
+        let mut a = AdamWConfig::new().with_weight_decay(cfg.optim.weight_decay as f32).with_epsilon(1e-8);
+        if let Some(clip) = cfg.optim.grad_clip {
+            a = a.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(clip as f32)));
+        }
+        a.init()
+    };
+    let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
+    let meta = serde_json::json!({
+        "model": cfg.model, "train": cfg, "vocab": ds.manifest.vocab, "encoder": table.encoder,
+        "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
+    });
+    crate::io::write_atomic(&job.out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))?;
+    let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
+    let total = job.max_steps.unwrap_or(usize::MAX).min(steps_per_epoch * cfg.optim.epochs);
+    let mut report = FitReport::default();
+    let mut metrics = Vec::new();
+    let t0 = Instant::now();
+    let mut step = 0usize;
+    let mut best = f64::INFINITY;
+    'epochs: for epoch in 0..cfg.optim.epochs {
+        let te = Instant::now();
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.optim.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
+        let batches: Vec<Vec<(SampleRef, u64)>> = order
+            .chunks(cfg.optim.batch_size)
+            .map(|ch| ch.iter().map(|&i| (train[i], cfg.optim.seed.wrapping_mul(1_000_003) ^ ((epoch as u64) << 32) ^ i as u64)).collect())
+            .collect();
+        // Decode + augment on worker threads, a bounded queue ahead of the step.
+        let (tx, rx) = sync_channel::<Result<Batch>>(2);
+        let mut losses = Vec::new();
+        let mut seen = 0usize;
+        let mut slot = Some(model);
+        std::thread::scope(|scope| -> Result<()> {
+            let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
+            // `tx` moves into the producer, so the queue closes when the epoch's batches are sent.
+            let producer = scope.spawn(move || {
+                for b in batches {
+                    if tx.send(load_batch(ds, b, cfg, excluded, table, names)).is_err() {
+                        break;
+                    }
+                }
+            });
+            for batch in rx.iter() {
+                if step >= total {
+                    break;
+                }
+                let b = batch?;
+                let x = Tensor::<4>::from_data(TensorData::new(b.input, [b.n, k + 2, c, c]), &device);
+                let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
+                let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
+                let current = slot.take().expect("the model is in its slot between steps");
+                let logits = current.forward_folded(x, g, table_t());
+                let loss = bce_with_logits(logits, y, cfg.optim.pos_weight);
+                let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+                if !lv.is_finite() {
+                    return Err(Error::Config(format!(
+                        "loss became {lv} at step {step}; stopping. The last good checkpoint is {} (lower optim.lr or set optim.grad_clip)",
+                        job.out.join("last.safetensors").display()
+                    )));
+                }
+                let grads = GradientsParams::from_grads(loss.backward(), &current);
+                slot = Some(optim.step(learning_rate(&cfg.optim, step, total), current, grads));
+                if step == 0 {
+                    report.first_loss = lv;
+                }
+                report.last_loss = lv;
+                losses.push(lv);
+                seen += b.n;
+                step += 1;
+                if job.progress && (step % 10 == 0 || step == total) {
+                    eprintln!("fit: epoch {epoch} step {step}/{total} loss {lv:.5} lr {:.2e} {:.2} samples/s", learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64());
+                }
+            }
+            drop(rx);
+            let _ = producer.join();
+            Ok(())
+        })?;
+        model = slot.take().expect("the model is back in its slot");
+        report.samples += seen;
+        let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
+        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, &ds, &val, cfg, &excluded, &table, &names, &classes)?) };
+        checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
+        checkpoint::save(&model, &job.out.join("last.safetensors"))?;
+        let score = val_loss.unwrap_or(train_loss);
+        if score < best {
+            best = score;
+            checkpoint::save(&model, &job.out.join("best.safetensors"))?;
+        }
+        metrics.push(EpochMetrics {
+            epoch,
+            step,
+            train_loss,
+            val_loss,
+            lr: learning_rate(&cfg.optim, step, total),
+            samples_per_s: seen as f64 / te.elapsed().as_secs_f64(),
+            seconds: t0.elapsed().as_secs_f64(),
+        });
+        let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
+        crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
+        report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
+        if step >= total {
+            break 'epochs;
+        }
+    }
+    report.steps = step;
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// Mean validation loss (no augmentation, centre crops, eval mode).
+#[allow(clippy::too_many_arguments)]
+fn evaluate(model: &GoalPredictor, ds: &Dataset, val: &[SampleRef], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String], classes: &[f32]) -> Result<f64> {
+    use burn::module::Module;
+    let m = model.valid();
+    let device = Device::flex();
+    let mut vcfg = cfg.clone();
+    vcfg.data.augment = AugmentConfig { flip: false, rotate: false, random_crop: false };
+    let (k, c) = (names.len() + 1, cfg.model.crop);
+    let table_t = Tensor::<2>::from_data(TensorData::new(classes.to_vec(), [k, cfg.model.embed_dim]), &device);
+    let mut total = 0.0;
+    let mut n = 0usize;
+    for chunk in val.chunks(cfg.optim.batch_size) {
+        let refs: Vec<(SampleRef, u64)> = chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect();
+        let b = load_batch(ds, &refs, &vcfg, excluded, table, names)?;
+        let x = Tensor::<4>::from_data(TensorData::new(b.input, [b.n, k + 2, c, c]), &device);
+        let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
+        let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
+        let l = bce_with_logits(m.forward_folded(x, g, table_t.clone()), y, cfg.optim.pos_weight);
+        total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
+        n += b.n;
+    }
+    Ok(total / n.max(1) as f64)
+}

@@ -1,0 +1,89 @@
+//! `ovexp-train fit` on a tiny generated dataset: the loss goes down, checkpoints and metrics are
+//! written, and bad configs fail before training with a clear error.
+
+use std::path::{Path, PathBuf};
+
+use ovexp::factory::{GenerateConfig, GenerateJob, generate};
+use ovexp::train::{FitJob, TrainConfig};
+use ovexp::vocab::Vocabulary;
+
+fn tiny_dataset(dir: &Path) {
+    let mut c = GenerateConfig::default();
+    c.steps = 100;
+    c.inputs_until = 75;
+    c.episodes_per_scene = 2;
+    c.map.size = 240;
+    c.min_explored_cells = 200;
+    generate(&GenerateJob { config: c, scenes: None, houses: 3, out: dir.to_path_buf(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
+}
+
+fn tiny_config(data: &Path) -> TrainConfig {
+    let mut cfg = TrainConfig::default();
+    cfg.data.dir = data.to_path_buf();
+    cfg.data.table = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
+    cfg.data.augment = ovexp::train::data::AugmentConfig { flip: false, rotate: false, random_crop: false };
+    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], ..Default::default() };
+    cfg.optim.batch_size = 4;
+    cfg.optim.lr = 2e-3;
+    cfg.optim.epochs = 8;
+    cfg
+}
+
+#[test]
+fn loss_decreases_on_a_tiny_dataset_and_artifacts_are_written() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let out = tempfile::tempdir().unwrap();
+    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false };
+    let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
+    assert_eq!(r.steps, 40);
+    let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
+    let losses: Vec<f64> = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["train_loss"].as_f64().unwrap()).collect();
+    assert!(losses.len() >= 2, "{metrics}");
+    assert!(losses.last().unwrap() < &(losses[0] * 0.9), "epoch losses {losses:?} do not decrease");
+    for f in ["config.json", "last.safetensors", "best.safetensors", "epoch-000.safetensors"] {
+        assert!(out.path().join(f).exists(), "{f}");
+    }
+    // the checkpoint loads back with the recorded model config
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("config.json")).unwrap()).unwrap();
+    let model_cfg: ovexp::model::ModelConfig = serde_json::from_value(meta["model"].clone()).unwrap();
+    ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &model_cfg, &burn::tensor::Device::flex()).unwrap();
+    assert_eq!(meta["encoder"], "sentence-transformers/all-MiniLM-L6-v2");
+}
+
+#[test]
+fn bad_configs_fail_before_training() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let run = |cfg: TrainConfig| {
+        let out = tempfile::tempdir().unwrap();
+        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false }, Vocabulary::embedded()).unwrap_err().to_string()
+    };
+    let mut c = tiny_config(data.path());
+    c.model.crop = 100;
+    assert!(run(c).contains("multiple of model.patch"));
+    let mut c = tiny_config(data.path());
+    c.model.crop = 480;
+    assert!(run(c).contains("larger than the dataset"));
+    let mut c = tiny_config(data.path());
+    c.data.exclude = Some("nonexistent".into());
+    assert!(run(c).contains("unknown goal split"));
+    let mut c = tiny_config(data.path());
+    c.model.embed_dim = 512;
+    assert!(run(c).contains("embed_dim"));
+    // TOML errors name the file
+    let f = data.path().join("bad.toml");
+    std::fs::write(&f, "[model]\ncrop = \"big\"\n").unwrap();
+    assert!(TrainConfig::load(&f).unwrap_err().to_string().contains("bad.toml"));
+    // the shipped configs parse
+    for name in ["paper.toml", "demo.toml"] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("train_configs").join(name);
+        let c = TrainConfig::load(&p).unwrap();
+        c.model.validate().unwrap();
+    }
+    // the open-vocabulary setting trains without its held-out goals
+    let mut c = tiny_config(data.path());
+    c.data.exclude = Some("objectnav6".into());
+    let out = tempfile::tempdir().unwrap();
+    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false }, Vocabulary::embedded()).unwrap();
+}
