@@ -304,6 +304,44 @@ pub struct Decoder {
     pub up2: ConvT,
 }
 
+/// Sparse class weights of a batch, indexed for [`GoalPredictor::forward_sparse`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparseClasses {
+    pub token: Vec<i64>,
+    pub row: Vec<i64>,
+    pub value: Vec<f32>,
+}
+
+impl SparseClasses {
+    /// Adds entry `(pixel, class, value)` of sample `b` in a crop of side `m` with patch `p`.
+    #[inline]
+    pub fn push(&mut self, b: usize, pixel: usize, class: usize, value: f32, m: usize, p: usize) {
+        let (r, c) = (pixel / m, pixel % m);
+        let g = m / p;
+        self.token.push((b * g * g + (r / p) * g + c / p) as i64);
+        self.row.push((class * p * p + (r % p) * p + c % p) as i64);
+        self.value.push(value);
+    }
+
+    pub fn len(&self) -> usize {
+        self.value.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.value.is_empty()
+    }
+
+    fn tensors(&self, device: &Device) -> (Tensor<1, burn::tensor::Int>, Tensor<1, burn::tensor::Int>, Tensor<2>) {
+        use burn::tensor::{Int, TensorData};
+        let n = self.len();
+        (
+            Tensor::<1, Int>::from_data(TensorData::new(self.token.clone(), [n]), device),
+            Tensor::<1, Int>::from_data(TensorData::new(self.row.clone(), [n]), device),
+            Tensor::<2>::from_data(TensorData::new(self.value.clone(), [n, 1]), device),
+        )
+    }
+}
+
 /// The goal predictor.
 #[derive(Module, Debug)]
 pub struct GoalPredictor {
@@ -342,6 +380,36 @@ impl GoalPredictor {
         let folded = feat.matmul(table.transpose().unsqueeze::<3>()).swap_dims(1, 2).reshape([d, k, p, p]); // [D, K, P, P]
         let w2 = Tensor::cat(vec![w.narrow(1, 0, 2), folded], 1); // [D, K + 2, P, P]
         let tokens = conv2d(weights, w2, Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
+        self.from_patches(tokens, goal)
+    }
+
+    /// The sparse fast path: most cells hold one class, so the patch embedding of the class
+    /// weights is a gather of folded weight rows scattered into their tokens. Obstacle and
+    /// explored stay dense (two channels). Equal to [`Self::forward_folded`].
+    ///
+    /// # Shapes
+    /// planes `[B, 2, M, M]`; entries (E of them): `token [E]` (= b·n + patch index),
+    /// `row [E]` (= class·P² + offset in the patch), `value [E, 1]`; goal `[B, C]`;
+    /// table `[K, C]` → logits `[B, 1, M, M]`.
+    pub fn forward_sparse(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
+        let w = self.patch_embed.weight.val(); // [D, C + 2, P, P]
+        let [d, cin, p, _] = w.dims();
+        let c = cin - 2;
+        let [b, _, m, _] = planes.dims();
+        let g = m / p;
+        let dense = conv2d(planes, w.clone().narrow(1, 0, 2), Some(self.patch_embed.bias.val()), ConvOptions::new([p, p], [0, 0], [1, 1], 1)); // [B, D, g, g]
+        let k = table.dims()[0];
+        let feat = w.narrow(1, 2, c).reshape([d, c, p * p]).swap_dims(0, 1).reshape([c, d * p * p]); // [C, D·P²]
+        let folded = table.matmul(feat).reshape([k, d, p * p]).swap_dims(1, 2).reshape([k * p * p, d]); // [K·P², D]
+        let device = dense.device();
+        let tokens = if sparse.len() == 0 {
+            Tensor::<2>::zeros([b * g * g, d], &device)
+        } else {
+            let (tok, row, val) = sparse.tensors(&device);
+            let gathered = folded.select(0, row) * val; // [E, D]
+            Tensor::<2>::zeros([b * g * g, d], &device).select_assign(0, tok, gathered, burn::tensor::IndexingUpdateOp::Add)
+        };
+        let tokens = tokens.reshape([b, g * g, d]).swap_dims(1, 2).reshape([b, d, g, g]) + dense;
         self.from_patches(tokens, goal)
     }
 

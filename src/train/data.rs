@@ -40,11 +40,12 @@ impl Default for AugmentConfig {
     }
 }
 
-/// A prepared sample: class weights `[K + 2, c, c]` (obstacle, explored, N categories, other),
-/// target `[c, c]`, the goal category.
+/// A prepared sample: obstacle and explored planes `[2, c, c]`, the class weights as sparse
+/// `(pixel, class, weight)` entries (N categories, then `other`), target `[c, c]`, the goal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prepared {
-    pub input: Vec<f32>,
+    pub planes: Vec<f32>,
+    pub entries: Vec<(u32, u16, f32)>,
     pub target: Vec<f32>,
     pub goal: u16,
 }
@@ -139,6 +140,45 @@ pub fn warp_inputs(s: &ClassWeights, w: &Warp) -> Vec<f32> {
     out
 }
 
+/// [`warp_inputs`] in sparse form: dense obstacle/explored planes `[2, c, c]` and the non-zero
+/// class weights as `(pixel, class, weight)`.
+pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)>) {
+    let c = w.crop;
+    let plane = c * c;
+    let m = s.size;
+    let off = offsets(&s.entries, m * m);
+    let mut planes = vec![0f32; 2 * plane];
+    let mut entries = Vec::with_capacity(plane);
+    let mut acc: Vec<(u16, f32)> = Vec::with_capacity(8);
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = w.source(r, col);
+            let (y0, x0) = (sy.floor(), sx.floor());
+            let (fy, fx) = (sy - y0, sx - x0);
+            let p = r * c + col;
+            acc.clear();
+            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+                    continue;
+                }
+                let i = yy as usize * m + xx as usize;
+                planes[p] += wt * s.obstacle[i];
+                planes[plane + p] += wt * s.explored[i];
+                for &(_, k, v) in &s.entries[off[i] as usize..off[i + 1] as usize] {
+                    match acc.iter_mut().find(|a| a.0 == k) {
+                        Some(a) => a.1 += wt * v,
+                        None => acc.push((k, wt * v)),
+                    }
+                }
+            }
+            acc.sort_unstable_by_key(|a| a.0);
+            entries.extend(acc.iter().filter(|a| a.1 != 0.0).map(|&(k, v)| (p as u32, k, v)));
+        }
+    }
+    (planes, entries)
+}
+
 /// Nearest-neighbour warp of a dense `M × M` plane.
 pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
     let c = w.crop;
@@ -194,7 +234,8 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     }
     let warp = Warp::sample(rng, m, crop, aug);
     let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
-    Prepared { input: warp_inputs(&weights, &warp), target: warp_nearest(&plane, m, &warp), goal }
+    let (planes, entries) = warp_sparse(&weights, &warp);
+    Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal }
 }
 
 #[cfg(test)]
@@ -202,6 +243,35 @@ mod tests {
     use super::*;
     use crate::mapping::MapFrame;
     use rand::SeedableRng;
+
+    #[test]
+    fn sparse_warp_equals_dense_warp() {
+        let m = 40;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut map = CategoricalMap::new(frame, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for c in 0..m * m {
+            if rng.random_bool(0.5) {
+                map.explored[c] = 200;
+                if rng.random_bool(0.3) {
+                    map.semantic.insert((c as u32, rng.random_range(0..3)), 255);
+                }
+            }
+        }
+        let s = ClassWeights::from_map(&map);
+        let w = Warp::sample(&mut rng, m, 24, &AugmentConfig::default());
+        let dense = warp_inputs(&s, &w);
+        let (planes, entries) = warp_sparse(&s, &w);
+        let plane = 24 * 24;
+        let mut rebuilt = vec![0f32; (s.classes + 2) * plane];
+        rebuilt[..2 * plane].copy_from_slice(&planes);
+        for (p, k, v) in entries {
+            rebuilt[(2 + k as usize) * plane + p as usize] += v;
+        }
+        for (a, b) in dense.iter().zip(&rebuilt) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
 
     #[test]
     fn a_marked_cell_moves_with_its_label() {

@@ -143,7 +143,8 @@ pub fn bce_with_logits(logits: Tensor<4>, target: Tensor<4>, pos_weight: Option<
 }
 
 struct Batch {
-    input: Vec<f32>,
+    planes: Vec<f32>,
+    sparse: crate::model::SparseClasses,
     target: Vec<f32>,
     goal: Vec<f32>,
     n: usize,
@@ -192,10 +193,14 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
             Ok(prepare(&maps, s, cfg.model.crop, cfg.data.target, excluded, &cfg.data.augment, &mut rng))
         })
         .collect();
-    let mut b = Batch { input: Vec::new(), target: Vec::new(), goal: Vec::new(), n: 0 };
+    let mut b = Batch { planes: Vec::new(), sparse: Default::default(), target: Vec::new(), goal: Vec::new(), n: 0 };
+    let (c, patch) = (cfg.model.crop, cfg.model.patch);
     for p in prepared {
         let p = p?;
-        b.input.extend_from_slice(&p.input);
+        b.planes.extend_from_slice(&p.planes);
+        for &(px, k, v) in &p.entries {
+            b.sparse.push(b.n, px as usize, k as usize, v, c, patch);
+        }
         b.target.extend_from_slice(&p.target);
         b.goal.extend_from_slice(table.get(&names[p.goal as usize])?);
         b.n += 1;
@@ -270,11 +275,11 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                     break;
                 }
                 let b = batch?;
-                let x = Tensor::<4>::from_data(TensorData::new(b.input, [b.n, k + 2, c, c]), &device);
+                let x = Tensor::<4>::from_data(TensorData::new(b.planes, [b.n, 2, c, c]), &device);
                 let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
                 let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
                 let current = slot.take().expect("the model is in its slot between steps");
-                let logits = current.forward_folded(x, g, table_t());
+                let logits = current.forward_sparse(x, &b.sparse, g, table_t());
                 let loss = bce_with_logits(logits, y, cfg.optim.pos_weight);
                 let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
                 if !lv.is_finite() {
@@ -347,10 +352,10 @@ fn evaluate(model: &GoalPredictor, ds: &Dataset, val: &[SampleRef], cfg: &TrainC
     for chunk in val.chunks(cfg.optim.batch_size) {
         let refs: Vec<(SampleRef, u64)> = chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect();
         let b = load_batch(ds, &refs, &vcfg, excluded, table, names)?;
-        let x = Tensor::<4>::from_data(TensorData::new(b.input, [b.n, k + 2, c, c]), &device);
+        let x = Tensor::<4>::from_data(TensorData::new(b.planes, [b.n, 2, c, c]), &device);
         let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
         let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
-        let l = bce_with_logits(m.forward_folded(x, g, table_t.clone()), y, cfg.optim.pos_weight);
+        let l = bce_with_logits(m.forward_sparse(x, &b.sparse, g, table_t.clone()), y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
         n += b.n;
     }

@@ -84,3 +84,37 @@ fn output_shapes_for_patch_16_24_36() {
     let bad = ModelConfig { crop: 100, ..ModelConfig::default() };
     assert!(bad.validate().unwrap_err().to_string().contains("multiple"));
 }
+
+#[test]
+fn sparse_fast_path_equals_the_folded_dense_path() {
+    use ovexp::model::SparseClasses;
+    let device = Device::flex();
+    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
+    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
+    let (s, sv) = io_tensor::<4>("s", &device); // [2, 7, 32, 32]
+    let (g, _) = io_tensor::<2>("g", &device);
+    let (table, _) = io_tensor::<2>("table", &device);
+    let dense = model.forward_folded(s, g.clone(), table.clone());
+    // the same class weights, sparsified (keep every value, most are non-zero here)
+    let (m, p) = (32usize, 8usize);
+    let plane = m * m;
+    let mut planes = Vec::new();
+    let mut sparse = SparseClasses::default();
+    for b in 0..2 {
+        let base = b * 7 * plane;
+        planes.extend_from_slice(&sv[base..base + 2 * plane]);
+        for k in 0..5 {
+            for px in 0..plane {
+                let v = sv[base + (2 + k) * plane + px];
+                if v != 0.0 {
+                    sparse.push(b, px, k, v, m, p);
+                }
+            }
+        }
+    }
+    let planes = Tensor::<4>::from_data(TensorData::new(planes, [2, 2, m, m]), &device);
+    let fast = model.forward_sparse(planes, &sparse, g, table);
+    let a: Vec<f32> = dense.into_data().try_to_vec::<f32>().unwrap();
+    let d = max_diff(fast, &a);
+    assert!(d < 1e-4, "max |Δ| = {d}");
+}
