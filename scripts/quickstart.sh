@@ -8,4 +8,5 @@ run ovexp-data generate --out "$OUT/maps" --houses 8 --episodes-per-scene 4 --se
 run ovexp-data verify "$OUT/maps"
 run ovexp-data render "$OUT/maps" --episode 0 --png "$OUT/episode0.png"
 run ovexp-data inspect "$OUT/maps/houses" --png "$OUT/top.png" | grep -E "^scene|categories  "
-echo "quickstart: maps in $OUT/maps, renders in $OUT/"
+run ovexp-train fit train_configs/demo.toml --data "$OUT/maps" --out "$OUT/run"
+echo "quickstart: maps in $OUT/maps, renders in $OUT/, checkpoints in $OUT/run/"
