@@ -25,7 +25,10 @@ pub fn state_dict(m: &GoalPredictor) -> Vec<(String, Vec<usize>, Vec<f32>)> {
             put($name.to_string(), t.dims().to_vec(), read(&t));
         }};
     }
-    p!("patch_embed.weight", m.patch_embed.weight);
+    {
+        let t = m.patch_embed.torch_weight();
+        put("patch_embed.weight".into(), t.dims().to_vec(), read(&t));
+    }
     p!("patch_embed.bias", m.patch_embed.bias);
     p!("pos_embed", m.pos_embed);
     for (n, d) in [("h", &m.film.h), ("gamma", &m.film.gamma), ("beta", &m.film.beta)] {
@@ -127,7 +130,13 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
         set(&mut d.bias, get(&format!("{pre}.bias"), &bd)?, device);
         Ok(())
     }
-    conv(&mut m.patch_embed, "patch_embed", &get, device)?;
+    {
+        let [cin, pp, d] = m.patch_embed.weight.val().dims();
+        let p = (pp as f64).sqrt().round() as usize;
+        let w = Tensor::<4>::from_data(get("patch_embed.weight", &[d, cin, p, p])?, device);
+        m.patch_embed.weight = Param::from_tensor(super::PatchEmbed::from_torch_layout(w));
+        set(&mut m.patch_embed.bias, get("patch_embed.bias", &[d])?, device);
+    }
     l!(m.pos_embed, "pos_embed".to_string());
     dense(&mut m.film.h, "film.h", &get, device)?;
     dense(&mut m.film.gamma, "film.gamma", &get, device)?;

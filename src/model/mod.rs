@@ -116,7 +116,7 @@ impl ModelConfig {
         let n = self.grid() * self.grid();
         let [c0, c1] = self.decoder_channels;
         GoalPredictor {
-            patch_embed: Conv::init(self.patch_dim, cin, p, device),
+            patch_embed: PatchEmbed::init(self.patch_dim, cin, p, device),
             pos_embed: Param::from_tensor(Tensor::random([n, self.patch_dim], Distribution::Normal(0.0, 0.02), device)),
             film: Film {
                 h: Dense::init(self.patch_dim, self.hidden, device),
@@ -164,6 +164,38 @@ impl Dense {
     pub fn forward2(&self, x: Tensor<2>) -> Tensor<2> {
         x.matmul(self.weight.val().transpose()) + self.bias.val().unsqueeze::<2>()
     }
+}
+
+/// The patch embedding, stored patch-major — `weight [C + 2, P², D]` — so that folding the
+/// class table into it is one matmul on a contiguous slice, with no per-step permutation of its
+/// ~50 M weights. Checkpoints convert to PyTorch's `[D, C + 2, P, P]` ([`Self::torch_weight`]).
+#[derive(Module, Debug)]
+pub struct PatchEmbed {
+    pub weight: Param<Tensor<3>>,
+    pub bias: Param<Tensor<1>>,
+}
+
+impl PatchEmbed {
+    fn init(out: usize, cin: usize, p: usize, device: &Device) -> Self {
+        PatchEmbed { weight: uniform([cin, p * p, out], cin * p * p, device), bias: uniform([out], cin * p * p, device) }
+    }
+
+    /// `[C + 2, P², D]` → PyTorch `[D, C + 2, P, P]`.
+    pub fn torch_weight(&self) -> Tensor<4> {
+        to_torch_layout(self.weight.val())
+    }
+
+    /// PyTorch `[D, C + 2, P, P]` → the stored `[C + 2, P², D]`.
+    pub fn from_torch_layout(w: Tensor<4>) -> Tensor<3> {
+        let [d, cin, p, q] = w.dims();
+        w.reshape([d, cin, p * q]).permute([1, 2, 0])
+    }
+}
+
+fn to_torch_layout(w: Tensor<3>) -> Tensor<4> {
+    let [cin, pp, d] = w.dims();
+    let p = (pp as f64).sqrt().round() as usize;
+    w.permute([2, 0, 1]).reshape([d, cin, p, p])
 }
 
 /// A convolution (`weight [out, in, k, k]`), stride 1 with same padding for k = 3, or stride = k.
@@ -307,9 +339,15 @@ pub struct Decoder {
 /// Sparse class weights of a batch, indexed for [`GoalPredictor::forward_sparse`].
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SparseClasses {
+    /// Token of each entry (= b·n + patch index).
     pub token: Vec<i64>,
-    pub row: Vec<i64>,
+    /// Class of each entry.
+    pub class: Vec<u32>,
+    /// Offset of each entry inside its patch (row·P + col).
+    pub offset: Vec<u32>,
     pub value: Vec<f32>,
+    /// Patch area P².
+    pub patch_area: usize,
 }
 
 impl SparseClasses {
@@ -318,8 +356,10 @@ impl SparseClasses {
     pub fn push(&mut self, b: usize, pixel: usize, class: usize, value: f32, m: usize, p: usize) {
         let (r, c) = (pixel / m, pixel % m);
         let g = m / p;
+        self.patch_area = p * p;
         self.token.push((b * g * g + (r / p) * g + c / p) as i64);
-        self.row.push((class * p * p + (r % p) * p + c % p) as i64);
+        self.class.push(class as u32);
+        self.offset.push(((r % p) * p + c % p) as u32);
         self.value.push(value);
     }
 
@@ -331,12 +371,22 @@ impl SparseClasses {
         self.value.is_empty()
     }
 
-    fn tensors(&self, device: &Device) -> (Tensor<1, burn::tensor::Int>, Tensor<1, burn::tensor::Int>, Tensor<2>) {
+    /// (used classes, token, row into the folded rows of the used classes, value).
+    fn tensors(&self, device: &Device) -> (Tensor<1, burn::tensor::Int>, Tensor<1, burn::tensor::Int>, Tensor<1, burn::tensor::Int>, Tensor<2>) {
         use burn::tensor::{Int, TensorData};
+        let mut used: Vec<u32> = self.class.clone();
+        used.sort_unstable();
+        used.dedup();
+        let mut slot = vec![0u32; used.last().map(|&c| c as usize + 1).unwrap_or(0)];
+        for (i, &c) in used.iter().enumerate() {
+            slot[c as usize] = i as u32;
+        }
+        let rows: Vec<i64> = self.class.iter().zip(&self.offset).map(|(&c, &o)| (slot[c as usize] as usize * self.patch_area + o as usize) as i64).collect();
         let n = self.len();
         (
+            Tensor::<1, Int>::from_data(TensorData::new(used.iter().map(|&c| c as i64).collect::<Vec<_>>(), [used.len()]), device),
             Tensor::<1, Int>::from_data(TensorData::new(self.token.clone(), [n]), device),
-            Tensor::<1, Int>::from_data(TensorData::new(self.row.clone(), [n]), device),
+            Tensor::<1, Int>::from_data(TensorData::new(rows, [n]), device),
             Tensor::<2>::from_data(TensorData::new(self.value.clone(), [n, 1]), device),
         )
     }
@@ -345,7 +395,7 @@ impl SparseClasses {
 /// The goal predictor.
 #[derive(Module, Debug)]
 pub struct GoalPredictor {
-    pub patch_embed: Conv,
+    pub patch_embed: PatchEmbed,
     pub pos_embed: Param<Tensor<2>>,
     pub film: Film,
     pub encoder: Encoder,
@@ -361,7 +411,7 @@ impl GoalPredictor {
     /// # Shapes
     /// map `[B, C + 2, M, M]`, goal `[B, C]` → logits `[B, 1, M, M]`.
     pub fn forward(&self, map: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
-        let tokens = conv2d(map, self.patch_embed.weight.val(), Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
+        let tokens = conv2d(map, self.patch_embed.torch_weight(), Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
         self.from_patches(tokens, goal)
     }
 
@@ -372,13 +422,12 @@ impl GoalPredictor {
     /// # Shapes
     /// weights `[B, K + 2, M, M]`, goal `[B, C]`, table `[K, C]` → logits `[B, 1, M, M]`.
     pub fn forward_folded(&self, weights: Tensor<4>, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
-        let w = self.patch_embed.weight.val(); // [D, C + 2, P, P]
-        let [d, cin, p, _] = w.dims();
+        let w = self.patch_embed.weight.val(); // [C + 2, P², D]
+        let [cin, pp, d] = w.dims();
         let c = cin - 2;
         let k = table.dims()[0];
-        let feat = w.clone().narrow(1, 2, c).reshape([d, c, p * p]).swap_dims(1, 2); // [D, P², C]
-        let folded = feat.matmul(table.transpose().unsqueeze::<3>()).swap_dims(1, 2).reshape([d, k, p, p]); // [D, K, P, P]
-        let w2 = Tensor::cat(vec![w.narrow(1, 0, 2), folded], 1); // [D, K + 2, P, P]
+        let folded = table.matmul(w.clone().narrow(0, 2, c).reshape([c, pp * d])).reshape([k, pp, d]); // [K, P², D]
+        let w2 = to_torch_layout(Tensor::cat(vec![w.narrow(0, 0, 2), folded], 0)); // [D, K + 2, P, P]
         let tokens = conv2d(weights, w2, Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
         self.from_patches(tokens, goal)
     }
@@ -392,20 +441,22 @@ impl GoalPredictor {
     /// `row [E]` (= class·P² + offset in the patch), `value [E, 1]`; goal `[B, C]`;
     /// table `[K, C]` → logits `[B, 1, M, M]`.
     pub fn forward_sparse(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
-        let w = self.patch_embed.weight.val(); // [D, C + 2, P, P]
-        let [d, cin, p, _] = w.dims();
+        let w = self.patch_embed.weight.val(); // [C + 2, P², D]
+        let [cin, pp, d] = w.dims();
+        let p = self.patch;
         let c = cin - 2;
         let [b, _, m, _] = planes.dims();
         let g = m / p;
-        let dense = conv2d(planes, w.clone().narrow(1, 0, 2), Some(self.patch_embed.bias.val()), ConvOptions::new([p, p], [0, 0], [1, 1], 1)); // [B, D, g, g]
-        let k = table.dims()[0];
-        let feat = w.narrow(1, 2, c).reshape([d, c, p * p]).swap_dims(0, 1).reshape([c, d * p * p]); // [C, D·P²]
-        let folded = table.matmul(feat).reshape([k, d, p * p]).swap_dims(1, 2).reshape([k * p * p, d]); // [K·P², D]
+        let dense = conv2d(planes, to_torch_layout(w.clone().narrow(0, 0, 2)), Some(self.patch_embed.bias.val()), ConvOptions::new([p, p], [0, 0], [1, 1], 1)); // [B, D, g, g]
         let device = dense.device();
-        let tokens = if sparse.len() == 0 {
+        let tokens = if sparse.is_empty() {
             Tensor::<2>::zeros([b * g * g, d], &device)
         } else {
-            let (tok, row, val) = sparse.tensors(&device);
+            // Fold only the classes this batch uses: [K', C] × [C, P²·D] → one row per
+            // (class, offset in the patch).
+            let (used, tok, row, val) = sparse.tensors(&device);
+            let k = used.dims()[0];
+            let folded = table.select(0, used).matmul(w.narrow(0, 2, c).reshape([c, pp * d])).reshape([k * pp, d]); // [K'·P², D]
             let gathered = folded.select(0, row) * val; // [E, D]
             Tensor::<2>::zeros([b * g * g, d], &device).select_assign(0, tok, gathered, burn::tensor::IndexingUpdateOp::Add)
         };
