@@ -106,30 +106,23 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
             set(&mut $param, data, device);
         }};
     }
-    fn dense(d: &mut Dense, pre: &str, get: &dyn Fn(&str, &[usize]) -> Result<TensorData>, device: &Device) -> Result<()> {
-        let (wd, bd) = (d.weight.val().dims().to_vec(), d.bias.val().dims().to_vec());
-        set(&mut d.weight, get(&format!("{pre}.weight"), &wd)?, device);
-        set(&mut d.bias, get(&format!("{pre}.bias"), &bd)?, device);
+    /// `pre.weight` and `pre.bias`, shapes as the model has them.
+    fn weight_bias<const D: usize>(
+        w: &mut Param<Tensor<D>>,
+        b: &mut Param<Tensor<1>>,
+        pre: &str,
+        get: &dyn Fn(&str, &[usize]) -> Result<TensorData>,
+        device: &Device,
+    ) -> Result<()> {
+        let (wd, bd) = (w.val().dims().to_vec(), b.val().dims().to_vec());
+        set(w, get(&format!("{pre}.weight"), &wd)?, device);
+        set(b, get(&format!("{pre}.bias"), &bd)?, device);
         Ok(())
     }
-    fn norm(d: &mut Norm, pre: &str, get: &dyn Fn(&str, &[usize]) -> Result<TensorData>, device: &Device) -> Result<()> {
-        let n = d.weight.val().dims().to_vec();
-        set(&mut d.weight, get(&format!("{pre}.weight"), &n)?, device);
-        set(&mut d.bias, get(&format!("{pre}.bias"), &n)?, device);
-        Ok(())
-    }
-    fn conv(d: &mut Conv, pre: &str, get: &dyn Fn(&str, &[usize]) -> Result<TensorData>, device: &Device) -> Result<()> {
-        let (wd, bd) = (d.weight.val().dims().to_vec(), d.bias.val().dims().to_vec());
-        set(&mut d.weight, get(&format!("{pre}.weight"), &wd)?, device);
-        set(&mut d.bias, get(&format!("{pre}.bias"), &bd)?, device);
-        Ok(())
-    }
-    fn convt(d: &mut ConvT, pre: &str, get: &dyn Fn(&str, &[usize]) -> Result<TensorData>, device: &Device) -> Result<()> {
-        let (wd, bd) = (d.weight.val().dims().to_vec(), d.bias.val().dims().to_vec());
-        set(&mut d.weight, get(&format!("{pre}.weight"), &wd)?, device);
-        set(&mut d.bias, get(&format!("{pre}.bias"), &bd)?, device);
-        Ok(())
-    }
+    let dense = |d: &mut Dense, pre: &str| weight_bias(&mut d.weight, &mut d.bias, pre, &get, device);
+    let norm = |d: &mut Norm, pre: &str| weight_bias(&mut d.weight, &mut d.bias, pre, &get, device);
+    let conv = |d: &mut Conv, pre: &str| weight_bias(&mut d.weight, &mut d.bias, pre, &get, device);
+    let convt = |d: &mut ConvT, pre: &str| weight_bias(&mut d.weight, &mut d.bias, pre, &get, device);
     {
         let [cin, pp, d] = m.patch_embed.weight.val().dims();
         let p = (pp as f64).sqrt().round() as usize;
@@ -138,21 +131,21 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
         set(&mut m.patch_embed.bias, get("patch_embed.bias", &[d])?, device);
     }
     l!(m.pos_embed, "pos_embed".to_string());
-    dense(&mut m.film.h, "film.h", &get, device)?;
-    dense(&mut m.film.gamma, "film.gamma", &get, device)?;
-    dense(&mut m.film.beta, "film.beta", &get, device)?;
+    dense(&mut m.film.h, "film.h")?;
+    dense(&mut m.film.gamma, "film.gamma")?;
+    dense(&mut m.film.beta, "film.beta")?;
     for (i, layer) in m.encoder.layers.iter_mut().enumerate() {
         let pre = format!("encoder.layers.{i}");
         l!(layer.self_attn.in_proj_weight, format!("{pre}.self_attn.in_proj_weight"));
         l!(layer.self_attn.in_proj_bias, format!("{pre}.self_attn.in_proj_bias"));
-        dense(&mut layer.self_attn.out_proj, &format!("{pre}.self_attn.out_proj"), &get, device)?;
-        dense(&mut layer.linear1, &format!("{pre}.linear1"), &get, device)?;
-        dense(&mut layer.linear2, &format!("{pre}.linear2"), &get, device)?;
-        norm(&mut layer.norm1, &format!("{pre}.norm1"), &get, device)?;
-        norm(&mut layer.norm2, &format!("{pre}.norm2"), &get, device)?;
+        dense(&mut layer.self_attn.out_proj, &format!("{pre}.self_attn.out_proj"))?;
+        dense(&mut layer.linear1, &format!("{pre}.linear1"))?;
+        dense(&mut layer.linear2, &format!("{pre}.linear2"))?;
+        norm(&mut layer.norm1, &format!("{pre}.norm1"))?;
+        norm(&mut layer.norm2, &format!("{pre}.norm2"))?;
     }
-    conv(&mut m.decoder.conv, "decoder.conv", &get, device)?;
-    convt(&mut m.decoder.up1, "decoder.up1", &get, device)?;
-    convt(&mut m.decoder.up2, "decoder.up2", &get, device)?;
+    conv(&mut m.decoder.conv, "decoder.conv")?;
+    convt(&mut m.decoder.up1, "decoder.up1")?;
+    convt(&mut m.decoder.up2, "decoder.up2")?;
     Ok(m)
 }

@@ -110,32 +110,15 @@ fn offsets(entries: &[(u32, u16, f32)], n: usize) -> Vec<u32> {
     off
 }
 
-/// Warps class weights bilinearly into a dense `[K + 2, c, c]` array.
+/// Warps class weights bilinearly into a dense `[K + 2, c, c]` array (the dense form of
+/// [`warp_sparse`]).
 pub fn warp_inputs(s: &ClassWeights, w: &Warp) -> Vec<f32> {
-    let c = w.crop;
-    let plane = c * c;
-    let m = s.size;
-    let off = offsets(&s.entries, m * m);
+    let plane = w.crop * w.crop;
+    let (planes, entries) = warp_sparse(s, w);
     let mut out = vec![0f32; (s.classes + 2) * plane];
-    for r in 0..c {
-        for col in 0..c {
-            let (sy, sx) = w.source(r, col);
-            let (y0, x0) = (sy.floor(), sx.floor());
-            let (fy, fx) = (sy - y0, sx - x0);
-            let p = r * c + col;
-            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
-                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
-                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
-                    continue;
-                }
-                let i = yy as usize * m + xx as usize;
-                out[p] += wt * s.obstacle[i];
-                out[plane + p] += wt * s.explored[i];
-                for &(_, k, v) in &s.entries[off[i] as usize..off[i + 1] as usize] {
-                    out[(2 + k as usize) * plane + p] += wt * v;
-                }
-            }
-        }
+    out[..2 * plane].copy_from_slice(&planes);
+    for (p, k, v) in entries {
+        out[(2 + k as usize) * plane + p as usize] += v;
     }
     out
 }
@@ -260,16 +243,31 @@ mod tests {
         }
         let s = ClassWeights::from_map(&map);
         let w = Warp::sample(&mut rng, m, 24, &AugmentConfig::default());
-        let dense = warp_inputs(&s, &w);
+        // reference: per output pixel, bilinear interpolation of the dense class planes
         let (planes, entries) = warp_sparse(&s, &w);
+        let dense_src = s.dense_crop(0, 0, m, m);
         let plane = 24 * 24;
         let mut rebuilt = vec![0f32; (s.classes + 2) * plane];
         rebuilt[..2 * plane].copy_from_slice(&planes);
         for (p, k, v) in entries {
             rebuilt[(2 + k as usize) * plane + p as usize] += v;
         }
-        for (a, b) in dense.iter().zip(&rebuilt) {
-            assert!((a - b).abs() < 1e-6);
+        for ch in 0..s.classes + 2 {
+            for r in 0..24 {
+                for c in 0..24 {
+                    let (sy, sx) = w.source(r, c);
+                    let (y0, x0) = (sy.floor(), sx.floor());
+                    let (fy, fx) = (sy - y0, sx - x0);
+                    let mut v = 0f32;
+                    for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+                        let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+                        if yy >= 0 && xx >= 0 && yy < m as i64 && xx < m as i64 {
+                            v += wt * dense_src[ch * m * m + yy as usize * m + xx as usize];
+                        }
+                    }
+                    assert!((v - rebuilt[ch * plane + r * 24 + c]).abs() < 1e-5, "channel {ch} pixel {r},{c}");
+                }
+            }
         }
     }
 
