@@ -16,6 +16,8 @@
 //! | [`store`] | compressed map records, shards, manifest, random-access dataset reader |
 //! | [`factory`] | `ovexp-data generate`: exploration episodes → dataset folder |
 //! | [`embed`] | text encoders (MiniLM, CLIP) in burn, embedding tables, language maps (Eq. 1, 2) |
+//! | [`model`] | the goal predictor in burn (PyTorch names), safetensors checkpoints |
+//! | [`train`] | `ovexp-train fit`: samples, augmentation, BCE + AdamW + cosine schedule |
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
 //! | [`io`] | atomic file writes (temporary file + fsync + rename) |

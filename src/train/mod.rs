@@ -98,6 +98,23 @@ pub struct FitJob {
     pub out: PathBuf,
     pub max_steps: Option<usize>,
     pub progress: bool,
+    /// Backend: `flex` (default, burn's pure-Rust CPU backend), `ndarray` (burn-ndarray), or
+    /// `wgpu` (GPU; needs the `wgpu` cargo feature).
+    pub device: String,
+}
+
+/// The burn device for a backend name (without autodiff).
+pub fn pick_device(name: &str) -> Result<Device> {
+    match name {
+        "flex" | "cpu" => Ok(Device::flex()),
+        #[allow(deprecated)]
+        "ndarray" => Ok(Device::ndarray()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" | "gpu" => Ok(Device::wgpu(Default::default())),
+        #[cfg(not(feature = "wgpu"))]
+        "wgpu" | "gpu" => Err(Error::Config("this build has no GPU backend; rebuild with `cargo build --release --features wgpu`".into())),
+        other => Err(Error::Config(format!("unknown device {other:?}; use flex, ndarray or wgpu"))),
+    }
 }
 
 /// What a run did.
@@ -224,7 +241,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let k = names.len() + 1;
     let c = cfg.model.crop;
-    let device = Device::flex().autodiff();
+    let base_device = pick_device(&job.device)?;
+    let device = base_device.clone().autodiff();
     device.seed(cfg.optim.seed);
     let mut model: GoalPredictor = cfg.model.init(&device);
     let mut optim = {
@@ -308,7 +326,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         model = slot.take().expect("the model is back in its slot");
         report.samples += seen;
         let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
-        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, &ds, &val, cfg, &excluded, &table, &names, &classes)?) };
+        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
         checkpoint::save(&model, &job.out.join("last.safetensors"))?;
         let score = val_loss.unwrap_or(train_loss);
@@ -339,10 +357,20 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
 
 /// Mean validation loss (no augmentation, centre crops, eval mode).
 #[allow(clippy::too_many_arguments)]
-fn evaluate(model: &GoalPredictor, ds: &Dataset, val: &[SampleRef], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String], classes: &[f32]) -> Result<f64> {
+fn evaluate(
+    model: &GoalPredictor,
+    ds: &Dataset,
+    val: &[SampleRef],
+    cfg: &TrainConfig,
+    excluded: &[bool],
+    table: &EmbeddingTable,
+    names: &[String],
+    classes: &[f32],
+    device: &Device,
+) -> Result<f64> {
     use burn::module::Module;
     let m = model.valid();
-    let device = Device::flex();
+    let device = device.clone();
     let mut vcfg = cfg.clone();
     vcfg.data.augment = AugmentConfig { flip: false, rotate: false, random_crop: false };
     let (k, c) = (names.len() + 1, cfg.model.crop);

@@ -34,7 +34,7 @@ fn loss_decreases_on_a_tiny_dataset_and_artifacts_are_written() {
     let data = tempfile::tempdir().unwrap();
     tiny_dataset(data.path());
     let out = tempfile::tempdir().unwrap();
-    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false };
+    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
     assert_eq!(r.steps, 40);
     let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
@@ -57,7 +57,7 @@ fn bad_configs_fail_before_training() {
     tiny_dataset(data.path());
     let run = |cfg: TrainConfig| {
         let out = tempfile::tempdir().unwrap();
-        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false }, Vocabulary::embedded()).unwrap_err().to_string()
+        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string()
     };
     let mut c = tiny_config(data.path());
     c.model.crop = 100;
@@ -81,9 +81,14 @@ fn bad_configs_fail_before_training() {
         let c = TrainConfig::load(&p).unwrap();
         c.model.validate().unwrap();
     }
+    // an unknown backend, and ndarray (burn-ndarray, kept selectable) runs a step
+    let out = tempfile::tempdir().unwrap();
+    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "tpu".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains("unknown device"), "{e}");
+    ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "ndarray".into() }, Vocabulary::embedded()).unwrap();
     // the open-vocabulary setting trains without its held-out goals
     let mut c = tiny_config(data.path());
     c.data.exclude = Some("objectnav6".into());
     let out = tempfile::tempdir().unwrap();
-    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
 }
