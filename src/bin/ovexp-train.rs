@@ -30,6 +30,9 @@ enum Command {
         /// Worker threads for decoding and augmentation (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Continue an interrupted run in --out from its last completed epoch.
+        #[arg(long)]
+        resume: bool,
         /// Backend: flex (CPU, default), ndarray (CPU), wgpu (GPU, needs `--features wgpu`).
         #[arg(long, default_value = "flex")]
         device: String,
@@ -37,8 +40,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let Cli { command: Command::Fit { config, data, out, max_steps, threads, device } } = Cli::parse();
-    match run(config, data, out, max_steps, threads, device) {
+    let Cli { command: Command::Fit { config, data, out, max_steps, threads, resume, device } } = Cli::parse();
+    match run(config, data, out, max_steps, threads, resume, device) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("ovexp-train: error: {e:#}");
@@ -47,7 +50,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, device: String) -> anyhow::Result<()> {
+fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String) -> anyhow::Result<()> {
     if let Some(t) = threads {
         anyhow::ensure!(t >= 1, "--threads must be at least 1");
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
@@ -56,7 +59,7 @@ fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<u
     if let Some(d) = data {
         cfg.data.dir = d;
     }
-    let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, device };
+    let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, device };
     let r = ovexp::train::fit(&job, ovexp::vocab::Vocabulary::embedded())?;
     eprintln!(
         "fit: {} steps, {} samples in {:.1} s ({:.2} samples/s), loss {:.4} → {:.4}, best val {} → {}",

@@ -91,6 +91,39 @@ impl TrainConfig {
     }
 }
 
+/// Parameter ids in module order (the optimizer's state is keyed by them).
+struct IdCollector(Vec<u64>);
+impl burn::module::ModuleVisitor for IdCollector {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        self.0.push(param.id.val());
+    }
+}
+
+/// Gives parameters the ids recorded in a resume state, in module order.
+struct IdSetter(std::vec::IntoIter<u64>);
+impl burn::module::ModuleMapper for IdSetter {
+    fn map_float<const D: usize>(&mut self, mut param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+        if let Some(id) = self.0.next() {
+            param.id = burn::module::ParamId::from(id);
+        }
+        param
+    }
+}
+
+/// `out/resume/state.json`: where an interrupted run continues from (an epoch boundary).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ResumeState {
+    /// Epochs completed.
+    epochs_done: usize,
+    step: usize,
+    best: f64,
+    first_loss: f64,
+    samples: usize,
+    /// Parameter ids in module order, so the saved optimizer state matches the reloaded model.
+    param_ids: Vec<u64>,
+    config: serde_json::Value,
+}
+
 /// `fit` options from the command line.
 #[derive(Debug, Clone)]
 pub struct FitJob {
@@ -98,6 +131,9 @@ pub struct FitJob {
     pub out: PathBuf,
     pub max_steps: Option<usize>,
     pub progress: bool,
+    /// Continue from `out/resume/` (model, optimizer, schedule and data order of the last
+    /// completed epoch); the result equals an uninterrupted run.
+    pub resume: bool,
     /// Backend: `flex` (default, burn's pure-Rust CPU backend), `ndarray` (burn-ndarray), or
     /// `wgpu` (GPU; needs the `wgpu` cargo feature).
     pub device: String,
@@ -129,7 +165,7 @@ pub struct FitReport {
 }
 
 /// One epoch's metrics (a line of `metrics.jsonl`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct EpochMetrics {
     epoch: usize,
     step: usize,
@@ -245,6 +281,20 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let device = base_device.clone().autodiff();
     device.seed(cfg.optim.seed);
     let mut model: GoalPredictor = cfg.model.init(&device);
+    let resume_dir = job.out.join("resume");
+    let cfg_json = serde_json::to_value(cfg).expect("configs serialise");
+    let mut state: Option<ResumeState> = None;
+    if job.resume {
+        let sp = resume_dir.join("state.json");
+        let st: ResumeState = serde_json::from_str(&crate::io::read_text(&sp)?)
+            .map_err(|e| Error::format(&sp, format!("not a resume state: {e}")))?;
+        if st.config != cfg_json {
+            return Err(Error::format(&sp, "the run was started with a different config; resume with the same config or start a new --out"));
+        }
+        use burn::module::Module;
+        model = checkpoint::load(&resume_dir.join("model.safetensors"), &cfg.model, &device)?.map(&mut IdSetter(st.param_ids.clone().into_iter()));
+        state = Some(st);
+    }
     let mut optim = {
         let mut a = AdamWConfig::new().with_weight_decay(cfg.optim.weight_decay as f32).with_epsilon(1e-8);
         if let Some(clip) = cfg.optim.grad_clip {
@@ -252,6 +302,10 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
         a.init()
     };
+    if state.is_some() {
+        let op = resume_dir.join("optimizer.bpk");
+        optim = optim.load(&op).map_err(|e| Error::format(&op, format!("cannot read the optimizer state: {e:?}")))?;
+    }
     let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
     let meta = serde_json::json!({
         "model": cfg.model, "train": cfg, "vocab": ds.manifest.vocab, "encoder": table.encoder,
@@ -259,13 +313,25 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     });
     crate::io::write_atomic(&job.out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))?;
     let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
-    let total = job.max_steps.unwrap_or(usize::MAX).min(steps_per_epoch * cfg.optim.epochs);
+    // The schedule always spans the configured epochs; --max-steps only stops early.
+    let total = steps_per_epoch * cfg.optim.epochs;
+    let stop = job.max_steps.unwrap_or(usize::MAX).min(total);
     let mut report = FitReport::default();
     let mut metrics = Vec::new();
     let t0 = Instant::now();
     let mut step = 0usize;
     let mut best = f64::INFINITY;
-    'epochs: for epoch in 0..cfg.optim.epochs {
+    let mut start_epoch = 0;
+    if let Some(st) = &state {
+        step = st.step;
+        best = st.best;
+        start_epoch = st.epochs_done;
+        report.first_loss = st.first_loss;
+        report.samples = st.samples;
+        let text = std::fs::read_to_string(job.out.join("metrics.jsonl")).unwrap_or_default();
+        metrics = text.lines().filter_map(|l| serde_json::from_str::<EpochMetrics>(l).ok()).filter(|m| m.epoch < start_epoch).collect();
+    }
+    'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();
         let mut order: Vec<usize> = (0..train.len()).collect();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.optim.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
@@ -289,10 +355,11 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 }
             });
             for batch in rx.iter() {
-                if step >= total {
+                if step >= stop {
                     break;
                 }
                 let b = batch?;
+                device.seed(cfg.optim.seed ^ (step as u64).wrapping_mul(0x2545_F491_4F6C_DD1D)); // reproducible dropout
                 let x = Tensor::<4>::from_data(TensorData::new(b.planes, [b.n, 2, c, c]), &device);
                 let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
                 let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
@@ -315,7 +382,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 losses.push(lv);
                 seen += b.n;
                 step += 1;
-                if job.progress && (step % 10 == 0 || step == total) {
+                if job.progress && (step % 10 == 0 || step == stop) {
                     eprintln!("fit: epoch {epoch} step {step}/{total} loss {lv:.5} lr {:.2e} {:.2} samples/s", learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64());
                 }
             }
@@ -346,7 +413,20 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
         crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
         report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
-        if step >= total {
+        if step % steps_per_epoch == 0 && step > 0 {
+            // An epoch boundary: record what a resumed run needs (model, optimizer, counters).
+            std::fs::create_dir_all(&resume_dir).map_err(|e| Error::io(&resume_dir, e))?;
+            checkpoint::save(&model, &resume_dir.join("model.safetensors"))?;
+            let tmp = resume_dir.join(".optimizer.bpk.tmp");
+            optim.save(&tmp).map_err(|e| Error::format(&tmp, format!("cannot write the optimizer state: {e:?}")))?;
+            std::fs::rename(&tmp, resume_dir.join("optimizer.bpk")).map_err(|e| Error::io(&resume_dir, e))?;
+            use burn::module::Module;
+            let mut ids = IdCollector(Vec::new());
+            model.visit(&mut ids);
+            let st = ResumeState { epochs_done: epoch + 1, step, best, first_loss: report.first_loss, samples: report.samples, param_ids: ids.0, config: cfg_json.clone() };
+            crate::io::write_atomic(&resume_dir.join("state.json"), &serde_json::to_vec_pretty(&st).expect("serialise"))?;
+        }
+        if step >= stop {
             break 'epochs;
         }
     }

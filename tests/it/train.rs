@@ -34,7 +34,7 @@ fn loss_decreases_on_a_tiny_dataset_and_artifacts_are_written() {
     let data = tempfile::tempdir().unwrap();
     tiny_dataset(data.path());
     let out = tempfile::tempdir().unwrap();
-    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false, device: "flex".into() };
+    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false, resume: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
     assert_eq!(r.steps, 40);
     let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
@@ -57,7 +57,7 @@ fn bad_configs_fail_before_training() {
     tiny_dataset(data.path());
     let run = |cfg: TrainConfig| {
         let out = tempfile::tempdir().unwrap();
-        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string()
+        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string()
     };
     let mut c = tiny_config(data.path());
     c.model.crop = 100;
@@ -83,12 +83,56 @@ fn bad_configs_fail_before_training() {
     }
     // an unknown backend, and ndarray (burn-ndarray, kept selectable) runs a step
     let out = tempfile::tempdir().unwrap();
-    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "tpu".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "tpu".into() }, Vocabulary::embedded()).unwrap_err().to_string();
     assert!(e.contains("unknown device"), "{e}");
-    ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, device: "ndarray".into() }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "ndarray".into() }, Vocabulary::embedded()).unwrap();
     // the open-vocabulary setting trains without its held-out goals
     let mut c = tiny_config(data.path());
     c.data.exclude = Some("objectnav6".into());
     let out = tempfile::tempdir().unwrap();
-    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
+}
+
+/// Separate processes, as a user runs it (burn's device RNG is per process; tests in this binary
+/// run concurrently and would interleave its draws).
+#[test]
+fn resume_equals_an_uninterrupted_run() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let mut cfg = tiny_config(data.path());
+    cfg.optim.epochs = 3;
+    cfg.model.dropout = 0.1; // dropout must replay exactly too
+    cfg.data.augment = ovexp::train::data::AugmentConfig::default();
+    let cfg_path = data.path().join("tiny.toml");
+    std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+    let fit = |out: &Path, extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
+            .arg("fit")
+            .arg(&cfg_path)
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let full = tempfile::tempdir().unwrap();
+    fit(full.path(), &[]);
+    // interrupted after the first epoch, then resumed
+    let ds = ovexp::store::Dataset::open(data.path()).unwrap();
+    let per_epoch = ds.samples(Some("train")).len().div_ceil(cfg.optim.batch_size).to_string();
+    let part = tempfile::tempdir().unwrap();
+    fit(part.path(), &["--max-steps", &per_epoch]);
+    fit(part.path(), &["--resume"]);
+    let a = std::fs::read(full.path().join("last.safetensors")).unwrap();
+    let b = std::fs::read(part.path().join("last.safetensors")).unwrap();
+    assert!(a == b, "resumed weights differ from the uninterrupted run");
+    let lines = |p: &Path| std::fs::read_to_string(p.join("metrics.jsonl")).unwrap().lines().count();
+    assert_eq!(lines(full.path()), 3);
+    assert_eq!(lines(part.path()), 3);
+    // a different config is refused
+    let mut other = cfg.clone();
+    other.optim.lr = 1e-2;
+    let e = ovexp::train::fit(&FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains("different config"), "{e}");
 }
