@@ -29,6 +29,7 @@
 
 pub mod embed;
 pub mod error;
+pub mod eval;
 pub mod factory;
 pub mod inspect;
 pub mod io;

@@ -4,6 +4,7 @@ mod util;
 
 mod cli_data;
 mod embed;
+mod episodes;
 mod factory;
 mod model;
 mod glb_reader;

@@ -1,0 +1,211 @@
+//! Habitat ObjectNav episode files (`<split>.json.gz` and `content/<scene>.json.gz`, HM3D v1/v2
+//! layout): episodes with their start poses converted to our frame (which is Habitat's world
+//! frame: metres, +Y up, heading 0 facing −z), goals per category, and a summary.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::{Pose, wrap_angle};
+use crate::{Error, Result};
+
+#[derive(Debug, Clone, Deserialize)]
+struct RawInfo {
+    #[serde(default)]
+    geodesic_distance: Option<f64>,
+    #[serde(default)]
+    euclidean_distance: Option<f64>,
+    #[serde(default)]
+    closest_goal_object_id: Option<i64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct RawEpisode {
+    episode_id: serde_json::Value,
+    scene_id: String,
+    start_position: [f64; 3],
+    start_rotation: [f64; 4],
+    object_category: String,
+    #[serde(default)]
+    info: Option<RawInfo>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct RawGoal {
+    #[serde(default)]
+    object_id: Option<i64>,
+    #[serde(default)]
+    object_name: Option<String>,
+    position: [f64; 3],
+    #[serde(default)]
+    view_points: Vec<serde_json::Value>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct RawFile {
+    #[serde(default)]
+    episodes: Vec<RawEpisode>,
+    #[serde(default)]
+    goals_by_category: BTreeMap<String, Vec<RawGoal>>,
+    #[serde(default)]
+    category_to_task_category_id: BTreeMap<String, i64>,
+}
+
+/// One ObjectNav episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectNavEpisode {
+    pub episode_id: String,
+    /// Scene id (the GLB stem, e.g. `TEEsavR23oF`).
+    pub scene: String,
+    pub scene_path: String,
+    pub start: Pose,
+    /// Start height (world y).
+    pub start_height: f32,
+    pub category: String,
+    pub geodesic_distance: Option<f64>,
+    pub euclidean_distance: Option<f64>,
+    pub closest_goal_object_id: Option<i64>,
+}
+
+/// A goal instance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectNavGoal {
+    pub object_id: Option<i64>,
+    pub object_name: Option<String>,
+    pub position: [f64; 3],
+    pub view_points: usize,
+}
+
+/// A loaded episode dataset (a split file plus its content files).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct EpisodeSet {
+    pub episodes: Vec<ObjectNavEpisode>,
+    /// `(scene, category)` → goals.
+    pub goals: BTreeMap<(String, String), Vec<ObjectNavGoal>>,
+    pub categories: BTreeMap<String, i64>,
+    pub files: Vec<PathBuf>,
+}
+
+/// Yaw (heading) of a yaw-only Habitat quaternion `[x, y, z, w]` about +Y.
+pub fn heading_from_quaternion(q: [f64; 4]) -> f32 {
+    wrap_angle((2.0 * q[1].atan2(q[3])) as f32)
+}
+
+fn read_json_gz(path: &Path) -> Result<RawFile> {
+    let bytes = crate::io::read(path)?;
+    let mut text = String::new();
+    if bytes.starts_with(&[0x1f, 0x8b]) {
+        flate2::read::GzDecoder::new(&bytes[..]).read_to_string(&mut text).map_err(|e| Error::format(path, format!("not gzip JSON: {e}")))?;
+    } else {
+        text = String::from_utf8(bytes).map_err(|e| Error::format(path, format!("not UTF-8: {e}")))?;
+    }
+    serde_json::from_str(&text).map_err(|e| Error::format(path, format!("not an ObjectNav episode file: {e}")))
+}
+
+fn scene_stem(scene_id: &str) -> String {
+    let name = scene_id.rsplit('/').next().unwrap_or(scene_id);
+    name.split('.').next().unwrap_or(name).to_string()
+}
+
+impl EpisodeSet {
+    /// Loads `<split>.json.gz`; when it holds no episodes, every `content/*.json.gz` beside it.
+    pub fn load(path: &Path) -> Result<Self> {
+        let shell = read_json_gz(path)?;
+        let mut set = EpisodeSet { categories: shell.category_to_task_category_id.clone(), ..Default::default() };
+        set.add(shell, path)?;
+        if set.episodes.is_empty() {
+            let content = path.parent().unwrap_or(Path::new(".")).join("content");
+            let mut files: Vec<PathBuf> = std::fs::read_dir(&content)
+                .map_err(|e| Error::io(&content, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.to_string_lossy().ends_with(".json.gz"))
+                .collect();
+            files.sort();
+            for f in files {
+                let raw = read_json_gz(&f)?;
+                set.add(raw, &f)?;
+            }
+        }
+        Ok(set)
+    }
+
+    fn add(&mut self, raw: RawFile, path: &Path) -> Result<()> {
+        self.files.push(path.to_path_buf());
+        for (key, goals) in raw.goals_by_category {
+            let (scene, cat) = key.rsplit_once('_').map(|(s, c)| (s.to_string(), c.to_string())).unwrap_or((key.clone(), String::new()));
+            // keys are "<scene>.basis.glb_<category>"; categories may contain '_' (tv_monitor)
+            let (scene, cat) = match raw.category_to_task_category_id.keys().find(|c| key.ends_with(&format!("_{c}"))) {
+                Some(c) => (key[..key.len() - c.len() - 1].to_string(), c.clone()),
+                None => (scene, cat),
+            };
+            let list = goals
+                .into_iter()
+                .map(|g| ObjectNavGoal { object_id: g.object_id, object_name: g.object_name, position: g.position, view_points: g.view_points.len() })
+                .collect();
+            self.goals.insert((scene_stem(&scene), cat), list);
+        }
+        for (i, e) in raw.episodes.into_iter().enumerate() {
+            if !e.start_position.iter().chain(&e.start_rotation).all(|v| v.is_finite()) {
+                return Err(Error::format(path, format!("episode {i} has a non-finite start pose")));
+            }
+            let info = e.info.unwrap_or(RawInfo { geodesic_distance: None, euclidean_distance: None, closest_goal_object_id: None });
+            self.episodes.push(ObjectNavEpisode {
+                episode_id: match e.episode_id {
+                    serde_json::Value::String(s) => s,
+                    v => v.to_string(),
+                },
+                scene: scene_stem(&e.scene_id),
+                scene_path: e.scene_id,
+                start: Pose { x: e.start_position[0] as f32, z: e.start_position[2] as f32, heading: heading_from_quaternion(e.start_rotation) },
+                start_height: e.start_position[1] as f32,
+                category: e.object_category,
+                geodesic_distance: info.geodesic_distance,
+                euclidean_distance: info.euclidean_distance,
+                closest_goal_object_id: info.closest_goal_object_id,
+            });
+        }
+        Ok(())
+    }
+
+    /// A human-readable summary (episodes per scene and category, distances, goals).
+    pub fn summary(&self) -> String {
+        let mut s = String::new();
+        let mut per_cat: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut per_scene: BTreeMap<&str, usize> = BTreeMap::new();
+        for e in &self.episodes {
+            *per_cat.entry(&e.category).or_default() += 1;
+            *per_scene.entry(&e.scene).or_default() += 1;
+        }
+        let geo: Vec<f64> = self.episodes.iter().filter_map(|e| e.geodesic_distance).collect();
+        s.push_str(&format!("{} episodes in {} scenes from {} files\n", self.episodes.len(), per_scene.len(), self.files.len()));
+        if !geo.is_empty() {
+            let mean = geo.iter().sum::<f64>() / geo.len() as f64;
+            let max = geo.iter().cloned().fold(0.0, f64::max);
+            s.push_str(&format!("geodesic distance to the goal: mean {mean:.2} m, max {max:.2} m\n"));
+        }
+        s.push_str("episodes per category:\n");
+        for (c, n) in &per_cat {
+            s.push_str(&format!("  {n:>5}  {c}\n"));
+        }
+        s.push_str("episodes per scene:\n");
+        for (c, n) in &per_scene {
+            let goals: usize = self.goals.iter().filter(|((sc, _), _)| sc == c).map(|(_, g)| g.len()).sum();
+            s.push_str(&format!("  {n:>5}  {c} ({goals} goal instances)\n"));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_quaternions_become_headings() {
+        assert!((heading_from_quaternion([0.0, 0.0, 0.0, 1.0])).abs() < 1e-6);
+        let half = std::f64::consts::FRAC_PI_4; // 90° about +Y
+        assert!((heading_from_quaternion([0.0, half.sin(), 0.0, half.cos()]) - std::f32::consts::FRAC_PI_2).abs() < 1e-5);
+    }
+}
