@@ -213,9 +213,9 @@ impl Vocabulary {
 
     /// Index of a training category by name.
     pub fn category_index(&self, name: &str) -> Option<u16> {
-        match self.raw_index.get(&normalize_name(name)) {
-            Some(Label::Category(i)) if normalize_name(&self.categories[*i as usize].name) == normalize_name(name) => Some(*i),
-            _ => self.categories.iter().position(|c| normalize_name(&c.name) == normalize_name(name)).map(|i| i as u16),
+        match self.find(name) {
+            Some((Label::Category(i), _)) => Some(i),
+            _ => None,
         }
     }
 

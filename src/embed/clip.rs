@@ -213,21 +213,30 @@ pub struct ClipTokenizer {
     eot: u32,
 }
 
-/// GPT-2's `bytes_to_unicode`: printable bytes map to themselves, the rest to 256 + n.
-fn bytes_to_unicode() -> Vec<char> {
+/// GPT-2's byte order: the printable bytes first, then the rest (`bytes_to_unicode().keys()`).
+fn byte_order() -> Vec<u32> {
     let mut bs: Vec<u32> = (b'!' as u32..=b'~' as u32).chain(0xA1..=0xAC).chain(0xAE..=0xFF).collect();
-    let mut cs = bs.clone();
-    let mut n = 0;
     for b in 0..256u32 {
         if !bs.contains(&b) {
             bs.push(b);
-            cs.push(256 + n);
-            n += 1;
         }
     }
+    bs
+}
+
+/// GPT-2's `bytes_to_unicode`: printable bytes map to themselves, the rest to 256 + n.
+fn bytes_to_unicode() -> Vec<char> {
     let mut map = vec!['\0'; 256];
-    for (b, c) in bs.iter().zip(&cs) {
-        map[*b as usize] = char::from_u32(*c).expect("valid code point");
+    let mut n = 0;
+    for b in byte_order() {
+        let printable = (b'!' as u32..=b'~' as u32).contains(&b) || (0xA1..=0xAC).contains(&b) || (0xAE..=0xFF).contains(&b);
+        let c = if printable {
+            b
+        } else {
+            n += 1;
+            255 + n
+        };
+        map[b as usize] = char::from_u32(c).expect("valid code point");
     }
     map
 }
@@ -245,13 +254,7 @@ impl ClipTokenizer {
             .collect::<std::result::Result<_, _>>()?;
         let byte_map = bytes_to_unicode();
         // OpenAI orders the byte symbols as bytes_to_unicode().values(), i.e. printable first.
-        let mut order: Vec<u32> = (b'!' as u32..=b'~' as u32).chain(0xA1..=0xAC).chain(0xAE..=0xFF).collect();
-        for b in 0..256u32 {
-            if !order.contains(&b) {
-                order.push(b);
-            }
-        }
-        let mut vocab: Vec<String> = order.iter().map(|&b| byte_map[b as usize].to_string()).collect();
+        let mut vocab: Vec<String> = byte_order().into_iter().map(|b| byte_map[b as usize].to_string()).collect();
         let with_w: Vec<String> = vocab.iter().map(|v| format!("{v}</w>")).collect();
         vocab.extend(with_w);
         for (a, b) in &merges {
@@ -325,11 +328,8 @@ impl ClipTokenizer {
             let best = (0..word.len() - 1)
                 .filter_map(|i| self.ranks.get(&(word[i].clone(), word[i + 1].clone())).map(|&r| (r, i)))
                 .min();
-            let Some((_, _)) = best else { break };
-            let (first, second) = {
-                let (_, i) = best.expect("checked");
-                (word[i].clone(), word[i + 1].clone())
-            };
+            let Some((_, i)) = best else { break };
+            let (first, second) = (word[i].clone(), word[i + 1].clone());
             let mut merged = Vec::with_capacity(word.len());
             let mut i = 0;
             while i < word.len() {

@@ -16,7 +16,6 @@
 //! external dense features (LSeg). Every map records its encoder id; pairing it with goal
 //! embeddings from another encoder is an error ([`check_same_encoder`]).
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::mapping::CategoricalMap;
@@ -73,7 +72,18 @@ impl ClassWeights {
     /// (obstacle, explored, then one channel per class).
     pub fn dense_crop(&self, r0: usize, c0: usize, h: usize, w: usize) -> Vec<f32> {
         let plane = h * w;
-        let mut out = vec![0f32; (self.classes + 2) * plane];
+        let mut out = self.planes_crop(self.classes, r0, c0, h, w);
+        for (p, k, v) in self.entries_in(r0, c0, h, w) {
+            out[(2 + k as usize) * plane + p] = v;
+        }
+        out
+    }
+
+    /// A `(channels + 2) × h × w` buffer holding the obstacle and explored planes of the crop,
+    /// the other channels zero.
+    fn planes_crop(&self, channels: usize, r0: usize, c0: usize, h: usize, w: usize) -> Vec<f32> {
+        let plane = h * w;
+        let mut out = vec![0f32; (channels + 2) * plane];
         for r in 0..h {
             for c in 0..w {
                 let i = (r0 + r) * self.size + c0 + c;
@@ -81,13 +91,15 @@ impl ClassWeights {
                 out[plane + r * w + c] = self.explored[i];
             }
         }
-        for &(cell, k, v) in &self.entries {
-            let (r, c) = (cell as usize / self.size, cell as usize % self.size);
-            if r >= r0 && r < r0 + h && c >= c0 && c < c0 + w {
-                out[(2 + k as usize) * plane + (r - r0) * w + (c - c0)] = v;
-            }
-        }
         out
+    }
+
+    /// Entries inside the crop as `(pixel in the crop, class, weight)`.
+    fn entries_in(&self, r0: usize, c0: usize, h: usize, w: usize) -> impl Iterator<Item = (usize, u16, f32)> + '_ {
+        self.entries.iter().filter_map(move |&(cell, k, v)| {
+            let (r, c) = (cell as usize / self.size, cell as usize % self.size);
+            (r >= r0 && r < r0 + h && c >= c0 && c < c0 + w).then(|| ((r - r0) * w + (c - c0), k, v))
+        })
     }
 }
 
@@ -96,22 +108,11 @@ impl ClassWeights {
 pub fn language_map(weights: &ClassWeights, table: &[f32], dim: usize, r0: usize, c0: usize, h: usize, w: usize) -> Vec<f32> {
     assert_eq!(table.len(), weights.classes * dim, "table must be [N + 1, C]");
     let plane = h * w;
-    let mut out = vec![0f32; (dim + 2) * plane];
-    for r in 0..h {
-        for c in 0..w {
-            let i = (r0 + r) * weights.size + c0 + c;
-            out[r * w + c] = weights.obstacle[i];
-            out[plane + r * w + c] = weights.explored[i];
-        }
-    }
-    for &(cell, k, v) in &weights.entries {
-        let (r, c) = (cell as usize / weights.size, cell as usize % weights.size);
-        if r >= r0 && r < r0 + h && c >= c0 && c < c0 + w {
-            let f = &table[k as usize * dim..(k as usize + 1) * dim];
-            let p = (r - r0) * w + (c - c0);
-            for (d, fd) in f.iter().enumerate() {
-                out[(2 + d) * plane + p] += v * fd;
-            }
+    let mut out = weights.planes_crop(dim, r0, c0, h, w);
+    for (p, k, v) in weights.entries_in(r0, c0, h, w) {
+        let f = &table[k as usize * dim..(k as usize + 1) * dim];
+        for (d, fd) in f.iter().enumerate() {
+            out[(2 + d) * plane + p] += v * fd;
         }
     }
     out
@@ -273,11 +274,6 @@ pub fn class_table(table: &super::EmbeddingTable, categories: &[String], other: 
         out.extend_from_slice(table.get(name)?);
     }
     Ok(out)
-}
-
-/// Names → rows helper used in tests and reports.
-pub fn rows_by_name(table: &super::EmbeddingTable) -> BTreeMap<&str, &[f32]> {
-    table.names.iter().enumerate().map(|(i, n)| (n.as_str(), &table.vectors[i * table.dim..(i + 1) * table.dim])).collect()
 }
 
 #[cfg(test)]

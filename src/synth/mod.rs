@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::scene::{Aabb, SemanticEntry, SemanticTable};
-use crate::vocab::{Label, Vocabulary};
+use crate::vocab::Vocabulary;
 use crate::{Error, Result};
 use furnish::{Placement, Request, RoomSpace, shape_for};
 use plan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
@@ -199,9 +199,11 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
     }
     // Contents.
     let wanted = choose_contents(&mut rng, &types, &plan, vocab);
-    for (r, rect) in plan.rooms.iter().enumerate() {
-        let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
-        let room = RoomSpace { interior: rect.shrink(t), height: wall_height, doors: &doors };
+    let room_doors: Vec<Vec<([f32; 2], f32)>> =
+        (0..plan.rooms.len()).map(|r| plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect()).collect();
+    let space = |r: usize| RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &room_doors[r] };
+    for r in 0..plan.rooms.len() {
+        let room = space(r);
         let mine: Vec<&(usize, String, String, String)> = wanted.iter().filter(|w| w.0 == r).collect();
         let requests: Vec<Request> = mine
             .iter()
@@ -225,8 +227,7 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         let mp = c.mpcat40.clone();
         'rooms: for scale in [0.85f32, 0.7, 0.6] {
             for &r in &by_area {
-                let doors: Vec<([f32; 2], f32)> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect();
-                let room = RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &doors };
+                let room = space(r);
                 let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).map(|i| i.bounds).collect();
                 let mut shape = shape_for(goal, &mp);
                 shape.size = shape.size.map(|v| v * scale);
@@ -463,11 +464,6 @@ pub fn run(cfg: &SynthConfig, vocab: &Vocabulary) -> Result<SynthSummary> {
     }
     s.categories = cats.len();
     Ok(s)
-}
-
-/// Labels of a house's categories as the vocabulary sees them (for tests and reports).
-pub fn category_label(vocab: &Vocabulary, name: &str) -> Label {
-    vocab.find(name).map(|(l, _)| l).unwrap_or(Label::Other)
 }
 
 #[cfg(test)]

@@ -203,6 +203,18 @@ struct Batch {
     n: usize,
 }
 
+impl Batch {
+    /// Planes `[B, 2, c, c]`, targets `[B, 1, c, c]` and goals `[B, C]` on `device`.
+    fn tensors(&mut self, crop: usize, embed_dim: usize, device: &Device) -> (Tensor<4>, Tensor<4>, Tensor<2>) {
+        let n = self.n;
+        (
+            Tensor::<4>::from_data(TensorData::new(std::mem::take(&mut self.planes), [n, 2, crop, crop]), device),
+            Tensor::<4>::from_data(TensorData::new(std::mem::take(&mut self.target), [n, 1, crop, crop]), device),
+            Tensor::<2>::from_data(TensorData::new(std::mem::take(&mut self.goal), [n, embed_dim]), device),
+        )
+    }
+}
+
 /// Checks a config against its data before any training, naming what is wrong.
 pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: &Vocabulary) -> Result<Vec<bool>> {
     cfg.model.validate()?;
@@ -358,11 +370,9 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 if step >= stop {
                     break;
                 }
-                let b = batch?;
+                let mut b = batch?;
                 device.seed(cfg.optim.seed ^ (step as u64).wrapping_mul(0x2545_F491_4F6C_DD1D)); // reproducible dropout
-                let x = Tensor::<4>::from_data(TensorData::new(b.planes, [b.n, 2, c, c]), &device);
-                let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
-                let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
+                let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
                 let current = slot.take().expect("the model is in its slot between steps");
                 let logits = current.forward_sparse(x, &b.sparse, g, table_t());
                 let loss = bce_with_logits(logits, y, cfg.optim.pos_weight);
@@ -459,10 +469,8 @@ fn evaluate(
     let mut n = 0usize;
     for chunk in val.chunks(cfg.optim.batch_size) {
         let refs: Vec<(SampleRef, u64)> = chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect();
-        let b = load_batch(ds, &refs, &vcfg, excluded, table, names)?;
-        let x = Tensor::<4>::from_data(TensorData::new(b.planes, [b.n, 2, c, c]), &device);
-        let y = Tensor::<4>::from_data(TensorData::new(b.target, [b.n, 1, c, c]), &device);
-        let g = Tensor::<2>::from_data(TensorData::new(b.goal, [b.n, cfg.model.embed_dim]), &device);
+        let mut b = load_batch(ds, &refs, &vcfg, excluded, table, names)?;
+        let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
         let l = bce_with_logits(m.forward_sparse(x, &b.sparse, g, table_t.clone()), y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
         n += b.n;
