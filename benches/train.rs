@@ -1,22 +1,138 @@
-//! Training-step benchmark (forward + BCE + backward + AdamW), batch 8, on real samples of a
-//! dataset (`OVEXP_BENCH_DATA`, default `datasets/synth/maps` from the quick start): the sparse
-//! fast path and the dense `(C + 2)`-channel language-map path, paper architecture (D = 512,
-//! width 64, 2 layers), crops 240 and 720, C = 384 and 512. Prints samples/s per figure.
-//! Compare with `../shared/bench/torch_ref.py` (2 threads, oneDNN off) run in the same sitting.
-//! Run: `cargo bench --bench train [-- --quick]`.
+//! Training benchmarks on real samples of a dataset (`OVEXP_BENCH_DATA`, default
+//! `datasets/synth/maps` from the quick start), paper architecture (D = 512, width 64,
+//! 2 layers), batch 8:
+//!
+//! - `train.loader`: samples/s decoded + augmented + grouped for the kernel, per thread count;
+//! - `train.step`: one full step (forward + BCE + backward + AdamW) in samples/s, with the
+//!   process's peak memory, for crops 240 and 720, C = 384 and 512, three input paths:
+//!   `kernel` (the host patch-embedding and attention kernels, what `ovexp-train fit` uses on
+//!   CPU), `sparse`
+//!   (burn's generic gather/scatter path, what GPUs use) and `dense` (the paper-style
+//!   `(C + 2)`-channel language map; crop 240 only — at 720 it needs > 24 GiB, as in PyTorch).
+//!
+//! Each step figure runs in its own process so that its peak memory is its own.
+//! Compare with `../shared/bench/torch_ref.py` (2 threads, oneDNN off) in the same sitting.
+//! Run: `cargo bench --profile dev --bench train [-- --quick]`.
+
+mod common;
 
 use std::time::Instant;
 
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
-use ovexp::model::{ModelConfig, SparseClasses};
-use ovexp::store::Dataset;
+use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
+use ovexp::model::{ModelConfig, SparseClasses, host};
+use ovexp::store::{Dataset, SampleRef};
 use ovexp::train::bce_with_logits;
 use ovexp::train::data::{AugmentConfig, TargetKind, prepare};
 use rand::SeedableRng;
+use rayon::prelude::*;
+
+const BATCH: usize = 8;
+
+struct Inputs {
+    planes: Vec<f32>,
+    sparse: SparseClasses,
+    targets: Vec<f32>,
+}
+
+fn inputs(ds: &Dataset, samples: &[SampleRef], crop: usize, patch: usize, offset: usize) -> Inputs {
+    let k = ds.manifest.vocab.categories.len() + 1;
+    let prepared: Vec<_> = (0..BATCH)
+        .into_par_iter()
+        .map(|i| {
+            let s = samples[((offset + i) * 37) % samples.len()];
+            let maps = ds.read_episode(s.episode).expect("readable dataset");
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((offset + i) as u64);
+            prepare(&maps, s, crop, TargetKind::Final, &vec![false; k - 1], &AugmentConfig::default(), &mut rng)
+        })
+        .collect();
+    let mut x = Inputs { planes: Vec::new(), sparse: SparseClasses::default(), targets: Vec::new() };
+    for (i, p) in prepared.iter().enumerate() {
+        x.planes.extend_from_slice(&p.planes);
+        for &(px, cl, v) in &p.entries {
+            x.sparse.push(i, px as usize, cl as usize, v, crop, patch);
+        }
+        x.targets.extend_from_slice(&p.target);
+    }
+    x
+}
+
+fn loader(ds: &Dataset, samples: &[SampleRef], quick: bool) {
+    for &crop in &[240usize, 720] {
+        let reps = if quick { 2 } else { 5 };
+        let times: Vec<f64> = (0..reps)
+            .map(|r| {
+                let t = Instant::now();
+                let x = inputs(ds, samples, crop, 16, r * BATCH);
+                std::hint::black_box(PatchPlan::new(&x.planes, &x.sparse, BATCH, crop, 16));
+                BATCH as f64 / t.elapsed().as_secs_f64()
+            })
+            .collect();
+        let threads = common::threads();
+        common::figure("train.loader", serde_json::json!({"crop": crop, "batch": BATCH, "per_thread": (times.iter().sum::<f64>() / reps as f64) / threads as f64}), &times, "samples/s", threads, "cpu");
+    }
+}
+
+fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &str, quick: bool) {
+    let cfg = ModelConfig { embed_dim: c_dim, crop, ..ModelConfig::default() };
+    let k = ds.manifest.vocab.categories.len() + 1;
+    let device = Device::flex().autodiff();
+    let mut model = cfg.init(&device);
+    let mut optim = AdamWConfig::new().with_weight_decay(1e-4).with_epsilon(1e-8).init();
+    let table_v: Vec<f32> = Tensor::<2>::random([k, c_dim], Distribution::Normal(0.0, 0.05), &Device::flex()).into_data().try_to_vec::<f32>().unwrap();
+    let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [k, c_dim]), &device);
+    let goal = Tensor::<2>::random([BATCH, c_dim], Distribution::Normal(0.0, 0.05), &device);
+    let x = inputs(ds, samples, crop, cfg.patch, 0);
+    let entries = x.sparse.len();
+    let y = Tensor::<4>::from_data(TensorData::new(x.targets.clone(), [BATCH, 1, crop, crop]), &device);
+    let reps = if quick { 2 } else { 3 };
+    let mut times = Vec::new();
+    match path {
+        "kernel" => {
+            let mut kernel = PatchKernel::new(model.patch_weight_host(), c_dim + 2, cfg.patch * cfg.patch, cfg.patch_dim);
+            let opt = AdamW::new(1e-4, 1e-8, None);
+            let plan = PatchPlan::new(&x.planes, &x.sparse, BATCH, crop, cfg.patch);
+            let g = cfg.grid();
+            for r in 0..reps + 1 {
+                let t = Instant::now();
+                let mut tokens = Vec::new();
+                kernel.forward(&plan, &table_v, &mut tokens);
+                let tok = Tensor::<3>::from_data(TensorData::new(tokens, [BATCH, g * g, cfg.patch_dim]), &device);
+                let out = host::forward_backward(&model, tok, goal.clone(), |l| bce_with_logits(l, y.clone(), None), r as u64);
+                kernel.backward(&plan, &out.dtokens);
+                kernel.step(1e-4, &opt);
+                model = optim.step(1e-4, model, out.grads);
+                if r > 0 {
+                    times.push(BATCH as f64 / t.elapsed().as_secs_f64());
+                }
+            }
+        }
+        "sparse" | "dense" => {
+            let planes = Tensor::<4>::from_data(TensorData::new(x.planes.clone(), [BATCH, 2, crop, crop]), &device);
+            let dense = (path == "dense").then(|| Tensor::<4>::random([BATCH, c_dim + 2, crop, crop], Distribution::Default, &device));
+            for r in 0..reps + 1 {
+                let t = Instant::now();
+                let logits = match &dense {
+                    Some(d) => model.forward(d.clone(), goal.clone()),
+                    None => model.forward_sparse(planes.clone(), &x.sparse, goal.clone(), table.clone()),
+                };
+                let loss = bce_with_logits(logits, y.clone(), None);
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(1e-4, model, grads);
+                if r > 0 {
+                    times.push(BATCH as f64 / t.elapsed().as_secs_f64());
+                }
+            }
+        }
+        other => panic!("unknown path {other}"),
+    }
+    let config = serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "categories": k - 1, "path": path, "entries": entries, "peak_rss_mib": common::peak_rss_mib().round()});
+    common::figure("train.step", config, &times, "samples/s", common::threads(), "flex");
+}
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let quick = common::quick();
     let root = std::env::var("OVEXP_BENCH_DATA").unwrap_or_else(|_| "datasets/synth/maps".into());
     let ds = match Dataset::open(std::path::Path::new(&root)) {
         Ok(d) => d,
@@ -26,74 +142,34 @@ fn main() {
         }
     };
     let samples = ds.samples(Some("train"));
-    let b = 8usize;
-    let threads = rayon::current_num_threads();
-    let crops: &[usize] = if quick { &[240] } else { &[240, 720] };
-    for &crop in crops {
-        for &c_dim in &[384usize, 512] {
-            let cfg = ModelConfig { embed_dim: c_dim, crop, ..ModelConfig::default() };
-            let k = ds.manifest.vocab.categories.len() + 1;
-            let device = Device::flex().autodiff();
-            let mut model = cfg.init(&device);
-            let mut optim = AdamWConfig::new().with_weight_decay(1e-4).with_epsilon(1e-8).init();
-            let table = Tensor::<2>::random([k, c_dim], Distribution::Normal(0.0, 0.05), &device);
-            let goal = Tensor::<2>::random([b, c_dim], Distribution::Normal(0.0, 0.05), &device);
-            let mut planes = Vec::new();
-            let mut sparse = SparseClasses::default();
-            let mut targets = Vec::new();
-            for i in 0..b {
-                let s = samples[(i * 37) % samples.len()];
-                let maps = ds.read_episode(s.episode).unwrap();
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i as u64);
-                let p = prepare(&maps, s, crop, TargetKind::Final, &vec![false; k - 1], &AugmentConfig::default(), &mut rng);
-                planes.extend_from_slice(&p.planes);
-                for &(px, cl, v) in &p.entries {
-                    sparse.push(i, px as usize, cl as usize, v, crop, cfg.patch);
-                }
-                targets.extend_from_slice(&p.target);
-            }
-            let y = Tensor::<4>::from_data(TensorData::new(targets, [b, 1, crop, crop]), &device);
-            let x2 = Tensor::<4>::from_data(TensorData::new(planes, [b, 2, crop, crop]), &device);
-            let reps = if quick { 2 } else { 3 };
-            let mut times = Vec::new();
-            for r in 0..reps + 1 {
-                let t = Instant::now();
-                let loss = bce_with_logits(model.forward_sparse(x2.clone(), &sparse, goal.clone(), table.clone()), y.clone(), None);
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(1e-4, model, grads);
-                if r > 0 {
-                    times.push(t.elapsed().as_secs_f64());
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--one") {
+        let crop: usize = args[i + 1].parse().unwrap();
+        let c: usize = args[i + 2].parse().unwrap();
+        step(&ds, &samples, crop, c, &args[i + 3], quick);
+        return;
+    }
+    loader(&ds, &samples, quick);
+    let mut runs: Vec<(usize, usize, &str)> = Vec::new();
+    for &crop in if quick { &[240usize][..] } else { &[240, 720][..] } {
+        for &c in &[384usize, 512] {
+            for path in ["kernel", "sparse", "dense"] {
+                if !(path == "dense" && crop > 240) && !(quick && path != "kernel") {
+                    runs.push((crop, c, path));
                 }
             }
-            let med = { times.sort_by(f64::total_cmp); times[times.len() / 2] };
-            println!(
-                "{{\"name\":\"train.step_sparse\",\"config\":{{\"crop\":{crop},\"batch\":{b},\"C\":{c_dim},\"entries\":{}}},\"median\":{:.3},\"min\":{:.3},\"max\":{:.3},\"unit\":\"samples/s\",\"threads\":{threads},\"backend\":\"flex\"}}",
-                sparse.len(),
-                b as f64 / med,
-                b as f64 / times.last().unwrap(),
-                b as f64 / times[0]
-            );
-            if crop <= 240 {
-                // the dense (C + 2)-channel language-map path, for comparison
-                let x = Tensor::<4>::random([b, c_dim + 2, crop, crop], Distribution::Default, &device);
-                let mut dense = Vec::new();
-                for r in 0..reps + 1 {
-                    let t = Instant::now();
-                    let loss = bce_with_logits(model.forward(x.clone(), goal.clone()), y.clone(), None);
-                    let grads = GradientsParams::from_grads(loss.backward(), &model);
-                    model = optim.step(1e-4, model, grads);
-                    if r > 0 {
-                        dense.push(t.elapsed().as_secs_f64());
-                    }
-                }
-                dense.sort_by(f64::total_cmp);
-                println!(
-                    "{{\"name\":\"train.step_dense_language_map\",\"config\":{{\"crop\":{crop},\"batch\":{b},\"C\":{c_dim}}},\"median\":{:.3},\"min\":{:.3},\"max\":{:.3},\"unit\":\"samples/s\",\"threads\":{threads},\"backend\":\"flex\"}}",
-                    b as f64 / dense[dense.len() / 2],
-                    b as f64 / dense.last().unwrap(),
-                    b as f64 / dense[0]
-                );
-            }
+        }
+    }
+    let exe = std::env::current_exe().expect("own path");
+    for (crop, c, path) in runs {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["--one", &crop.to_string(), &c.to_string(), path]);
+        if quick {
+            cmd.arg("--quick");
+        }
+        let status = cmd.status().expect("spawn the bench");
+        if !status.success() {
+            eprintln!("bench train: crop {crop} C {c} {path} failed ({status})");
         }
     }
 }

@@ -8,7 +8,10 @@
 //! `self_attn.in_proj_weight [3d, d]`), `decoder.{conv,up1,up2}.*`; linear weights `[out, in]`.
 //! Checkpoints ([`checkpoint`]) are safetensors with these names, loadable by `load_state_dict`.
 
+pub mod attention;
 pub mod checkpoint;
+pub mod host;
+pub mod patch_kernel;
 
 use burn::module::{Module, Param};
 use burn::nn::{Dropout, DropoutConfig};
@@ -302,18 +305,45 @@ impl EncoderLayer {
     /// # Shapes
     /// `[B, n, d]` → `[B, n, d]`.
     pub fn forward(&self, x: Tensor<3>, gelu: bool) -> Tensor<3> {
+        let [b, n, _] = x.dims();
+        let ctx = self.attention(self.qkv(x.clone()), b, n);
+        self.finish(x, ctx, gelu)
+    }
+
+    /// The fused input projection.
+    ///
+    /// # Shapes
+    /// `[B, n, d]` → `[B·n, 3d]` (q, k, v; heads inside each).
+    pub fn qkv(&self, x: Tensor<3>) -> Tensor<2> {
         let [b, n, d] = x.dims();
-        let h = self.heads;
-        let hd = d / h;
         let w = self.self_attn.in_proj_weight.val();
         let bias = self.self_attn.in_proj_bias.val();
-        let qkv = x.clone().reshape([b * n, d]).matmul(w.transpose()) + bias.unsqueeze::<2>(); // [B·n, 3d]
+        x.reshape([b * n, d]).matmul(w.transpose()) + bias.unsqueeze::<2>()
+    }
+
+    /// Scaled dot-product attention with dropout on the weights (burn ops; the host kernel
+    /// is [`attention`]).
+    ///
+    /// # Shapes
+    /// qkv `[B·n, 3d]` → context `[B, n, d]`.
+    fn attention(&self, qkv: Tensor<2>, b: usize, n: usize) -> Tensor<3> {
+        let d = qkv.dims()[1] / 3;
+        let h = self.heads;
+        let hd = d / h;
         let qkv = qkv.reshape([b, n, 3, h, hd]);
         let part = |i: usize| qkv.clone().narrow(2, i, 1).reshape([b, n, h, hd]).swap_dims(1, 2); // [B, h, n, hd]
         let (q, k, v) = (part(0), part(1), part(2));
         let att = softmax(q.matmul(k.swap_dims(2, 3)) * (1.0 / (hd as f64).sqrt()), 3); // [B, h, n, n]
         let att = self.dropout.forward(att);
-        let ctx = att.matmul(v).swap_dims(1, 2).reshape([b, n, d]);
+        att.matmul(v).swap_dims(1, 2).reshape([b, n, d])
+    }
+
+    /// Everything after the attention: output projection, residual + norm, feed-forward,
+    /// residual + norm.
+    ///
+    /// # Shapes
+    /// x `[B, n, d]`, context `[B, n, d]` → `[B, n, d]`.
+    pub fn finish(&self, x: Tensor<3>, ctx: Tensor<3>, gelu: bool) -> Tensor<3> {
         let x = self.norm1.forward(x + self.dropout.forward(self.self_attn.out_proj.forward3(ctx)));
         let inner = self.linear1.forward3(x.clone());
         let inner = if gelu { burn::tensor::activation::gelu(inner) } else { relu(inner) };
@@ -464,18 +494,67 @@ impl GoalPredictor {
         self.from_patches(tokens, goal)
     }
 
+    /// Logits from patch embeddings computed outside the model (the training kernel,
+    /// [`patch_kernel::PatchKernel`]): adds the patch-embedding bias and continues as
+    /// [`Self::forward`].
+    ///
+    /// # Shapes
+    /// tokens `[B, n, D]` (n = (M/P)², row-major patches, no bias), goal `[B, C]` →
+    /// logits `[B, 1, M, M]`.
+    pub fn forward_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<4> {
+        let [b, n, _] = tokens.dims();
+        let g = (n as f64).sqrt().round() as usize;
+        self.from_tokens(tokens + self.patch_embed.bias.val().unsqueeze::<3>(), goal, [b, g, g])
+    }
+
+    /// The patch-embedding weight `[C + 2, P², D]` as a host vector (for the training kernel).
+    pub fn patch_weight_host(&self) -> Vec<f32> {
+        self.patch_embed.weight.val().to_data().convert::<f32>().try_to_vec::<f32>().expect("f32 data")
+    }
+
+    /// Replaces the patch-embedding weight (`[C + 2, P², D]` values), keeping the parameter id.
+    pub fn with_patch_weight(mut self, weight: Vec<f32>) -> Self {
+        let w = self.patch_embed.weight.val();
+        let (dims, device) = (w.dims(), w.device());
+        let id = self.patch_embed.weight.id;
+        self.patch_embed.weight = Param::initialized(id, Tensor::<3>::from_data(burn::tensor::TensorData::new(weight, dims), &device).require_grad());
+        self
+    }
+
     /// # Shapes
     /// tokens `[B, D, h, h]`, goal `[B, C]` → `[B, 1, h·P, h·P]`.
     fn from_patches(&self, tokens: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
         let [b, d, gh, gw] = tokens.dims();
-        let t = tokens.reshape([b, d, gh * gw]).swap_dims(1, 2) + self.pos_embed.val().unsqueeze::<3>(); // [B, n, D]
-        let h = self.film.h.forward3(t); // [B, n, d']
-        let gamma = self.film.gamma.forward2(goal.clone()).unsqueeze_dim::<3>(1); // [B, 1, d']
-        let beta = self.film.beta.forward2(goal).unsqueeze_dim::<3>(1);
-        let mut z = gamma * h + beta;
+        self.from_tokens(tokens.reshape([b, d, gh * gw]).swap_dims(1, 2), goal, [b, gh, gw])
+    }
+
+    /// # Shapes
+    /// tokens `[B, n, D]` (with bias), goal `[B, C]` → `[B, 1, h·P, w·P]`.
+    fn from_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
+        let mut z = self.condition(tokens, goal);
         for layer in &self.encoder.layers {
             z = layer.forward(z, self.gelu);
         }
+        self.decode(z, [b, gh, gw])
+    }
+
+    /// Positional embedding and FiLM (Eq. 4).
+    ///
+    /// # Shapes
+    /// tokens `[B, n, D]` (with bias), goal `[B, C]` → `[B, n, d']`.
+    pub fn condition(&self, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<3> {
+        let t = tokens + self.pos_embed.val().unsqueeze::<3>(); // [B, n, D]
+        let h = self.film.h.forward3(t); // [B, n, d']
+        let gamma = self.film.gamma.forward2(goal.clone()).unsqueeze_dim::<3>(1); // [B, 1, d']
+        let beta = self.film.beta.forward2(goal).unsqueeze_dim::<3>(1);
+        gamma * h + beta
+    }
+
+    /// The decoder.
+    ///
+    /// # Shapes
+    /// z `[B, n, d']` (n = h·w) → logits `[B, 1, h·P, w·P]`.
+    pub fn decode(&self, z: Tensor<3>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
         let hidden = z.dims()[2];
         let z = z.swap_dims(1, 2).reshape([b, hidden, gh, gw]); // [B, d', h, h]
         let z = relu(conv2d(z, self.decoder.conv.weight.val(), Some(self.decoder.conv.bias.val()), ConvOptions::new([1, 1], [1, 1], [1, 1], 1)));

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::embed::EmbeddingTable;
+use crate::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
 use crate::model::{GoalPredictor, ModelConfig, checkpoint};
 use crate::store::{Dataset, SampleRef};
 use crate::vocab::Vocabulary;
@@ -122,6 +123,9 @@ struct ResumeState {
     /// Parameter ids in module order, so the saved optimizer state matches the reloaded model.
     param_ids: Vec<u64>,
     config: serde_json::Value,
+    /// AdamW steps of the host patch-embedding kernel (its moments are in `patch_adam.safetensors`).
+    #[serde(default)]
+    patch_kernel_time: Option<i32>,
 }
 
 /// `fit` options from the command line.
@@ -198,6 +202,8 @@ pub fn bce_with_logits(logits: Tensor<4>, target: Tensor<4>, pos_weight: Option<
 struct Batch {
     planes: Vec<f32>,
     sparse: crate::model::SparseClasses,
+    /// The kernel's grouping of `planes` + `sparse` (CPU backends), built on the loader thread.
+    plan: Option<PatchPlan>,
     target: Vec<f32>,
     goal: Vec<f32>,
     n: usize,
@@ -249,7 +255,7 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     Ok(excluded)
 }
 
-fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String]) -> Result<Batch> {
+fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String], kernel: bool) -> Result<Batch> {
     let prepared: Vec<Result<data::Prepared>> = refs
         .par_iter()
         .map(|&(s, seed)| {
@@ -258,7 +264,7 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
             Ok(prepare(&maps, s, cfg.model.crop, cfg.data.target, excluded, &cfg.data.augment, &mut rng))
         })
         .collect();
-    let mut b = Batch { planes: Vec::new(), sparse: Default::default(), target: Vec::new(), goal: Vec::new(), n: 0 };
+    let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), n: 0 };
     let (c, patch) = (cfg.model.crop, cfg.model.patch);
     for p in prepared {
         let p = p?;
@@ -270,7 +276,53 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
         b.goal.extend_from_slice(table.get(&names[p.goal as usize])?);
         b.n += 1;
     }
+    if kernel {
+        b.plan = Some(PatchPlan::new(&b.planes, &b.sparse, b.n, c, patch));
+        b.sparse = Default::default();
+    }
     Ok(b)
+}
+
+/// Whether a backend trains the patch embedding with the host kernel (CPU backends: the
+/// kernel is several times faster than burn's generic path there; GPUs keep burn's).
+fn uses_patch_kernel(device: &str) -> bool {
+    matches!(device, "flex" | "cpu" | "ndarray")
+}
+
+fn patch_kernel_of(model: &GoalPredictor, cfg: &ModelConfig) -> PatchKernel {
+    PatchKernel::new(model.patch_weight_host(), cfg.embed_dim + 2, cfg.patch * cfg.patch, cfg.patch_dim)
+}
+
+/// Tokens `[B, n, D]` of a batch through the kernel, as a tensor on `device`.
+fn kernel_tokens(kernel: &mut PatchKernel, plan: &PatchPlan, classes: &[f32], n: usize, cfg: &ModelConfig, device: &Device) -> Tensor<3> {
+    let mut tokens = Vec::new();
+    kernel.forward(plan, classes, &mut tokens);
+    let g = cfg.grid();
+    Tensor::<3>::from_data(TensorData::new(tokens, [n, g * g, cfg.patch_dim]), device)
+}
+
+fn save_kernel_moments(kernel: &PatchKernel, path: &Path) -> Result<()> {
+    let shape = vec![kernel.weight.len()];
+    let bytes: Vec<Vec<u8>> = [&kernel.moment_1, &kernel.moment_2].iter().map(|v| v.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
+    let views = [("moment_1", &bytes[0]), ("moment_2", &bytes[1])]
+        .map(|(n, b)| (n.to_string(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).expect("shape matches data")));
+    crate::io::write_atomic(path, &safetensors::serialize(views, None).expect("serialising in-memory tensors"))
+}
+
+fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Result<()> {
+    let bytes = crate::io::read(path)?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::format(path, format!("not a safetensors file: {e}; is it truncated?")))?;
+    for (name, dst) in [("moment_1", &mut kernel.moment_1), ("moment_2", &mut kernel.moment_2)] {
+        let t = st.tensor(name).map_err(|_| Error::format(path, format!("missing tensor {name}")))?;
+        if t.dtype() != safetensors::Dtype::F32 || t.shape() != [dst.len()] {
+            return Err(Error::format(path, format!("tensor {name} is {:?} {:?}, the model needs F32 [{}]", t.dtype(), t.shape(), dst.len())));
+        }
+        for (d, b) in dst.iter_mut().zip(t.data().chunks_exact(4)) {
+            *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+    }
+    kernel.time = time;
+    Ok(())
 }
 
 /// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`.
@@ -290,6 +342,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let k = names.len() + 1;
     let c = cfg.model.crop;
     let base_device = pick_device(&job.device)?;
+    let use_kernel = uses_patch_kernel(&job.device);
     let device = base_device.clone().autodiff();
     device.seed(cfg.optim.seed);
     let mut model: GoalPredictor = cfg.model.init(&device);
@@ -314,9 +367,15 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
         a.init()
     };
-    if state.is_some() {
+    let mut kernel = use_kernel.then(|| patch_kernel_of(&model, &cfg.model));
+    let kernel_opt = AdamW::new(cfg.optim.weight_decay as f32, 1e-8, cfg.optim.grad_clip.map(|c| c as f32));
+    if let Some(st) = &state {
         let op = resume_dir.join("optimizer.bpk");
         optim = optim.load(&op).map_err(|e| Error::format(&op, format!("cannot read the optimizer state: {e:?}")))?;
+        if let Some(k) = kernel.as_mut() {
+            let time = st.patch_kernel_time.ok_or_else(|| Error::format(resume_dir.join("state.json"), "this resume state was written by a GPU run; resume it with the same --device"))?;
+            load_kernel_moments(k, &resume_dir.join("patch_adam.safetensors"), time)?;
+        }
     }
     let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
     let meta = serde_json::json!({
@@ -361,7 +420,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             // `tx` moves into the producer, so the queue closes when the epoch's batches are sent.
             let producer = scope.spawn(move || {
                 for b in batches {
-                    if tx.send(load_batch(ds, b, cfg, excluded, table, names)).is_err() {
+                    if tx.send(load_batch(ds, b, cfg, excluded, table, names, use_kernel)).is_err() {
                         break;
                     }
                 }
@@ -374,17 +433,32 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 device.seed(cfg.optim.seed ^ (step as u64).wrapping_mul(0x2545_F491_4F6C_DD1D)); // reproducible dropout
                 let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
                 let current = slot.take().expect("the model is in its slot between steps");
-                let logits = current.forward_sparse(x, &b.sparse, g, table_t());
-                let loss = bce_with_logits(logits, y, cfg.optim.pos_weight);
-                let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+                let lr = learning_rate(&cfg.optim, step, total);
+                let pos_weight = cfg.optim.pos_weight;
+                // CPU: host kernels for the patch embedding and attention; GPU: burn throughout.
+                let (lv, grads) = match (kernel.as_mut(), &b.plan) {
+                    (Some(k), Some(plan)) => {
+                        let tokens = kernel_tokens(k, plan, &classes, b.n, &cfg.model, &device);
+                        let out = crate::model::host::forward_backward(&current, tokens, g, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
+                        if out.loss.is_finite() {
+                            k.backward(plan, &out.dtokens);
+                            k.step(lr, &kernel_opt);
+                        }
+                        (out.loss, out.grads)
+                    }
+                    _ => {
+                        let loss = bce_with_logits(current.forward_sparse(x, &b.sparse, g, table_t()), y, pos_weight);
+                        let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+                        (lv, GradientsParams::from_grads(loss.backward(), &current))
+                    }
+                };
                 if !lv.is_finite() {
                     return Err(Error::Config(format!(
                         "loss became {lv} at step {step}; stopping. The last good checkpoint is {} (lower optim.lr or set optim.grad_clip)",
                         job.out.join("last.safetensors").display()
                     )));
                 }
-                let grads = GradientsParams::from_grads(loss.backward(), &current);
-                slot = Some(optim.step(learning_rate(&cfg.optim, step, total), current, grads));
+                slot = Some(optim.step(lr, current, grads));
                 if step == 0 {
                     report.first_loss = lv;
                 }
@@ -401,9 +475,12 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             Ok(())
         })?;
         model = slot.take().expect("the model is back in its slot");
+        if let Some(k) = &kernel {
+            model = model.with_patch_weight(k.weight.clone());
+        }
         report.samples += seen;
         let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
-        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
+        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
         checkpoint::save(&model, &job.out.join("last.safetensors"))?;
         let score = val_loss.unwrap_or(train_loss);
@@ -433,7 +510,19 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             use burn::module::Module;
             let mut ids = IdCollector(Vec::new());
             model.visit(&mut ids);
-            let st = ResumeState { epochs_done: epoch + 1, step, best, first_loss: report.first_loss, samples: report.samples, param_ids: ids.0, config: cfg_json.clone() };
+            if let Some(k) = &kernel {
+                save_kernel_moments(k, &resume_dir.join("patch_adam.safetensors"))?;
+            }
+            let st = ResumeState {
+                epochs_done: epoch + 1,
+                step,
+                best,
+                first_loss: report.first_loss,
+                samples: report.samples,
+                param_ids: ids.0,
+                config: cfg_json.clone(),
+                patch_kernel_time: kernel.as_ref().map(|k| k.time),
+            };
             crate::io::write_atomic(&resume_dir.join("state.json"), &serde_json::to_vec_pretty(&st).expect("serialise"))?;
         }
         if step >= stop {
@@ -449,6 +538,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &GoalPredictor,
+    mut kernel: Option<&mut PatchKernel>,
     ds: &Dataset,
     val: &[SampleRef],
     cfg: &TrainConfig,
@@ -469,9 +559,13 @@ fn evaluate(
     let mut n = 0usize;
     for chunk in val.chunks(cfg.optim.batch_size) {
         let refs: Vec<(SampleRef, u64)> = chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect();
-        let mut b = load_batch(ds, &refs, &vcfg, excluded, table, names)?;
+        let mut b = load_batch(ds, &refs, &vcfg, excluded, table, names, kernel.is_some())?;
         let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
-        let l = bce_with_logits(m.forward_sparse(x, &b.sparse, g, table_t.clone()), y, cfg.optim.pos_weight);
+        let logits = match (kernel.as_deref_mut(), &b.plan) {
+            (Some(k), Some(plan)) => crate::model::host::forward(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g),
+            _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
+        };
+        let l = bce_with_logits(logits, y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
         n += b.n;
     }

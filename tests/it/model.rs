@@ -118,3 +118,122 @@ fn sparse_fast_path_equals_the_folded_dense_path() {
     let d = max_diff(fast, &a);
     assert!(d < 1e-4, "max |Δ| = {d}");
 }
+
+/// A batch of 2 with uniform patches (whole patches of one class or explored, weight 1) and
+/// mixed ones (several classes per cell, fractional weights): planes `[2, 2, 32, 32]`, entries.
+fn kernel_batch(seed: u64, classes: usize) -> (Vec<f32>, ovexp::model::SparseClasses) {
+    use rand::{RngExt, SeedableRng};
+    let (m, p) = (32usize, 8usize);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut planes = vec![0f32; 2 * 2 * m * m];
+    let mut sparse = ovexp::model::SparseClasses::default();
+    for b in 0..2 {
+        for px in 0..m * m {
+            let (r, c) = (px / m, px % m);
+            let patch = (r / p) * (m / p) + c / p;
+            if patch % 3 == 0 {
+                planes[(b * 2 + 1) * m * m + px] = 1.0; // explored, uniform over the patch
+                sparse.push(b, px, patch % classes, 1.0, m, p); // one class, uniform
+            } else {
+                if rng.random_bool(0.3) {
+                    planes[(b * 2) * m * m + px] = rng.random_range(0.2..1.0);
+                }
+                planes[(b * 2 + 1) * m * m + px] = rng.random_range(0.0..1.0);
+                let k1 = rng.random_range(0..classes);
+                let w = rng.random_range(0.1..1.0f32);
+                sparse.push(b, px, k1, w, m, p);
+                if rng.random_bool(0.5) {
+                    sparse.push(b, px, (k1 + 1) % classes, 1.0 - w, m, p);
+                }
+            }
+        }
+    }
+    (planes, sparse)
+}
+
+#[test]
+fn patch_kernel_forward_equals_the_sparse_path() {
+    use ovexp::model::patch_kernel::{PatchKernel, PatchPlan};
+    let device = Device::flex();
+    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
+    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
+    let (_, gv) = io_tensor::<2>("g", &device);
+    let (_, tv) = io_tensor::<2>("table", &device); // [5, 8]
+    let (planes, sparse) = kernel_batch(3, 5);
+    let plan = PatchPlan::new(&planes, &sparse, 2, 32, 8);
+    let (rows, uniform) = plan.counts();
+    assert!(uniform > 0 && rows > 0, "both kernel branches run ({rows} rows, {uniform} uniform patches)");
+    let mut kernel = PatchKernel::new(model.patch_weight_host(), cfg.embed_dim + 2, 64, cfg.patch_dim);
+    let mut tokens = Vec::new();
+    kernel.forward(&plan, &tv, &mut tokens);
+    let g = Tensor::<2>::from_data(TensorData::new(gv.clone(), [2, 8]), &device);
+    let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, cfg.patch_dim]), &device);
+    let fast = model.forward_tokens(t, g.clone());
+    let table = Tensor::<2>::from_data(TensorData::new(tv, [5, 8]), &device);
+    let reference = model.forward_sparse(Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device), &sparse, g, table);
+    let d = max_diff(fast, &reference.into_data().try_to_vec::<f32>().unwrap());
+    assert!(d < 1e-4, "max |Δ| = {d}");
+}
+
+#[test]
+fn host_training_steps_equal_burn_autodiff_and_adamw() {
+    use burn::optim::{AdamWConfig, GradientsParams};
+    use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
+    use ovexp::train::bce_with_logits;
+    let device = Device::flex().autodiff();
+    let cfg = ModelConfig { embed_dim: 8, patch: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, dropout: 0.0, crop: 32, ..ModelConfig::default() }.with_patch(8);
+    device.seed(11);
+    let init = cfg.init(&device);
+    let table_v: Vec<f32> = (0..5 * 8).map(|i| ((i * 37 % 11) as f32 - 5.0) / 10.0).collect();
+    let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [5, 8]), &device);
+    let goal = Tensor::<2>::from_data(TensorData::new((0..16).map(|i| (i as f32 - 8.0) / 9.0).collect::<Vec<_>>(), [2, 8]), &device);
+    let clip = Some(0.05f32); // small enough to bite
+    let new_optim = || AdamWConfig::new().with_weight_decay(1e-2).with_epsilon(1e-8).with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(0.05))).init();
+    let (mut opt_a, mut opt_b) = (new_optim(), new_optim());
+    let (mut a, mut b) = (init.clone(), init);
+    let mut kernel = PatchKernel::new(b.patch_weight_host(), 10, 64, 16);
+    let kopt = AdamW::new(1e-2, 1e-8, clip);
+    for step in 0..3 {
+        let (planes, sparse) = kernel_batch(20 + step, 5);
+        let target: Vec<f32> = (0..2 * 32 * 32).map(|i| ((i * 7919) % 13 == 0) as u8 as f32).collect();
+        let y = Tensor::<4>::from_data(TensorData::new(target, [2, 1, 32, 32]), &device);
+        let lr = 1e-2;
+        // reference: burn end to end
+        let x = Tensor::<4>::from_data(TensorData::new(planes.clone(), [2, 2, 32, 32]), &device);
+        let loss = bce_with_logits(a.forward_sparse(x, &sparse, goal.clone(), table.clone()), y.clone(), None);
+        let grads = GradientsParams::from_grads(loss.backward(), &a);
+        a = opt_a.step(lr, a, grads);
+        // host: patch embedding and attention kernels, the rest in burn by segments
+        let plan = PatchPlan::new(&planes, &sparse, 2, 32, 8);
+        let mut tokens = Vec::new();
+        kernel.forward(&plan, &table_v, &mut tokens);
+        let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, 16]), &device);
+        let out = ovexp::model::host::forward_backward(&b, t, goal.clone(), |logits| bce_with_logits(logits, y, None), step);
+        kernel.backward(&plan, &out.dtokens);
+        kernel.step(lr, &kopt);
+        b = opt_b.step(lr, b, out.grads);
+    }
+    let wa = a.patch_weight_host();
+    let scale = wa.iter().fold(0f32, |m, x| m.max(x.abs()));
+    let d = wa.iter().zip(&kernel.weight).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    assert!(d < 1e-5 * scale.max(1.0), "patch weights after 3 steps differ by {d}");
+    let b = b.with_patch_weight(kernel.weight.clone());
+    for ((name, _, va), (_, _, vb)) in checkpoint::state_dict(&a).into_iter().zip(checkpoint::state_dict(&b)) {
+        let d = va.iter().zip(&vb).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        // Adam normalises each gradient, so float-order differences in near-zero gradients show
+        // up at ~1e-5 after a few lr = 1e-2 steps; 1e-4 is 1 % of one step.
+        assert!(d < 1e-4, "{name} differs by {d}");
+    }
+}
+
+#[test]
+fn host_attention_inference_equals_the_burn_model() {
+    let device = Device::flex();
+    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
+    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
+    let (g, _) = io_tensor::<2>("g", &device);
+    let t = Tensor::<3>::random([2, 16, cfg.patch_dim], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let reference = model.forward_tokens(t.clone(), g.clone()).into_data().try_to_vec::<f32>().unwrap();
+    let d = max_diff(ovexp::model::host::forward(&model, t, g), &reference);
+    assert!(d < 1e-4, "max |Δ| = {d}");
+}

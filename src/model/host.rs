@@ -1,0 +1,117 @@
+//! The CPU training step: burn for the small dense layers, host kernels for the two parts
+//! burn is slow at on a CPU — the patch embedding ([`super::patch_kernel`]) and the attention
+//! core ([`super::attention`]).
+//!
+//! The graph runs in segments cut at each attention core: segment 0 is conditioning + the
+//! first input projection, segment `s` is layer `s − 1`'s output side + layer `s`'s input
+//! projection, the last one ends with the decoder and the loss. Each segment starts from
+//! fresh leaf tensors; the backward pass runs the segments last to first, passing the
+//! gradient of each cut through the host attention backward and into the previous segment
+//! as a surrogate `Σ out · ∂out`. The parameter gradients are the same as one autodiff pass
+//! over [`GoalPredictor::forward_tokens`] (tested in `tests/it/model.rs`).
+
+use burn::optim::{GradientsAccumulator, GradientsParams};
+use burn::tensor::{Tensor, TensorData};
+
+use super::GoalPredictor;
+use super::attention::{self, AttentionShape};
+
+fn host<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
+    t.to_data().convert::<f32>().try_into_vec::<f32>().expect("f32 tensor")
+}
+
+fn leaf(v: Vec<f32>, dims: [usize; 3], like: &Tensor<3>) -> Tensor<3> {
+    Tensor::<3>::from_data(TensorData::new(v, dims), &like.device()).require_grad()
+}
+
+/// What one training step's forward + backward produced.
+pub struct StepGrads {
+    /// The loss value.
+    pub loss: f64,
+    /// Gradients of every burn parameter the step used (all but the patch-embedding weight).
+    pub grads: GradientsParams,
+    /// Gradient of the token embeddings `[B·n, D]`, for the patch kernel's backward.
+    pub dtokens: Vec<f32>,
+}
+
+fn shape(model: &GoalPredictor, layer: usize, b: usize, n: usize, width: usize, dropout: bool, seed: u64) -> AttentionShape {
+    let l = &model.encoder.layers[layer];
+    AttentionShape {
+        batch: b,
+        tokens: n,
+        heads: l.heads,
+        width,
+        dropout: if dropout { l.dropout.prob as f32 } else { 0.0 },
+        seed: seed ^ (layer as u64 + 1).wrapping_mul(0xA076_1D64_78BD_642F),
+    }
+}
+
+/// Forward + backward on an autodiff device.
+///
+/// `tokens [B, n, D]` are the patch embeddings without bias; `loss` maps the logits
+/// `[B, 1, M, M]` to a scalar. `seed` drives the attention dropout (burn's own dropout layers
+/// use the device's seed).
+pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, loss: impl FnOnce(Tensor<4>) -> Tensor<1>, seed: u64) -> StepGrads {
+    let [b, n, _] = tokens.dims();
+    let g = (n as f64).sqrt().round() as usize;
+    let tokens = tokens.require_grad();
+    let mut acc = GradientsAccumulator::<GoalPredictor>::new();
+    // Forward, segment by segment; keep each segment's outputs (graph) and cut inputs (leaves).
+    let z0 = model.condition(tokens.clone() + model.patch_embed.bias.val().unsqueeze::<3>(), goal);
+    let width = z0.dims()[2];
+    let mut outs: Vec<(Tensor<3>, Tensor<2>)> = Vec::new(); // (z_s, qkv_s) per layer
+    let mut saved = Vec::new();
+    let mut cuts: Vec<(Tensor<3>, Tensor<3>)> = Vec::new(); // (z leaf, ctx leaf) after layer s
+    let mut z = z0;
+    for (i, layer) in model.encoder.layers.iter().enumerate() {
+        let qkv = layer.qkv(z.clone());
+        let s = shape(model, i, b, n, width, true, seed);
+        let (ctx, sv) = attention::forward(&host(&qkv), &s);
+        let (zl, cl) = (leaf(host(&z), [b, n, width], &z), leaf(ctx, [b, n, width], &z));
+        outs.push((z, qkv));
+        saved.push(sv);
+        z = layer.finish(zl.clone(), cl.clone(), model.gelu);
+        cuts.push((zl, cl));
+    }
+    let l = loss(model.decode(z, [b, g, g]));
+    let loss_value = host(&l)[0] as f64;
+    // Backward, last segment first.
+    let mut grads = l.backward();
+    for i in (0..model.encoder.layers.len()).rev() {
+        let (zl, cl) = &cuts[i];
+        let dz = zl.grad(&grads).map(|t| host(&t));
+        let dctx = cl.grad(&grads).map(|t| host(&t));
+        acc.accumulate(model, GradientsParams::from_grads(grads, model));
+        let (z_s, qkv_s) = &outs[i];
+        let s = shape(model, i, b, n, width, true, seed);
+        let dctx = dctx.unwrap_or_else(|| vec![0.0; b * n * width]);
+        let dqkv = attention::backward(&host(qkv_s), &dctx, &saved[i], &s);
+        let device = z_s.device();
+        let mut surrogate = (qkv_s.clone() * Tensor::<2>::from_data(TensorData::new(dqkv, [b * n, 3 * width]), &device)).sum();
+        if let Some(dz) = dz {
+            surrogate = surrogate + (z_s.clone() * Tensor::<3>::from_data(TensorData::new(dz, [b, n, width]), &device)).sum();
+        }
+        grads = surrogate.backward();
+    }
+    let dtokens = tokens.grad(&grads).map(|t| host(&t)).unwrap_or_else(|| vec![0.0; tokens.shape().num_elements()]);
+    acc.accumulate(model, GradientsParams::from_grads(grads, model));
+    StepGrads { loss: loss_value, grads: acc.grads(), dtokens }
+}
+
+/// Inference with the host attention (no dropout), on any CPU device.
+///
+/// # Shapes
+/// tokens `[B, n, D]` (no bias), goal `[B, C]` → logits `[B, 1, M, M]`.
+pub fn forward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<4> {
+    let [b, n, _] = tokens.dims();
+    let g = (n as f64).sqrt().round() as usize;
+    let mut z = model.condition(tokens + model.patch_embed.bias.val().unsqueeze::<3>(), goal);
+    let width = z.dims()[2];
+    for (i, layer) in model.encoder.layers.iter().enumerate() {
+        let qkv = layer.qkv(z.clone());
+        let (ctx, _) = attention::forward(&host(&qkv), &shape(model, i, b, n, width, false, 0));
+        let ctx = Tensor::<3>::from_data(TensorData::new(ctx, [b, n, width]), &z.device());
+        z = layer.finish(z, ctx, model.gelu);
+    }
+    model.decode(z, [b, g, g])
+}

@@ -1,0 +1,388 @@
+//! A CPU kernel for the patch embedding of the sparse training path, outside burn's autodiff.
+//!
+//! The patch embedding holds ~99 % of the model's parameters (`[C + 2, P², D]`, 50 M at
+//! C = 384) but its input is sparse: two structural planes and a few class weights per cell.
+//! burn's generic path spends most of a step there (the folded matmul, a gather/scatter through
+//! autodiff, and AdamW over 50 M weights as ~15 tensor ops). This kernel does the same
+//! arithmetic directly:
+//!
+//! - **forward**: `W'_k = E_k·W` for the classes the batch uses (one GEMM), then every token is
+//!   the sum of its entries' folded rows; a patch lying entirely inside one class with weight 1
+//!   (most of a map: background `other`, open floor) adds one precomputed row sum instead of P²
+//!   rows;
+//! - **backward**: the gradient of the folded rows `G` is the transpose scatter, and
+//!   `∂W = Eᵀ·G` (one GEMM);
+//! - **AdamW**: one fused pass over the weights, the same update as burn's `AdamW` (and
+//!   PyTorch's), with optional per-tensor gradient-norm clipping as burn applies it.
+//!
+//! [`PatchPlan`] (the batch's sparse structure) is built on a loader thread; the training step
+//! feeds the kernel's tokens into the rest of the model as a leaf tensor and hands their
+//! gradient back ([`super::GoalPredictor::forward_tokens`]). Tested equal to
+//! [`super::GoalPredictor::forward_sparse`] and to burn's AdamW step in `tests/it/model.rs`.
+
+use rayon::prelude::*;
+
+use super::SparseClasses;
+
+/// The sparse patch-embedding input of one batch, grouped for the kernel.
+///
+/// Rows are `block·P² + offset`: blocks 0 and 1 are the obstacle and explored planes, block
+/// `2 + s` is the `s`-th class of [`Self::used`].
+#[derive(Debug, Clone, Default)]
+pub struct PatchPlan {
+    /// Tokens in the batch (B·n).
+    pub tokens: usize,
+    /// Patch area P².
+    pub patch_area: usize,
+    /// Class ids present in the batch, sorted.
+    pub used: Vec<u32>,
+    tok_ptr: Vec<usize>,
+    tok_row: Vec<u32>,
+    tok_val: Vec<f32>,
+    uni_ptr: Vec<usize>,
+    uni_block: Vec<u32>,
+    row_ptr: Vec<usize>,
+    row_tok: Vec<u32>,
+    row_val: Vec<f32>,
+}
+
+impl PatchPlan {
+    /// Groups a batch: `planes [B, 2, M, M]` (obstacle, explored) and the class entries.
+    pub fn new(planes: &[f32], sparse: &SparseClasses, batch: usize, m: usize, p: usize) -> Self {
+        let pp = p * p;
+        let g = m / p;
+        let n = g * g;
+        let tokens = batch * n;
+        let mut used: Vec<u32> = sparse.class.clone();
+        used.sort_unstable();
+        used.dedup();
+        let mut slot = vec![0u32; used.last().map_or(0, |&c| c as usize + 1)];
+        for (i, &c) in used.iter().enumerate() {
+            slot[c as usize] = i as u32;
+        }
+        // Every entry as (token, row, value), counting-sorted by token.
+        let mut count = vec![0usize; tokens + 1];
+        let structural = |f: &mut dyn FnMut(usize, u32, f32)| {
+            for b in 0..batch {
+                for ch in 0..2 {
+                    let plane = &planes[(b * 2 + ch) * m * m..(b * 2 + ch + 1) * m * m];
+                    for (px, &v) in plane.iter().enumerate() {
+                        if v != 0.0 {
+                            let (r, c) = (px / m, px % m);
+                            f(b * n + (r / p) * g + c / p, (ch * pp + (r % p) * p + c % p) as u32, v);
+                        }
+                    }
+                }
+            }
+        };
+        structural(&mut |t, _, _| count[t + 1] += 1);
+        for &t in &sparse.token {
+            count[t as usize + 1] += 1;
+        }
+        for i in 0..tokens {
+            count[i + 1] += count[i];
+        }
+        let total = count[tokens];
+        let mut fill = count.clone();
+        let mut rows = vec![0u32; total];
+        let mut vals = vec![0f32; total];
+        structural(&mut |t, r, v| {
+            rows[fill[t]] = r;
+            vals[fill[t]] = v;
+            fill[t] += 1;
+        });
+        for i in 0..sparse.len() {
+            let t = sparse.token[i] as usize;
+            rows[fill[t]] = (2 + slot[sparse.class[i] as usize]) * pp as u32 + sparse.offset[i];
+            vals[fill[t]] = sparse.value[i];
+            fill[t] += 1;
+        }
+        // Per token: sort by row, split off blocks covered uniformly with weight 1.
+        let mut plan = PatchPlan { tokens, patch_area: pp, used, ..Default::default() };
+        plan.tok_ptr.push(0);
+        plan.uni_ptr.push(0);
+        let mut order: Vec<(u32, f32)> = Vec::new();
+        for t in 0..tokens {
+            order.clear();
+            order.extend(rows[count[t]..count[t + 1]].iter().copied().zip(vals[count[t]..count[t + 1]].iter().copied()));
+            order.sort_unstable_by_key(|e| e.0);
+            let mut i = 0;
+            while i < order.len() {
+                let block = order[i].0 / pp as u32;
+                let mut j = i;
+                while j < order.len() && order[j].0 / pp as u32 == block {
+                    j += 1;
+                }
+                let group = &order[i..j];
+                if group.len() == pp && group.iter().all(|e| e.1 == 1.0) {
+                    plan.uni_block.push(block);
+                } else {
+                    plan.tok_row.extend(group.iter().map(|e| e.0));
+                    plan.tok_val.extend(group.iter().map(|e| e.1));
+                }
+                i = j;
+            }
+            plan.tok_ptr.push(plan.tok_row.len());
+            plan.uni_ptr.push(plan.uni_block.len());
+        }
+        // The transpose (by row) of the non-uniform entries, for the backward scatter.
+        let n_rows = plan.blocks() * pp;
+        let mut rc = vec![0usize; n_rows + 1];
+        for &r in &plan.tok_row {
+            rc[r as usize + 1] += 1;
+        }
+        for i in 0..n_rows {
+            rc[i + 1] += rc[i];
+        }
+        let mut fill = rc.clone();
+        plan.row_tok = vec![0; plan.tok_row.len()];
+        plan.row_val = vec![0.0; plan.tok_row.len()];
+        for t in 0..tokens {
+            for e in plan.tok_ptr[t]..plan.tok_ptr[t + 1] {
+                let r = plan.tok_row[e] as usize;
+                plan.row_tok[fill[r]] = t as u32;
+                plan.row_val[fill[r]] = plan.tok_val[e];
+                fill[r] += 1;
+            }
+        }
+        plan.row_ptr = rc;
+        plan
+    }
+
+    /// Row blocks: obstacle, explored, then one per used class.
+    pub fn blocks(&self) -> usize {
+        2 + self.used.len()
+    }
+
+    /// (entries summed row by row, patches added as one precomputed row sum).
+    pub fn counts(&self) -> (usize, usize) {
+        (self.tok_row.len(), self.uni_block.len())
+    }
+}
+
+/// AdamW settings (burn's and PyTorch's update; β = (0.9, 0.999)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdamW {
+    pub weight_decay: f32,
+    pub epsilon: f32,
+    pub beta_1: f32,
+    pub beta_2: f32,
+    /// Clip the gradient's L2 norm to this (burn's `GradientClipping::Norm`, per tensor).
+    pub clip_norm: Option<f32>,
+}
+
+impl AdamW {
+    pub fn new(weight_decay: f32, epsilon: f32, clip_norm: Option<f32>) -> Self {
+        AdamW { weight_decay, epsilon, beta_1: 0.9, beta_2: 0.999, clip_norm }
+    }
+}
+
+/// The patch-embedding weight `[C + 2, P², D]` with its AdamW moments, trained on the host.
+#[derive(Debug, Clone)]
+pub struct PatchKernel {
+    /// Channels C + 2.
+    pub cin: usize,
+    pub patch_area: usize,
+    pub dim: usize,
+    pub weight: Vec<f32>,
+    pub moment_1: Vec<f32>,
+    pub moment_2: Vec<f32>,
+    /// AdamW steps taken.
+    pub time: i32,
+    grad: Vec<f32>,
+    folded: Vec<f32>,
+    sums: Vec<f32>,
+    table_used: Vec<f32>,
+}
+
+/// `dst += a·src`, vectorised for the CPU it runs on.
+#[inline]
+fn axpy(a: f32, src: &[f32], dst: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            unsafe { axpy_avx2(a, src, dst) };
+            return;
+        }
+    }
+    axpy_plain(a, src, dst);
+}
+
+#[inline(always)]
+fn axpy_plain(a: f32, src: &[f32], dst: &mut [f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += a * s;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn axpy_avx2(a: f32, src: &[f32], dst: &mut [f32]) {
+    axpy_plain(a, src, dst);
+}
+
+/// Row-major `dst [m, n] = lhs [m, k] · rhs [k, n]`, where `lhs` may be given transposed.
+fn matmul(dst: &mut [f32], lhs: &[f32], lhs_transposed: bool, rhs: &[f32], m: usize, k: usize, n: usize) {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n, "matmul operand sizes");
+    let (lhs_cs, lhs_rs) = if lhs_transposed { (m as isize, 1) } else { (1, k as isize) };
+    // SAFETY: the asserts above keep every access inside the slices.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            lhs.as_ptr(),
+            lhs_cs,
+            lhs_rs,
+            rhs.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::Rayon(rayon::current_num_threads()),
+        );
+    }
+}
+
+impl PatchKernel {
+    /// A kernel holding `weight [cin, patch_area, dim]` with fresh AdamW state.
+    pub fn new(weight: Vec<f32>, cin: usize, patch_area: usize, dim: usize) -> Self {
+        assert_eq!(weight.len(), cin * patch_area * dim, "patch weight size");
+        let len = weight.len();
+        PatchKernel {
+            cin,
+            patch_area,
+            dim,
+            weight,
+            moment_1: vec![0.0; len],
+            moment_2: vec![0.0; len],
+            time: 0,
+            grad: Vec::new(),
+            folded: Vec::new(),
+            sums: Vec::new(),
+            table_used: Vec::new(),
+        }
+    }
+
+    fn embed_dim(&self) -> usize {
+        self.cin - 2
+    }
+
+    /// Weight row `row` of the plan's row space (structural rows from the weight itself,
+    /// class rows from the folded table).
+    #[inline]
+    fn row<'a>(weight: &'a [f32], folded: &'a [f32], row: usize, pp: usize, d: usize) -> &'a [f32] {
+        if row < 2 * pp { &weight[row * d..(row + 1) * d] } else { &folded[(row - 2 * pp) * d..(row - 2 * pp + 1) * d] }
+    }
+
+    /// Token embeddings without bias, `[B·n, D]` row-major. `table [K, C]` holds the class
+    /// embeddings indexed by class id.
+    pub fn forward(&mut self, plan: &PatchPlan, table: &[f32], tokens: &mut Vec<f32>) {
+        let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
+        assert_eq!(plan.patch_area, pp, "plan built for another patch size");
+        let k = plan.used.len();
+        self.table_used.clear();
+        for &cls in &plan.used {
+            self.table_used.extend_from_slice(&table[cls as usize * c..(cls as usize + 1) * c]);
+        }
+        self.folded.resize(k * pp * d, 0.0);
+        if k > 0 {
+            matmul(&mut self.folded, &self.table_used, false, &self.weight[2 * pp * d..], k, c, pp * d);
+        }
+        let (weight, folded) = (&self.weight, &self.folded);
+        self.sums.resize(plan.blocks() * d, 0.0);
+        self.sums.par_chunks_mut(d).enumerate().for_each(|(block, s)| {
+            s.fill(0.0);
+            for o in 0..pp {
+                axpy(1.0, Self::row(weight, folded, block * pp + o, pp, d), s);
+            }
+        });
+        let sums = &self.sums;
+        tokens.resize(plan.tokens * d, 0.0);
+        tokens.par_chunks_mut(d).enumerate().for_each(|(t, dst)| {
+            dst.fill(0.0);
+            for &block in &plan.uni_block[plan.uni_ptr[t]..plan.uni_ptr[t + 1]] {
+                axpy(1.0, &sums[block as usize * d..(block as usize + 1) * d], dst);
+            }
+            for e in plan.tok_ptr[t]..plan.tok_ptr[t + 1] {
+                axpy(plan.tok_val[e], Self::row(weight, folded, plan.tok_row[e] as usize, pp, d), dst);
+            }
+        });
+    }
+
+    /// The weight gradient for the token gradient `dtok [B·n, D]` of the last [`Self::forward`]
+    /// (same plan), into the kernel's gradient buffer; returns it.
+    pub fn backward(&mut self, plan: &PatchPlan, dtok: &[f32]) -> &[f32] {
+        let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
+        let k = plan.used.len();
+        assert_eq!(dtok.len(), plan.tokens * d, "token gradient size");
+        // Uniform patches: one gradient row per block, spread over its P² rows below.
+        let mut uniform = vec![0f32; plan.blocks() * d];
+        for t in 0..plan.tokens {
+            for &block in &plan.uni_block[plan.uni_ptr[t]..plan.uni_ptr[t + 1]] {
+                axpy(1.0, &dtok[t * d..(t + 1) * d], &mut uniform[block as usize * d..(block as usize + 1) * d]);
+            }
+        }
+        self.grad.resize(self.weight.len(), 0.0);
+        // Row gradients: structural rows straight into ∂W, class rows into the folded buffer.
+        let scatter = |row: usize, g: &mut [f32]| {
+            g.copy_from_slice(&uniform[(row / pp) * d..(row / pp + 1) * d]);
+            for e in plan.row_ptr[row]..plan.row_ptr[row + 1] {
+                let t = plan.row_tok[e] as usize;
+                axpy(plan.row_val[e], &dtok[t * d..(t + 1) * d], g);
+            }
+        };
+        self.grad[..2 * pp * d].par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(r, g));
+        self.folded.resize(k * pp * d, 0.0);
+        self.folded.par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(2 * pp + r, g));
+        // ∂W_classes = Eᵀ·G: every class row of W gets gradient, not only the used ones.
+        let gc = &mut self.grad[2 * pp * d..];
+        if k > 0 {
+            matmul(gc, &self.table_used, true, &self.folded, c, k, pp * d);
+        } else {
+            gc.fill(0.0);
+        }
+        &self.grad
+    }
+
+    /// One AdamW step with the gradient of the last [`Self::backward`].
+    pub fn step(&mut self, lr: f64, opt: &AdamW) {
+        assert_eq!(self.grad.len(), self.weight.len(), "step before backward");
+        let scale = match opt.clip_norm {
+            Some(max) => {
+                let norm = self.grad.par_chunks(1 << 16).map(|g| g.iter().map(|x| (*x as f64) * (*x as f64)).sum::<f64>()).sum::<f64>().sqrt() as f32;
+                (max / (norm + f32::MIN_POSITIVE)).min(1.0)
+            }
+            None => 1.0,
+        };
+        self.time += 1;
+        let (b1, b2, eps) = (opt.beta_1, opt.beta_2, opt.epsilon);
+        let bc1 = 1.0 - b1.powi(self.time);
+        let bc2 = 1.0 - b2.powi(self.time);
+        let decay = (1.0 - lr * opt.weight_decay as f64) as f32;
+        let lr = lr as f32;
+        const CHUNK: usize = 1 << 14;
+        self.weight
+            .par_chunks_mut(CHUNK)
+            .zip(self.moment_1.par_chunks_mut(CHUNK))
+            .zip(self.moment_2.par_chunks_mut(CHUNK))
+            .zip(self.grad.par_chunks(CHUNK))
+            .for_each(|(((w, m1), m2), g)| {
+                for i in 0..w.len() {
+                    let g = g[i] * scale;
+                    m1[i] = m1[i] * b1 + g * (1.0 - b1);
+                    m2[i] = m2[i] * b2 + g * g * (1.0 - b2);
+                    let delta = (m1[i] / bc1) / ((m2[i] / bc2).sqrt() + eps);
+                    w[i] = w[i] * decay - delta * lr;
+                }
+            });
+    }
+}
