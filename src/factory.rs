@@ -20,7 +20,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
 use crate::scene::{self, LoadOptions, Scene, SceneSource};
@@ -189,21 +188,12 @@ impl Drop for DirLock {
     }
 }
 
-fn hash_seed(parts: &[&[u8]]) -> u64 {
-    let mut h = Sha256::new();
-    for p in parts {
-        h.update((p.len() as u64).to_le_bytes());
-        h.update(p);
-    }
-    u64::from_le_bytes(h.finalize()[..8].try_into().expect("8 bytes"))
-}
-
 /// Split of a scene found outside split folders: deterministic by id.
 fn split_for(src: &SceneSource, val_fraction: f32) -> String {
     if let Some(s) = &src.split {
         return if s == "train" { "train".into() } else { "val".into() };
     }
-    let u = (hash_seed(&[src.id.as_bytes()]) >> 11) as f64 / (1u64 << 53) as f64;
+    let u = (crate::io::hash_seed(&[src.id.as_bytes()]) >> 11) as f64 / (1u64 << 53) as f64;
     if u < val_fraction as f64 { "val".into() } else { "train".into() }
 }
 
@@ -225,7 +215,7 @@ pub struct EpisodeOutput {
 
 /// Runs one exploration episode and encodes its record.
 pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, episode: u32) -> Result<EpisodeOutput> {
-    let seed = hash_seed(&[&cfg.seed.to_le_bytes(), scene_id.as_bytes(), &episode.to_le_bytes()]);
+    let seed = crate::io::hash_seed(&[&cfg.seed.to_le_bytes(), scene_id.as_bytes(), &episode.to_le_bytes()]);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cells = world.nav.navigable_cells();
     if cells.is_empty() {

@@ -181,7 +181,7 @@ pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result
 
 /// Colours of a categorical map cell: unexplored white, explored light grey, obstacle dark grey,
 /// categories by palette (strongest category wins).
-fn map_pixels(map: &crate::mapping::CategoricalMap) -> Vec<[u8; 3]> {
+pub(crate) fn map_pixels(map: &crate::mapping::CategoricalMap) -> Vec<[u8; 3]> {
     let n = map.frame.size * map.frame.size;
     let mut px = vec![[255u8; 3]; n];
     for i in 0..n {
@@ -208,7 +208,7 @@ fn map_pixels(map: &crate::mapping::CategoricalMap) -> Vec<[u8; 3]> {
 }
 
 /// Bounding box (rows, cols) of the explored or occupied area, padded, for cropping renders.
-fn content_box(maps: &[&crate::mapping::CategoricalMap]) -> (usize, usize, usize, usize) {
+pub(crate) fn content_box(maps: &[&crate::mapping::CategoricalMap]) -> (usize, usize, usize, usize) {
     let m = maps[0].frame.size;
     let (mut r0, mut r1, mut c0, mut c1) = (m, 0, m, 0);
     for map in maps {

@@ -61,3 +61,20 @@ mod tests {
         assert_eq!(names.len(), 1, "{names:?}");
     }
 }
+
+/// A stable 64-bit seed from byte strings (SHA-256, length-prefixed parts), independent of
+/// platform and thread count.
+pub fn hash_seed(parts: &[&[u8]]) -> u64 {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update((p.len() as u64).to_le_bytes());
+        h.update(p);
+    }
+    u64::from_le_bytes(h.finalize()[..8].try_into().expect("8 bytes"))
+}
+
+/// [`hash_seed`] of one byte string.
+pub fn hash64(bytes: &[u8]) -> u64 {
+    hash_seed(&[bytes])
+}

@@ -1,9 +1,231 @@
-//! Evaluation: long-term goal selection (paper Eq. 6 / PEANUT) and Habitat ObjectNav episode
-//! files. (Offline metrics and closed-loop navigation build on these.)
+//! `ovexp-eval checkpoints`: every checkpoint of a run scored on the held-out scenes, for seen
+//! and unseen goal categories — offline goal-prediction metrics ([`offline`]) and closed-loop
+//! ObjectNav in our simulator ([`nav`]) — beside the baselines (frontier exploration, random
+//! goals, ground-truth upper bound), with long-term goals chosen by Eq. 6 ([`policy`]).
+//! Outputs: a table, `eval.json`, `eval.csv`, `eval.png` and episode renders ([`report`]).
+//! Habitat ObjectNav episode files are read by [`episodes`].
 
 pub mod episodes;
+pub mod nav;
+pub mod offline;
+pub mod policy;
+pub mod report;
 
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::scene::{self, LoadOptions};
 use crate::sim::geodesic_distance;
+use crate::store::Dataset;
+use crate::vocab::Vocabulary;
+use crate::{Error, Result};
+use nav::{NavConfig, NavEpisode, NavResult, NavSummary, NavWorld};
+use policy::{GoalPolicy, Predictor};
+use report::Row;
+
+/// `ovexp-eval checkpoints` options.
+#[derive(Debug, Clone)]
+pub struct CheckpointsJob {
+    /// Run folders (`ovexp-train fit --out`) or checkpoint files.
+    pub runs: Vec<PathBuf>,
+    /// Dataset whose held-out scenes are used (default: the one the first run trained on).
+    pub data: Option<PathBuf>,
+    /// Episodes per held-out scene and goal split.
+    pub episodes: usize,
+    /// Offline cases per goal split.
+    pub offline_cases: usize,
+    /// Scene split to evaluate on (`val`).
+    pub split: String,
+    pub out: PathBuf,
+    pub seed: u64,
+    /// Episode renders to write for the last checkpoint.
+    pub renders: usize,
+    pub nav: NavConfig,
+    pub progress: bool,
+}
+
+/// Everything `eval.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub checkpoints: Vec<String>,
+    pub dataset: String,
+    pub scenes: Vec<String>,
+    pub skipped_scenes: Vec<String>,
+    pub episodes: Vec<NavEpisode>,
+    pub rows: Vec<Row>,
+    pub results: Vec<NavResult>,
+    pub nav_config: NavConfig,
+    pub episodes_per_second: f64,
+    pub threads: usize,
+}
+
+/// Checkpoint files of a run folder (`epoch-*.safetensors` by epoch), or the file itself.
+pub fn find_checkpoints(path: &Path) -> Result<Vec<PathBuf>> {
+    if path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let rd = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
+    let mut v: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("epoch-") && n.ends_with(".safetensors")))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(Error::format(path, "no epoch-*.safetensors checkpoints here; point at a run folder written by `ovexp-train fit`"));
+    }
+    Ok(v)
+}
+
+/// Category indices of the dataset vocabulary for the seen (ObjectNav) and unseen goal splits.
+pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<u16>, Vec<String>)>> {
+    let cats = &ds.manifest.vocab.categories;
+    let mut out = Vec::new();
+    for (name, split) in [("seen", "objectnav6"), ("unseen", "unseen")] {
+        let names: Vec<String> = vocab.split(split)?.iter().filter(|n| cats.contains(n)).cloned().collect();
+        let idx = names.iter().map(|n| cats.iter().position(|c| c == n).expect("filtered") as u16).collect();
+        out.push((name.to_string(), idx, names));
+    }
+    Ok(out)
+}
+
+/// Runs the evaluation and writes its outputs into `job.out`.
+pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
+    let mut checkpoints = Vec::new();
+    for r in &job.runs {
+        checkpoints.extend(find_checkpoints(r)?);
+    }
+    if checkpoints.is_empty() {
+        return Err(Error::Config("no run folders given: ovexp-eval checkpoints RUN_DIR ...".into()));
+    }
+    let first = Predictor::load(&checkpoints[0])?;
+    let data = match &job.data {
+        Some(d) => d.clone(),
+        None => {
+            let cfg = checkpoints[0].with_file_name("config.json");
+            let meta: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg)?).map_err(|e| Error::format(&cfg, e.to_string()))?;
+            PathBuf::from(meta.pointer("/train/data/dir").and_then(|v| v.as_str()).ok_or_else(|| Error::format(&cfg, "no train.data.dir; pass --data"))?)
+        }
+    };
+    let ds = Dataset::open(&data)?;
+    if ds.manifest.vocab.categories != first.categories {
+        return Err(Error::format(ds.root.join("manifest.json"), "the dataset's vocabulary differs from the checkpoint's"));
+    }
+    let splits = goal_splits(&ds, vocab)?;
+    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    // Held-out scenes, loaded once; a scene that fails is reported and skipped.
+    let mut scenes = Vec::new();
+    let mut skipped = Vec::new();
+    for s in ds.manifest.scenes.iter().filter(|s| s.split == job.split && s.status == "ok") {
+        // sources are recorded relative to the dataset folder when they lie inside it
+        let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
+        let loaded = scene::source::discover(&source).and_then(|src| {
+            let src = src.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
+            scene::load(&src, vocab, &LoadOptions::default())
+        });
+        match loaded {
+            Ok(sc) => scenes.push((s.id.clone(), sc)),
+            Err(e) => {
+                eprintln!("eval: skipping scene {}: {e}", s.id);
+                skipped.push(format!("{}: {e}", s.id));
+            }
+        }
+    }
+    let categories = ds.manifest.vocab.categories.len();
+    let mut worlds: Vec<NavWorld> = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
+    let mut episodes = Vec::new();
+    for (wi, w) in worlds.iter_mut().enumerate() {
+        for (name, idx, names) in &splits {
+            let goals: Vec<(u16, String, String)> = idx.iter().zip(names).map(|(&k, n)| (k, n.clone(), name.clone())).collect();
+            for e in w.episodes(&goals, job.episodes, job.seed ^ name.len() as u64, &job.nav) {
+                w.distance_to_success(e.goal, &job.nav);
+                episodes.push((wi, e));
+            }
+        }
+    }
+    let offline_splits: Vec<(String, Vec<u16>)> = splits.iter().map(|(n, i, _)| (n.clone(), i.clone())).collect();
+    let cases = offline::cases(&ds, &offline_splits, job.offline_cases, job.seed)?;
+    let t0 = std::time::Instant::now();
+    let mut n_episodes = 0usize;
+    let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(u16) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {
+        episodes
+            .par_iter()
+            .enumerate()
+            .map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(e.goal)?, &job.nav, job.seed, i < keep)))
+            .collect()
+    };
+    let mut rows = Vec::new();
+    let mut results = Vec::new();
+    let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: Vec<(String, offline::OfflineSummary)>| {
+        for (name, _, _) in &splits {
+            let nav = NavSummary::of(res.iter().filter(|r| &r.split == name));
+            rows.push(Row {
+                method: method.to_string(),
+                epoch,
+                split: name.clone(),
+                nav: (nav.episodes > 0).then_some(nav),
+                offline: off.iter().find(|o| &o.0 == name).map(|o| o.1.clone()),
+            });
+        }
+    };
+    let no_goal = |_: u16| Ok(Vec::new());
+    for (method, policy) in [("fbe", GoalPolicy::Frontier), ("random", GoalPolicy::Random)] {
+        let res = run_nav(&policy, &no_goal, 0)?;
+        n_episodes += res.len();
+        let off = offline::evaluate(&ds, &cases, &offline::Method::Policy(policy), job.seed)?;
+        summarise(&mut rows, method, None, &res, off);
+        results.extend(res);
+        if job.progress {
+            eprintln!("eval: {method} done ({:.1} s)", t0.elapsed().as_secs_f64());
+        }
+    }
+    summarise(&mut rows, "ground_truth", None, &[], offline::evaluate(&ds, &cases, &offline::Method::GroundTruth, job.seed)?);
+    let mut renders = Vec::new();
+    for (ci, path) in checkpoints.iter().enumerate() {
+        let p = if ci == 0 { None } else { Some(Predictor::load(path)?) };
+        let p = p.as_ref().unwrap_or(&first);
+        let last = ci + 1 == checkpoints.len();
+        let policy = GoalPolicy::Model(p);
+        let goal_of = |k: u16| p.goal_embedding(k);
+        let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
+        n_episodes += res.len();
+        let off = offline::evaluate(&ds, &cases, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed)?;
+        let name = policy.name();
+        summarise(&mut rows, &name, p.epoch, &res, off);
+        if last {
+            // results come in episode order
+            for (r, (wi, e)) in res.iter().zip(&episodes).filter(|(r, _)| r.map.is_some()) {
+                let w = &worlds[*wi];
+                let goal_cells: Vec<(f32, f32)> = w.ground_truth.semantic.keys().filter(|&&(_, k)| k == e.goal).map(|&(c, _)| w.ground_truth.frame.center(c)).collect();
+                let file = job.out.join(format!("episode-{}-{:03}-{}.png", r.scene, r.episode, r.split));
+                report::render_episode(r, &goal_cells, &file)?;
+                renders.push(file);
+            }
+        }
+        results.extend(res);
+        if job.progress {
+            eprintln!("eval: {name} done ({:.1} s)", t0.elapsed().as_secs_f64());
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let report = EvalReport {
+        checkpoints: checkpoints.iter().map(|p| p.display().to_string()).collect(),
+        dataset: ds.root.display().to_string(),
+        scenes: scenes.iter().map(|s| s.0.clone()).collect(),
+        skipped_scenes: skipped,
+        episodes: episodes.iter().map(|e| e.1.clone()).collect(),
+        rows,
+        results,
+        nav_config: job.nav.clone(),
+        episodes_per_second: n_episodes as f64 / secs.max(1e-9),
+        threads: rayon::current_num_threads(),
+    };
+    crate::io::write_atomic(&job.out.join("eval.json"), &serde_json::to_vec_pretty(&report).expect("serialise"))?;
+    crate::io::write_atomic(&job.out.join("eval.csv"), report::csv(&report.rows).as_bytes())?;
+    report::plot(&report.rows, &job.out.join("eval.png"))?;
+    Ok(report)
+}
 
 /// Long-term goal (paper Eq. 6, PEANUT `update_global_goal`): `argmax σ(P) · exp(−d / λ)` over
 /// unexplored cells reachable from the agent, `d` the geodesic distance on the agent's own

@@ -190,6 +190,12 @@ pub struct PatchKernel {
     /// AdamW steps taken.
     pub time: i32,
     grad: Vec<f32>,
+    scratch: KernelScratch,
+}
+
+/// Per-call buffers of [`PatchKernel::forward_with`] (one per thread for parallel inference).
+#[derive(Debug, Clone, Default)]
+pub struct KernelScratch {
     folded: Vec<f32>,
     sums: Vec<f32>,
     table_used: Vec<f32>,
@@ -266,10 +272,14 @@ impl PatchKernel {
             moment_2: vec![0.0; len],
             time: 0,
             grad: Vec::new(),
-            folded: Vec::new(),
-            sums: Vec::new(),
-            table_used: Vec::new(),
+            scratch: KernelScratch::default(),
         }
+    }
+
+    /// A kernel for inference only (no optimizer state).
+    pub fn inference(weight: Vec<f32>, cin: usize, patch_area: usize, dim: usize) -> Self {
+        assert_eq!(weight.len(), cin * patch_area * dim, "patch weight size");
+        PatchKernel { cin, patch_area, dim, weight, moment_1: Vec::new(), moment_2: Vec::new(), time: 0, grad: Vec::new(), scratch: KernelScratch::default() }
     }
 
     fn embed_dim(&self) -> usize {
@@ -286,26 +296,33 @@ impl PatchKernel {
     /// Token embeddings without bias, `[B·n, D]` row-major. `table [K, C]` holds the class
     /// embeddings indexed by class id.
     pub fn forward(&mut self, plan: &PatchPlan, table: &[f32], tokens: &mut Vec<f32>) {
+        let mut scratch = std::mem::take(&mut self.scratch);
+        self.forward_with(plan, table, tokens, &mut scratch);
+        self.scratch = scratch;
+    }
+
+    /// [`Self::forward`] with caller-owned buffers (shared kernel, several threads).
+    pub fn forward_with(&self, plan: &PatchPlan, table: &[f32], tokens: &mut Vec<f32>, scratch: &mut KernelScratch) {
         let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
         assert_eq!(plan.patch_area, pp, "plan built for another patch size");
         let k = plan.used.len();
-        self.table_used.clear();
+        scratch.table_used.clear();
         for &cls in &plan.used {
-            self.table_used.extend_from_slice(&table[cls as usize * c..(cls as usize + 1) * c]);
+            scratch.table_used.extend_from_slice(&table[cls as usize * c..(cls as usize + 1) * c]);
         }
-        self.folded.resize(k * pp * d, 0.0);
+        scratch.folded.resize(k * pp * d, 0.0);
         if k > 0 {
-            matmul(&mut self.folded, &self.table_used, false, &self.weight[2 * pp * d..], k, c, pp * d);
+            matmul(&mut scratch.folded, &scratch.table_used, false, &self.weight[2 * pp * d..], k, c, pp * d);
         }
-        let (weight, folded) = (&self.weight, &self.folded);
-        self.sums.resize(plan.blocks() * d, 0.0);
-        self.sums.par_chunks_mut(d).enumerate().for_each(|(block, s)| {
+        let (weight, folded) = (&self.weight, &scratch.folded);
+        scratch.sums.resize(plan.blocks() * d, 0.0);
+        scratch.sums.par_chunks_mut(d).enumerate().for_each(|(block, s)| {
             s.fill(0.0);
             for o in 0..pp {
                 axpy(1.0, Self::row(weight, folded, block * pp + o, pp, d), s);
             }
         });
-        let sums = &self.sums;
+        let sums = &scratch.sums;
         tokens.resize(plan.tokens * d, 0.0);
         tokens.par_chunks_mut(d).enumerate().for_each(|(t, dst)| {
             dst.fill(0.0);
@@ -341,12 +358,13 @@ impl PatchKernel {
             }
         };
         self.grad[..2 * pp * d].par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(r, g));
-        self.folded.resize(k * pp * d, 0.0);
-        self.folded.par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(2 * pp + r, g));
+        let scratch = &mut self.scratch;
+        scratch.folded.resize(k * pp * d, 0.0);
+        scratch.folded.par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(2 * pp + r, g));
         // ∂W_classes = Eᵀ·G: every class row of W gets gradient, not only the used ones.
         let gc = &mut self.grad[2 * pp * d..];
         if k > 0 {
-            matmul(gc, &self.table_used, true, &self.folded, c, k, pp * d);
+            matmul(gc, &scratch.table_used, true, &scratch.folded, c, k, pp * d);
         } else {
             gc.fill(0.0);
         }

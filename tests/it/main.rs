@@ -7,6 +7,7 @@ mod embed;
 mod episodes;
 mod factory;
 mod model;
+mod nav;
 mod glb_reader;
 mod synth_roundtrip;
 mod train;

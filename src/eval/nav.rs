@@ -1,0 +1,375 @@
+//! Closed-loop ObjectNav in our simulator: episodes (seeded start and goal, exact geodesic
+//! shortest path to the nearest success cell), the agent loop (map with the factory's sensor and
+//! mapping; a long-term goal every 10 steps or on arrival; once the goal category is in the
+//! agent's map, walk to it and stop), and the metrics Success, SPL and distance to goal.
+//!
+//! Success (Habitat ObjectNav): stop within 1 m of an instance of the goal category with a line
+//! of sight to it. Success cells are precomputed per goal on the navigation grid from the
+//! ground-truth map: navigable cells within 1 m of a goal cell whose straight line to it crosses
+//! no obstacle other than the goal object itself.
+
+use std::collections::HashMap;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::policy::{Coarse, GoalPolicy, Navigator, long_term_goal};
+use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
+use crate::scene::Scene;
+use crate::sim::sensor::{self, CameraConfig, SpanScene};
+use crate::sim::{Action, AgentConfig, NavGrid, Pose, geodesic_distance};
+use crate::vocab::Label;
+
+/// Closed-loop settings (ObjectNav HM3D values; PEANUT's planner constants).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavConfig {
+    pub max_steps: usize,
+    /// Stop within this distance of the goal with line of sight = success (m).
+    pub success_distance: f32,
+    /// A new long-term goal every this many steps …
+    pub goal_every: usize,
+    /// … or when within this distance of the current one (m).
+    pub goal_reached: f32,
+    /// The agent calls stop when its map shows the goal category this close (m).
+    pub stop_distance: f32,
+    /// Episodes start at least this far (geodesic) from success (m).
+    pub min_start_distance: f32,
+    pub agent: AgentConfig,
+    pub camera: CameraConfig,
+    pub map: MapConfig,
+}
+
+impl Default for NavConfig {
+    fn default() -> Self {
+        NavConfig {
+            max_steps: 500,
+            success_distance: 1.0,
+            goal_every: 10,
+            goal_reached: 0.75,
+            stop_distance: 0.8,
+            min_start_distance: 1.5,
+            agent: AgentConfig::default(),
+            camera: CameraConfig::default(),
+            map: MapConfig::default(),
+        }
+    }
+}
+
+/// One ObjectNav episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NavEpisode {
+    pub scene: String,
+    pub id: u32,
+    pub start: Pose,
+    pub goal: u16,
+    pub goal_name: String,
+    /// `seen` (a training goal) or `unseen`.
+    pub split: String,
+    /// Geodesic shortest path to success (m).
+    pub shortest: f32,
+}
+
+/// A scene prepared for navigation.
+pub struct NavWorld<'a> {
+    pub id: String,
+    pub scene: &'a Scene,
+    pub nav: NavGrid,
+    pub spans: SpanScene,
+    pub labels: Vec<Label>,
+    pub categories: usize,
+    /// Per goal category: geodesic distance (m) from every navigation cell to success.
+    to_success: HashMap<u16, Vec<f32>>,
+    pub ground_truth: CategoricalMap,
+}
+
+impl<'a> NavWorld<'a> {
+    pub fn new(id: &str, scene: &'a Scene, categories: usize, cfg: &NavConfig) -> Self {
+        let nav = NavGrid::build(scene, &cfg.agent);
+        let (cx, cz) = (nav.origin[0] + nav.width as f32 * nav.cell / 2.0, nav.origin[1] + nav.depth as f32 * nav.cell / 2.0);
+        let side = ((nav.width.max(nav.depth) as f32 * nav.cell / cfg.map.cell) as usize + 8).max(16);
+        let frame = MapFrame { center_x: cx, center_z: cz, size: side, cell: cfg.map.cell };
+        let ground_truth = CategoricalMap::ground_truth(scene, frame, categories, &cfg.map, cfg.camera.camera_height, nav.floor);
+        NavWorld { id: id.into(), scene, spans: SpanScene::from_scene(scene), labels: scene.label_table(), categories, to_success: HashMap::new(), ground_truth, nav }
+    }
+
+    /// Categories with at least one ground-truth cell.
+    pub fn present(&self) -> Vec<u16> {
+        let mut k: Vec<u16> = self.ground_truth.semantic.keys().map(|&(_, k)| k).collect();
+        k.sort_unstable();
+        k.dedup();
+        k
+    }
+
+    /// Navigation cells from which stopping succeeds for goal `k`.
+    pub fn success_cells(&self, k: u16, cfg: &NavConfig) -> Vec<usize> {
+        let gt = &self.ground_truth;
+        let m = gt.frame.size;
+        let goal: std::collections::HashSet<u32> = gt.semantic.keys().filter(|&&(_, c)| c == k).map(|&(cell, _)| cell).collect();
+        let blocks = |cell: u32| gt.obstacle[cell as usize] >= 128 && !goal.contains(&cell);
+        // Boundary goal cells suffice: the line to an interior cell passes a boundary one.
+        let boundary: Vec<u32> = goal
+            .iter()
+            .copied()
+            .filter(|&c| {
+                let (r, col) = (c as usize / m, c as usize % m);
+                [(r.wrapping_sub(1), col), (r + 1, col), (r, col.wrapping_sub(1)), (r, col + 1)].iter().any(|&(rr, cc)| rr >= m || cc >= m || !goal.contains(&((rr * m + cc) as u32)))
+            })
+            .collect();
+        let reach = (cfg.success_distance / self.nav.cell).ceil() as isize;
+        let mut ok = vec![false; self.nav.navigable.len()];
+        for &g in &boundary {
+            let (gx, gz) = gt.frame.center(g);
+            let Some(gc) = self.nav.cell_of(gx, gz) else { continue };
+            let (gi, gj) = ((gc % self.nav.width) as isize, (gc / self.nav.width) as isize);
+            for dj in -reach..=reach {
+                for di in -reach..=reach {
+                    let (i, j) = (gi + di, gj + dj);
+                    if i < 0 || j < 0 || i as usize >= self.nav.width || j as usize >= self.nav.depth {
+                        continue;
+                    }
+                    let c = j as usize * self.nav.width + i as usize;
+                    if ok[c] || !self.nav.navigable[c] {
+                        continue;
+                    }
+                    let (x, z) = self.nav.center(c);
+                    let d = ((x - gx).powi(2) + (z - gz).powi(2)).sqrt();
+                    if d > cfg.success_distance {
+                        continue;
+                    }
+                    let n = (d / (gt.frame.cell * 0.5)).ceil() as usize;
+                    let visible = (1..n).all(|s| {
+                        let t = s as f32 / n as f32;
+                        gt.frame.cell_of(x + (gx - x) * t, z + (gz - z) * t).is_none_or(|cell| !blocks(cell))
+                    });
+                    ok[c] = visible;
+                }
+            }
+        }
+        (0..ok.len()).filter(|&c| ok[c]).collect()
+    }
+
+    /// Geodesic distance (m) to success for goal `k` from every navigation cell (cached).
+    pub fn distance_to_success(&mut self, k: u16, cfg: &NavConfig) -> &[f32] {
+        if !self.to_success.contains_key(&k) {
+            let cells = self.success_cells(k, cfg);
+            let d: Vec<f32> = geodesic_distance(&self.nav.navigable, self.nav.width, self.nav.depth, &cells).iter().map(|v| v * self.nav.cell).collect();
+            self.to_success.insert(k, d);
+        }
+        &self.to_success[&k]
+    }
+
+    /// Seeded episodes: goals drawn from `goals` (category, split) present in the scene, starts
+    /// uniform over navigable cells at least `min_start_distance` from success.
+    pub fn episodes(&mut self, goals: &[(u16, String, String)], n: usize, seed: u64, cfg: &NavConfig) -> Vec<NavEpisode> {
+        let present = self.present();
+        let candidates: Vec<&(u16, String, String)> = goals.iter().filter(|g| present.contains(&g.0)).collect();
+        let mut out = Vec::new();
+        if candidates.is_empty() {
+            return out;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ crate::io::hash64(self.id.as_bytes()));
+        let cells = self.nav.navigable_cells();
+        for id in 0..n as u32 {
+            for _attempt in 0..20 {
+                let (k, name, split) = candidates[rng.random_range(0..candidates.len())];
+                let dist = self.distance_to_success(*k, cfg).to_vec();
+                let ok: Vec<usize> = cells.iter().copied().filter(|&c| dist[c].is_finite() && dist[c] >= cfg.min_start_distance).collect();
+                if ok.is_empty() {
+                    continue;
+                }
+                let c = ok[rng.random_range(0..ok.len())];
+                let (x, z) = self.nav.center(c);
+                let heading = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+                out.push(NavEpisode { scene: self.id.clone(), id, start: Pose { x, z, heading }, goal: *k, goal_name: name.clone(), split: split.clone(), shortest: dist[c] });
+                break;
+            }
+        }
+        out
+    }
+}
+
+/// What happened in one episode.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NavResult {
+    pub scene: String,
+    pub episode: u32,
+    pub policy: String,
+    pub goal: String,
+    pub split: String,
+    pub success: bool,
+    pub spl: f64,
+    /// Geodesic distance to success at the end (m).
+    pub distance_to_goal: f64,
+    pub steps: usize,
+    pub path_length: f64,
+    pub called_stop: bool,
+    #[serde(skip)]
+    pub trajectory: Vec<Pose>,
+    #[serde(skip)]
+    pub last_probabilities: Option<Vec<f32>>,
+    #[serde(skip)]
+    pub map: Option<CategoricalMap>,
+    #[serde(skip)]
+    pub long_term_goals: Vec<usize>,
+}
+
+/// Runs one episode with `policy`. `goal` is the goal embedding given to a model policy.
+/// `keep` keeps the final map, probabilities and trajectory for rendering.
+pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> NavResult {
+    let computed;
+    let dist: &[f32] = match world.to_success.get(&ep.goal) {
+        Some(d) => d,
+        None => {
+            let cells = world.success_cells(ep.goal, cfg);
+            computed = geodesic_distance(&world.nav.navigable, world.nav.width, world.nav.depth, &cells).iter().map(|v| v * world.nav.cell).collect::<Vec<f32>>();
+            &computed
+        }
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ crate::io::hash64(format!("{}/{}", ep.scene, ep.id).as_bytes()));
+    let frame = MapFrame { center_x: ep.start.x, center_z: ep.start.z, size: cfg.map.size, cell: cfg.map.cell };
+    let mut map = CategoricalMap::new(frame, world.categories);
+    let (mut hits, mut scratch) = (Vec::new(), FrameCounts::default());
+    let floor = world.nav.floor;
+    let mut observe = |map: &mut CategoricalMap, pose: Pose| {
+        hits.clear();
+        sensor::render(&world.spans, &cfg.camera, pose, floor, &mut hits);
+        map.integrate(&cfg.map, cfg.camera.camera_height, &hits, &world.labels, floor, (pose.x, pose.z), &mut scratch);
+    };
+    let mut pose = ep.start;
+    observe(&mut map, pose);
+    let mut trajectory = vec![pose];
+    let mut nav = Navigator::default();
+    let (mut ltg, mut since_goal) = (None::<usize>, 0usize);
+    let mut path = 0.0f64;
+    let mut called_stop = false;
+    let mut last_prob = None;
+    let mut goals_chosen = Vec::new();
+    let mut stuck = 0usize;
+    let mut steps = 0;
+    while steps < cfg.max_steps {
+        let m = map.frame.size;
+        let Some(agent_cell) = map.frame.cell_of(pose.x, pose.z).map(|c| c as usize) else { break };
+        let mut coarse = Coarse::new(&map, &nav.collisions);
+        let agent = coarse.of(agent_cell, m);
+        coarse.free(agent);
+        // The goal category on the agent's map: go there and stop when close.
+        let seen: Vec<u32> = map.semantic.iter().filter(|&(&(_, k), &v)| k == ep.goal && v > 0).map(|(&(c, _), _)| c).collect();
+        let action = if !seen.is_empty() {
+            let near = seen.iter().map(|&c| {
+                let (x, z) = map.frame.center(c);
+                ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt()
+            });
+            if near.fold(f32::INFINITY, f32::min) <= cfg.stop_distance {
+                Action::Stop
+            } else {
+                let mut targets: Vec<usize> = seen.iter().map(|&c| coarse.of(c as usize, m)).collect();
+                targets.sort_unstable();
+                targets.dedup();
+                nav.act(&coarse, &map, pose, agent, &targets).unwrap_or(Action::TurnLeft)
+            }
+        } else {
+            let reached = ltg.is_some_and(|g| {
+                let (x, z) = map.frame.center(coarse.center(g, m) as u32);
+                ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt() <= cfg.goal_reached
+            });
+            if ltg.is_none() || since_goal >= cfg.goal_every || reached {
+                let (g, prob) = long_term_goal(policy, &map, &coarse, agent, goal, &mut rng);
+                ltg = g;
+                since_goal = 0;
+                if keep {
+                    if let Some(g) = g {
+                        goals_chosen.push(coarse.center(g, m));
+                    }
+                    if prob.is_some() {
+                        last_prob = prob;
+                    }
+                }
+            }
+            since_goal += 1;
+            match ltg {
+                Some(g) => match nav.act(&coarse, &map, pose, agent, &[g]) {
+                    Some(a) => a,
+                    None => {
+                        ltg = None;
+                        Action::TurnLeft
+                    }
+                },
+                None => Action::TurnLeft,
+            }
+        };
+        steps += 1;
+        if action == Action::Stop {
+            called_stop = true;
+            break;
+        }
+        // Stuck against something the map does not show: turn away.
+        let action = if stuck >= 3 {
+            stuck = 0;
+            ltg = None;
+            if rng.random_bool(0.5) { Action::TurnLeft } else { Action::TurnRight }
+        } else {
+            action
+        };
+        let (p, collided) = world.nav.step(pose, action, &cfg.agent);
+        if collided {
+            stuck += 1;
+            nav.collided(&coarse, &map, pose, agent);
+        } else {
+            stuck = 0;
+        }
+        path += (((p.x - pose.x).powi(2) + (p.z - pose.z).powi(2)) as f64).sqrt();
+        pose = p;
+        observe(&mut map, pose);
+        trajectory.push(pose);
+    }
+    let end = world.nav.cell_of(pose.x, pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);
+    let success = called_stop && end == 0.0;
+    let shortest = ep.shortest as f64;
+    NavResult {
+        scene: ep.scene.clone(),
+        episode: ep.id,
+        policy: policy.name(),
+        goal: ep.goal_name.clone(),
+        split: ep.split.clone(),
+        success,
+        spl: if success { shortest / path.max(shortest).max(1e-9) } else { 0.0 },
+        distance_to_goal: if end.is_finite() { end as f64 } else { shortest },
+        steps,
+        path_length: path,
+        called_stop,
+        trajectory: if keep { trajectory } else { Vec::new() },
+        last_probabilities: last_prob,
+        map: keep.then_some(map),
+        long_term_goals: goals_chosen,
+    }
+}
+
+/// Mean Success, SPL and distance to goal of a set of results.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct NavSummary {
+    pub episodes: usize,
+    pub success: f64,
+    pub spl: f64,
+    pub distance_to_goal: f64,
+}
+
+impl NavSummary {
+    pub fn of<'a>(results: impl IntoIterator<Item = &'a NavResult>) -> Self {
+        let mut s = NavSummary::default();
+        for r in results {
+            s.episodes += 1;
+            s.success += r.success as u8 as f64;
+            s.spl += r.spl;
+            s.distance_to_goal += r.distance_to_goal;
+        }
+        if s.episodes > 0 {
+            let n = s.episodes as f64;
+            s.success /= n;
+            s.spl /= n;
+            s.distance_to_goal /= n;
+        }
+        s
+    }
+}

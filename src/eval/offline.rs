@@ -1,0 +1,208 @@
+//! Offline goal-prediction metrics on the held-out scenes' stored maps: per sample (an input
+//! snapshot, the agent where it was then) and goal category, BCE and average precision of the
+//! prediction over the crop around the agent (target: PEANUT's label, the goal in the episode's
+//! final map where the input is unexplored), and the goal hit rate — the long-term goal chosen
+//! by Eq. 6 lies within 1 m of a ground-truth cell of the goal. Baselines score the hit rate
+//! with the same selection: nearest frontier (flat prediction), random unexplored cell, and the
+//! ground truth itself as prediction (upper bound).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::policy::{Coarse, GoalPolicy, LAMBDA, coarse_probabilities, long_term_goal};
+use super::select_long_term_goal;
+use crate::Result;
+use crate::store::{Dataset, EpisodeMaps, SampleRef};
+
+/// One (sample, goal) to score.
+#[derive(Debug, Clone)]
+pub struct OfflineCase {
+    pub sample: SampleRef,
+    pub goal: u16,
+    /// `seen` or `unseen`.
+    pub split: String,
+}
+
+/// Mean metrics of one method on one split (`None` where a method has no such score).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct OfflineSummary {
+    pub cases: usize,
+    pub bce: Option<f64>,
+    pub average_precision: Option<f64>,
+    pub hit_rate: f64,
+}
+
+/// Up to `limit` cases per split, seeded: each validation sample with a goal of each split that
+/// the final map shows in the input's unexplored part.
+pub fn cases(ds: &Dataset, splits: &[(String, Vec<u16>)], limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
+    let mut out = Vec::new();
+    let samples = ds.samples(Some("val"));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut per_split = vec![0usize; splits.len()];
+    let mut episode_cache: Option<(usize, EpisodeMaps)> = None;
+    for s in samples {
+        if per_split.iter().all(|&n| n >= limit) {
+            break;
+        }
+        if episode_cache.as_ref().is_none_or(|(e, _)| *e != s.episode) {
+            episode_cache = Some((s.episode, ds.read_episode(s.episode)?));
+        }
+        let maps = &episode_cache.as_ref().expect("just read").1;
+        let (input, last) = (&maps.snapshots[s.snapshot], maps.snapshots.last().expect("final map"));
+        for (i, (name, goals)) in splits.iter().enumerate() {
+            if per_split[i] >= limit {
+                continue;
+            }
+            let mut present: Vec<u16> = last.semantic.iter().filter(|&(&(c, k), &v)| v > 0 && input.explored[c as usize] == 0 && goals.contains(&k)).map(|(&(_, k), _)| k).collect();
+            present.sort_unstable();
+            present.dedup();
+            if !present.is_empty() {
+                out.push(OfflineCase { sample: s, goal: present[rng.random_range(0..present.len())], split: name.clone() });
+                per_split[i] += 1;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Average precision of `scores` for binary `labels` (ties broken by order; 0 without positives).
+pub fn average_precision(scores: &[f32], labels: &[bool]) -> f64 {
+    let mut idx: Vec<usize> = (0..scores.len()).collect();
+    idx.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    let positives = labels.iter().filter(|&&l| l).count();
+    if positives == 0 {
+        return 0.0;
+    }
+    let (mut tp, mut ap) = (0usize, 0.0);
+    for (rank, &i) in idx.iter().enumerate() {
+        if labels[i] {
+            tp += 1;
+            ap += tp as f64 / (rank + 1) as f64;
+        }
+    }
+    ap / positives as f64
+}
+
+/// Which method scores a case.
+pub enum Method<'a> {
+    Policy(GoalPolicy<'a>),
+    /// The ground-truth goal cells as the prediction.
+    GroundTruth,
+}
+
+/// Scores `cases` with `method`; one summary per split name, in first-seen order.
+pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], method: &Method, seed: u64) -> Result<Vec<(String, OfflineSummary)>> {
+    let mut sums: Vec<(String, OfflineSummary, f64, f64, usize)> = Vec::new();
+    let mut episode_cache: Option<(usize, EpisodeMaps)> = None;
+    for (ci, case) in cases.iter().enumerate() {
+        if episode_cache.as_ref().is_none_or(|(e, _)| *e != case.sample.episode) {
+            episode_cache = Some((case.sample.episode, ds.read_episode(case.sample.episode)?));
+        }
+        let maps = &episode_cache.as_ref().expect("just read").1;
+        let input = &maps.snapshots[case.sample.snapshot];
+        let last = maps.snapshots.last().expect("final map");
+        let m = input.frame.size;
+        let step = maps.steps[case.sample.snapshot] as usize;
+        let pose = maps.trajectory[step.min(maps.trajectory.len() - 1)];
+        let Some(agent_cell) = input.frame.cell_of(pose.x, pose.z).map(|c| c as usize) else { continue };
+        let mut coarse = Coarse::new(input, &Default::default());
+        let agent = coarse.of(agent_cell, m);
+        coarse.free(agent);
+        let gt_cells: Vec<usize> = maps.ground_truth.semantic.keys().filter(|&&(_, k)| k == case.goal).map(|&(c, _)| c as usize).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ci as u64);
+        let (ltg, scores) = match method {
+            Method::GroundTruth => {
+                let mut p = vec![0f32; m * m];
+                gt_cells.iter().for_each(|&c| p[c] = 1.0);
+                let cp = coarse_probabilities(&p, m, coarse.side);
+                (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, coarse.side, coarse.side, agent, coarse.cell, LAMBDA), None)
+            }
+            Method::Policy(policy) => {
+                let goal = match policy {
+                    GoalPolicy::Model(p) => p.goal_embedding(case.goal)?,
+                    _ => Vec::new(),
+                };
+                let (g, prob) = long_term_goal(policy, input, &coarse, agent, &goal, &mut rng);
+                let scores = match (policy, prob) {
+                    (GoalPolicy::Model(p), Some(prob)) => Some((prob, p.window(m, coarse.center(agent, m)), p.config.crop.min(m))),
+                    _ => None,
+                };
+                (g, scores)
+            }
+        };
+        let hit = ltg.is_some_and(|g| {
+            let c = coarse.center(g, m);
+            let reach = (1.0 / input.frame.cell) as isize;
+            let (r, col) = ((c / m) as isize, (c % m) as isize);
+            gt_cells.iter().any(|&t| {
+                let (tr, tc) = ((t / m) as isize - r, (t % m) as isize - col);
+                tr * tr + tc * tc <= reach * reach
+            })
+        });
+        let (mut bce, mut ap) = (None, None);
+        if let Some((prob, (r0, c0), crop)) = scores {
+            let mut label = vec![0f32; m * m];
+            for (&(c, k), &v) in &last.semantic {
+                if k == case.goal && input.explored[c as usize] == 0 {
+                    label[c as usize] = v as f32 / 255.0;
+                }
+            }
+            let (mut b, mut s, mut l) = (0.0f64, Vec::new(), Vec::new());
+            for r in r0..r0 + crop {
+                for c in c0..c0 + crop {
+                    let i = r * m + c;
+                    let p = (prob[i] as f64).clamp(1e-7, 1.0 - 1e-7);
+                    let y = label[i] as f64;
+                    b -= y * p.ln() + (1.0 - y) * (1.0 - p).ln();
+                    if input.explored[i] == 0 {
+                        s.push(prob[i]);
+                        l.push(label[i] > 0.5);
+                    }
+                }
+            }
+            bce = Some(b / (crop * crop) as f64);
+            ap = Some(average_precision(&s, &l));
+        }
+        let slot = match sums.iter().position(|s| s.0 == case.split) {
+            Some(i) => i,
+            None => {
+                sums.push((case.split.clone(), OfflineSummary::default(), 0.0, 0.0, 0));
+                sums.len() - 1
+            }
+        };
+        let e = &mut sums[slot];
+        e.1.cases += 1;
+        e.1.hit_rate += hit as u8 as f64;
+        if let (Some(b), Some(a)) = (bce, ap) {
+            e.2 += b;
+            e.3 += a;
+            e.4 += 1;
+        }
+    }
+    Ok(sums
+        .into_iter()
+        .map(|(name, mut s, b, a, n)| {
+            s.hit_rate /= s.cases.max(1) as f64;
+            if n > 0 {
+                s.bce = Some(b / n as f64);
+                s.average_precision = Some(a / n as f64);
+            }
+            (name, s)
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn average_precision_is_one_for_a_perfect_ranking_and_the_rate_for_a_constant_one() {
+        let labels = [true, false, true, false, false];
+        assert!((average_precision(&[0.9, 0.1, 0.8, 0.2, 0.3], &labels) - 1.0).abs() < 1e-12);
+        // worst ranking: positives last (ranks 4 and 5) → (1/4 + 2/5) / 2
+        assert!((average_precision(&[0.1, 0.9, 0.2, 0.8, 0.7], &labels) - (0.25 + 0.4) / 2.0).abs() < 1e-12);
+        assert_eq!(average_precision(&[0.5; 3], &[false; 3]), 0.0);
+    }
+}

@@ -1,0 +1,309 @@
+//! What proposes long-term goals — a trained checkpoint ([`Predictor`], paper Eq. 6), frontier
+//! exploration (FBE: Eq. 6 with a flat prediction = the nearest frontier) or random unexplored
+//! cells — and the local planner that walks to them on the agent's own map.
+//!
+//! Planning runs on a 20 cm grid (4 × 4 map cells): a cell blocks when any of its map cells holds
+//! an obstacle; obstacles are dilated by one cell (≥ the agent radius); unknown space is free.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use super::select_long_term_goal;
+use crate::embed::EmbeddingTable;
+use crate::embed::langmap::ClassWeights;
+use crate::mapping::CategoricalMap;
+use crate::model::patch_kernel::{KernelScratch, PatchKernel, PatchPlan};
+use crate::model::{GoalPredictor, ModelConfig, SparseClasses, checkpoint, host};
+use crate::sim::{Action, Pose, geodesic_distance, wrap_angle};
+use crate::train::data::{Warp, warp_sparse};
+use crate::{Error, Result};
+
+/// Map cells per planning cell.
+pub const COARSE: usize = 4;
+/// Map obstacle confidence from which a cell blocks.
+const OBSTACLE: u8 = 128;
+
+/// A checkpoint ready for inference on CPU.
+pub struct Predictor {
+    pub path: PathBuf,
+    pub config: ModelConfig,
+    /// Epoch from the file name (`epoch-NNN`), if any.
+    pub epoch: Option<usize>,
+    model: GoalPredictor,
+    kernel: PatchKernel,
+    /// `[K, C]` class embeddings (categories, then `other`), indexed by class id.
+    classes: Vec<f32>,
+    pub table: EmbeddingTable,
+    pub categories: Vec<String>,
+    device: Device,
+}
+
+impl Predictor {
+    /// Loads `path` with the `config.json` beside it (written by `ovexp-train fit`).
+    pub fn load(path: &Path) -> Result<Self> {
+        let cfg_path = path.with_file_name("config.json");
+        let meta: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?)
+            .map_err(|e| Error::format(&cfg_path, format!("not a checkpoint config: {e}")))?;
+        let config: ModelConfig = serde_json::from_value(meta.get("model").cloned().unwrap_or_default())
+            .map_err(|e| Error::format(&cfg_path, format!("`model` is not a model config: {e}")))?;
+        let table_path = meta.pointer("/train/data/table").and_then(|v| v.as_str()).map(PathBuf::from)
+            .ok_or_else(|| Error::format(&cfg_path, "no train.data.table: which embedding table was the model trained with?"))?;
+        let table = EmbeddingTable::load(&table_path)?;
+        let categories: Vec<String> = meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok())
+            .ok_or_else(|| Error::format(&cfg_path, "no vocab.categories"))?;
+        let other = meta.pointer("/vocab/other").and_then(|v| v.as_str()).unwrap_or("other").to_string();
+        if table.dim != config.embed_dim {
+            return Err(Error::format(&cfg_path, format!("the table {} is {}-d but the model takes {}-d goals", table_path.display(), table.dim, config.embed_dim)));
+        }
+        let classes = crate::embed::langmap::class_table(&table, &categories, &other)?;
+        let device = Device::flex();
+        let model = checkpoint::load(path, &config, &device)?;
+        let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
+        let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, device })
+    }
+
+    /// The goal embedding of category `k` (its name through the table).
+    pub fn goal_embedding(&self, k: u16) -> Result<Vec<f32>> {
+        Ok(self.table.get(&self.categories[k as usize])?.to_vec())
+    }
+
+    /// The crop window `(row0, col0)` of side `config.crop` around map cell `center`.
+    pub fn window(&self, size: usize, center: usize) -> (usize, usize) {
+        let (c, h) = (self.config.crop.min(size), self.config.crop.min(size) / 2);
+        let clamp = |v: usize| v.saturating_sub(h).min(size - c);
+        (clamp(center / size), clamp(center % size))
+    }
+
+    /// Goal probabilities σ(P) over the whole map: the model sees the crop around `center`
+    /// (its training crop), cells outside the crop get 0.
+    pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Vec<f32> {
+        let m = map.frame.size;
+        let crop = self.config.crop.min(m);
+        let (r0, c0) = self.window(m, center);
+        let h = crop as f32 / 2.0;
+        let warp = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false };
+        let (planes, entries) = warp_sparse(&ClassWeights::from_map(map), &warp);
+        let mut sparse = SparseClasses::default();
+        for &(px, k, v) in &entries {
+            sparse.push(0, px as usize, k as usize, v, crop, self.config.patch);
+        }
+        let plan = PatchPlan::new(&planes, &sparse, 1, crop, self.config.patch);
+        let mut tokens = Vec::new();
+        self.kernel.forward_with(&plan, &self.classes, &mut tokens, &mut KernelScratch::default());
+        let g = crop / self.config.patch;
+        let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, g * g, self.config.patch_dim]), &self.device);
+        let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
+        let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal)).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let mut out = vec![0f32; m * m];
+        for r in 0..crop {
+            out[(r0 + r) * m + c0..(r0 + r) * m + c0 + crop].copy_from_slice(&p[r * crop..(r + 1) * crop]);
+        }
+        out
+    }
+}
+
+/// The agent's map on the planning grid.
+pub struct Coarse {
+    /// Planning cells per side.
+    pub side: usize,
+    /// Not blocked after dilation (unknown counts as free).
+    pub passable: Vec<bool>,
+    /// At least half of the cell's map cells are explored.
+    pub explored: Vec<bool>,
+    /// Planning cell size (m).
+    pub cell: f32,
+    /// Holds an obstacle (before dilation).
+    blocked: Vec<bool>,
+}
+
+impl Coarse {
+    /// Builds the grid; `collisions` are planning cells where a forward move was blocked.
+    pub fn new(map: &CategoricalMap, collisions: &HashSet<usize>) -> Self {
+        let m = map.frame.size;
+        let side = m / COARSE;
+        let mut blocked = vec![false; side * side];
+        let mut explored = vec![0u16; side * side];
+        for r in 0..side * COARSE {
+            for c in 0..side * COARSE {
+                let (i, li) = (r * m + c, (r / COARSE) * side + c / COARSE);
+                blocked[li] |= map.obstacle[i] >= OBSTACLE;
+                explored[li] += (map.explored[i] > 0) as u16;
+            }
+        }
+        let mut passable = vec![true; side * side];
+        for z in 0..side {
+            for x in 0..side {
+                if blocked[z * side + x] {
+                    for (nx, nz) in neighbours(x, z, side, true) {
+                        passable[nz * side + nx] = false;
+                    }
+                }
+            }
+        }
+        for &c in collisions {
+            if c < passable.len() {
+                passable[c] = false;
+            }
+        }
+        let half = (COARSE * COARSE / 2) as u16;
+        Coarse { side, passable, explored: explored.iter().map(|&e| e >= half).collect(), cell: map.frame.cell * COARSE as f32, blocked }
+    }
+
+    /// Planning cell of a map cell.
+    pub fn of(&self, map_cell: usize, map_size: usize) -> usize {
+        ((map_cell / map_size) / COARSE).min(self.side - 1) * self.side + ((map_cell % map_size) / COARSE).min(self.side - 1)
+    }
+
+    /// The map cell at the centre of planning cell `c`.
+    pub fn center(&self, c: usize, map_size: usize) -> usize {
+        ((c / self.side) * COARSE + COARSE / 2) * map_size + (c % self.side) * COARSE + COARSE / 2
+    }
+
+    /// Frees the agent's own cell and its unblocked neighbours (it stands there, so the
+    /// dilation is too cautious) so it can always plan out of it.
+    pub fn free(&mut self, c: usize) {
+        self.passable[c] = true;
+        for (x, z) in neighbours(c % self.side, c / self.side, self.side, false) {
+            let n = z * self.side + x;
+            if !self.blocked[n] {
+                self.passable[n] = true;
+            }
+        }
+    }
+}
+
+/// The 8 neighbours (and the cell itself when `with_self`) inside a `side × side` grid.
+fn neighbours(x: usize, z: usize, side: usize, with_self: bool) -> impl Iterator<Item = (usize, usize)> {
+    (-1isize..=1).flat_map(move |dz| (-1isize..=1).map(move |dx| (dx, dz))).filter_map(move |(dx, dz)| {
+        let (nx, nz) = (x as isize + dx, z as isize + dz);
+        let inside = nx >= 0 && nz >= 0 && (nx as usize) < side && (nz as usize) < side;
+        (inside && (with_self || (dx, dz) != (0, 0))).then_some((nx as usize, nz as usize))
+    })
+}
+
+/// How long-term goals are chosen.
+pub enum GoalPolicy<'a> {
+    /// A trained checkpoint: Eq. 6 on its predicted probabilities.
+    Model(&'a Predictor),
+    /// Frontier-based exploration: Eq. 6 with a flat prediction, i.e. the nearest frontier.
+    Frontier,
+    /// A uniformly random reachable unexplored cell.
+    Random,
+}
+
+impl GoalPolicy<'_> {
+    pub fn name(&self) -> String {
+        match self {
+            GoalPolicy::Model(p) => p.path.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string(),
+            GoalPolicy::Frontier => "fbe".into(),
+            GoalPolicy::Random => "random".into(),
+        }
+    }
+}
+
+/// PEANUT's distance scale λ (m).
+pub const LAMBDA: f32 = 5.0;
+
+/// Coarse probabilities: each planning cell takes its map cells' maximum.
+pub fn coarse_probabilities(prob: &[f32], map_size: usize, side: usize) -> Vec<f32> {
+    let mut out = vec![0f32; side * side];
+    for r in 0..side * COARSE {
+        for c in 0..side * COARSE {
+            let li = (r / COARSE) * side + c / COARSE;
+            out[li] = out[li].max(prob[r * map_size + c]);
+        }
+    }
+    out
+}
+
+/// A long-term goal (planning cell) for `policy` from the agent's planning cell, or `None`
+/// when nothing unexplored is reachable. `prob` is the model's map (if any) for heat maps.
+pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, coarse: &Coarse, agent: usize, goal: &[f32], rng: &mut ChaCha8Rng) -> (Option<usize>, Option<Vec<f32>>) {
+    let side = coarse.side;
+    match policy {
+        GoalPolicy::Model(p) => {
+            let center = coarse.center(agent, map.frame.size);
+            let prob = p.probabilities(map, center, goal);
+            let cp = coarse_probabilities(&prob, map.frame.size, side);
+            (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), Some(prob))
+        }
+        GoalPolicy::Frontier => (select_long_term_goal(&vec![1.0; side * side], &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), None),
+        GoalPolicy::Random => {
+            let dist = geodesic_distance(&coarse.passable, side, side, &[agent]);
+            let cells: Vec<usize> = (0..side * side).filter(|&c| !coarse.explored[c] && dist[c].is_finite()).collect();
+            ((!cells.is_empty()).then(|| cells[rng.random_range(0..cells.len())]), None)
+        }
+    }
+}
+
+/// The action that turns towards, or steps to, world point `(x, z)` (turns of 30° as the agent).
+pub fn aim(pose: Pose, x: f32, z: f32) -> Action {
+    let desired = (-(x - pose.x)).atan2(-(z - pose.z));
+    let diff = wrap_angle(desired - pose.heading);
+    let half_turn = 15f32.to_radians();
+    if diff > half_turn {
+        Action::TurnLeft
+    } else if diff < -half_turn {
+        Action::TurnRight
+    } else {
+        Action::MoveForward
+    }
+}
+
+/// Walks the distance field towards a set of target planning cells.
+#[derive(Default)]
+pub struct Navigator {
+    pub collisions: HashSet<usize>,
+    field: Vec<f32>,
+    targets: Vec<usize>,
+    since: usize,
+}
+
+impl Navigator {
+    /// The next action towards `targets`, or `None` if none is reachable from `agent`.
+    /// Targets are made passable (an object's own cells are obstacles).
+    pub fn act(&mut self, coarse: &Coarse, map: &CategoricalMap, pose: Pose, agent: usize, targets: &[usize]) -> Option<Action> {
+        let side = coarse.side;
+        if targets != self.targets.as_slice() || self.since >= 5 || self.field.len() != side * side {
+            let mut passable = coarse.passable.clone();
+            for &t in targets {
+                passable[t] = true;
+            }
+            self.field = geodesic_distance(&passable, side, side, targets);
+            self.targets = targets.to_vec();
+            self.since = 0;
+        }
+        self.since += 1;
+        if !self.field[agent].is_finite() {
+            return None;
+        }
+        // Follow the field downhill for a few cells and aim at that point.
+        let mut cur = agent;
+        for _ in 0..3 {
+            let best = neighbours(cur % side, cur / side, side, false).map(|(x, z)| z * side + x).min_by(|&a, &b| self.field[a].total_cmp(&self.field[b]));
+            match best {
+                Some(n) if self.field[n] < self.field[cur] => cur = n,
+                _ => break,
+            }
+        }
+        let (x, z) = map.frame.center(coarse.center(cur, map.frame.size) as u32);
+        Some(aim(pose, x, z))
+    }
+
+    /// Records a blocked forward move (the planning cell ahead becomes impassable).
+    pub fn collided(&mut self, coarse: &Coarse, map: &CategoricalMap, pose: Pose, agent: usize) {
+        let (dx, dz) = pose.forward();
+        if let Some(c) = map.frame.cell_of(pose.x + dx * 0.2, pose.z + dz * 0.2) {
+            let c = coarse.of(c as usize, map.frame.size);
+            if c != agent {
+                self.collisions.insert(c);
+                self.since = usize::MAX; // replan
+            }
+        }
+    }
+}
