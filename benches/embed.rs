@@ -22,14 +22,10 @@ fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Vec<f64> {
         .collect()
 }
 
-fn line(name: &str, config: &str, mut v: Vec<f64>) {
-    v.sort_by(f64::total_cmp);
-    println!(
-        "{{\"name\":\"{name}\",\"config\":{config},\"median\":{:.3},\"min\":{:.3},\"max\":{:.3},\"unit\":\"ms\",\"threads\":1,\"backend\":\"cpu\"}}",
-        v[v.len() / 2],
-        v[0],
-        v[v.len() - 1]
-    );
+mod common;
+
+fn line(name: &str, config: &str, v: Vec<f64>) {
+    common::figure(name, serde_json::from_str(config).expect("bench configs are JSON"), &v, "ms", 1, "cpu");
 }
 
 fn main() {

@@ -13,15 +13,10 @@ use ovexp::sim::sensor::SpanScene;
 use ovexp::vocab::Vocabulary;
 use rayon::prelude::*;
 
+mod common;
+
 fn line(name: &str, config: &str, v: &[f64], unit: &str, threads: usize) {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    println!(
-        "{{\"name\":\"{name}\",\"config\":{config},\"median\":{:.4},\"min\":{:.4},\"max\":{:.4},\"unit\":\"{unit}\",\"threads\":{threads},\"backend\":\"cpu\"}}",
-        s[s.len() / 2],
-        s[0],
-        s[s.len() - 1]
-    );
+    common::figure(name, serde_json::from_str(config).expect("bench configs are JSON"), v, unit, threads, "cpu");
 }
 
 fn main() {

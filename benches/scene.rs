@@ -7,10 +7,7 @@ use std::time::Instant;
 use ovexp::scene::{self, LoadOptions, SceneSource, SemanticTable};
 use ovexp::vocab::Vocabulary;
 
-fn median(mut v: Vec<f64>) -> (f64, f64, f64) {
-    v.sort_by(f64::total_cmp);
-    (v[v.len() / 2], v[0], v[v.len() - 1])
-}
+mod common;
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
@@ -49,10 +46,8 @@ fn main() {
         house.instances.len(),
         mb
     );
+    let config: serde_json::Value = serde_json::from_str(&config).expect("bench config is JSON");
     for (name, v) in [("scene.read_glb", t_read), ("scene.voxelize", t_vox), ("scene.load_total", t_load)] {
-        let (med, min, max) = median(v);
-        println!(
-            "{{\"name\":\"{name}\",\"config\":{config},\"median\":{med:.4},\"min\":{min:.4},\"max\":{max:.4},\"unit\":\"s\",\"threads\":1,\"backend\":\"cpu\"}}"
-        );
+        common::figure(name, config.clone(), &v, "s", 1, "cpu");
     }
 }

@@ -78,3 +78,19 @@ pub fn hash_seed(parts: &[&[u8]]) -> u64 {
 pub fn hash64(bytes: &[u8]) -> u64 {
     hash_seed(&[bytes])
 }
+
+/// Little-endian `f32` values of a safetensors F32 tensor's bytes.
+pub fn f32_from_le(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+}
+
+/// Safetensors bytes of F32 tensors `(name, shape, values)` with optional metadata.
+pub fn f32_safetensors(tensors: &[(&str, Vec<usize>, &[f32])], meta: Option<std::collections::HashMap<String, String>>) -> Vec<u8> {
+    let bytes: Vec<Vec<u8>> = tensors.iter().map(|t| t.2.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .zip(&bytes)
+        .map(|(t, b)| (t.0.to_string(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, t.1.clone(), b).expect("shape matches data")))
+        .collect();
+    safetensors::serialize(views, meta).expect("serialising in-memory tensors")
+}

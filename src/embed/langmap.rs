@@ -229,11 +229,9 @@ impl VisionMapAccumulator {
 
     /// Saves as safetensors: `map` `[C + 2, M, M]` F32 with metadata `encoder`.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let data: Vec<u8> = self.to_map().iter().flat_map(|v| v.to_le_bytes()).collect();
-        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.dim + 2, self.size, self.size], &data).expect("shape");
         let meta: std::collections::HashMap<String, String> = [("encoder".to_string(), self.encoder.clone())].into_iter().collect();
-        let bytes = safetensors::serialize([("map", view)], Some(meta)).expect("serialise");
-        crate::io::write_atomic(path, &bytes)
+        let map = self.to_map();
+        crate::io::write_atomic(path, &crate::io::f32_safetensors(&[("map", vec![self.dim + 2, self.size, self.size], &map)], Some(meta)))
     }
 }
 
@@ -258,7 +256,7 @@ impl FeatureMap {
         if t.dtype() != safetensors::Dtype::F32 || s.len() != 3 || s[1] != s[2] || s[0] < 3 {
             return Err(bad(format!("`map` must be F32 [C + 2, M, M], found {:?} {s:?}", t.dtype())));
         }
-        let data: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        let data = crate::io::f32_from_le(t.data());
         if data.iter().any(|v| !v.is_finite()) {
             return Err(bad("the map holds NaN or infinite values".into()));
         }

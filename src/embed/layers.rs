@@ -71,7 +71,7 @@ impl<'a> Weights<'a> {
                     return Err(Error::format(self.path, format!("tensor {full} has shape {:?}, the config implies {shape:?}", t.shape())));
                 }
                 self.used.borrow_mut().insert(full);
-                return Ok(t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect());
+                return Ok(crate::io::f32_from_le(t.data()));
             }
         }
         Err(Error::format(self.path, format!("missing tensor {}{name}; the file does not match the expected model layout", self.prefixes[0])))

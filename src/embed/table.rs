@@ -99,10 +99,7 @@ impl EmbeddingTable {
         meta.insert("prompt".to_string(), self.prompt.clone());
         meta.insert("normalized".to_string(), self.normalized.to_string());
         meta.insert("command".to_string(), self.command.clone());
-        let bytes: Vec<u8> = self.vectors.iter().flat_map(|v| v.to_le_bytes()).collect();
-        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.names.len(), self.dim], &bytes)
-            .expect("shape matches data");
-        safetensors::serialize([("embeddings", view)], Some(meta.into_iter().collect())).expect("serialising an in-memory table")
+        crate::io::f32_safetensors(&[("embeddings", vec![self.names.len(), self.dim], &self.vectors)], Some(meta.into_iter().collect()))
     }
 
     /// Writes the table atomically.
@@ -124,7 +121,7 @@ impl EmbeddingTable {
             return Err(format!("`embeddings` must be F32 [K, C], found {:?} {:?}", t.dtype(), t.shape()));
         }
         let (k, c) = (t.shape()[0], t.shape()[1]);
-        let vectors: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        let vectors = crate::io::f32_from_le(t.data());
         let m = meta.metadata().clone().unwrap_or_default();
         let get = |k: &str| m.get(k).cloned().unwrap_or_default();
         let names: Vec<String> = serde_json::from_str(&get("names")).map_err(|e| format!("metadata `names` is not a JSON list of strings: {e}"))?;

@@ -150,11 +150,16 @@ impl<'a> NavWorld<'a> {
         (0..ok.len()).filter(|&c| ok[c]).collect()
     }
 
-    /// Geodesic distance (m) to success for goal `k` from every navigation cell (cached).
+    /// Geodesic distance (m) to success for goal `k` from every navigation cell.
+    fn success_field(&self, k: u16, cfg: &NavConfig) -> Vec<f32> {
+        let cells = self.success_cells(k, cfg);
+        geodesic_distance(&self.nav.navigable, self.nav.width, self.nav.depth, &cells).iter().map(|v| v * self.nav.cell).collect()
+    }
+
+    /// [`Self::success_field`], cached (fill it before running episodes in parallel).
     pub fn distance_to_success(&mut self, k: u16, cfg: &NavConfig) -> &[f32] {
         if !self.to_success.contains_key(&k) {
-            let cells = self.success_cells(k, cfg);
-            let d: Vec<f32> = geodesic_distance(&self.nav.navigable, self.nav.width, self.nav.depth, &cells).iter().map(|v| v * self.nav.cell).collect();
+            let d = self.success_field(k, cfg);
             self.to_success.insert(k, d);
         }
         &self.to_success[&k]
@@ -222,8 +227,7 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
     let dist: &[f32] = match world.to_success.get(&ep.goal) {
         Some(d) => d,
         None => {
-            let cells = world.success_cells(ep.goal, cfg);
-            computed = geodesic_distance(&world.nav.navigable, world.nav.width, world.nav.depth, &cells).iter().map(|v| v * world.nav.cell).collect::<Vec<f32>>();
+            computed = world.success_field(ep.goal, cfg);
             &computed
         }
     };

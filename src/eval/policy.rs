@@ -18,7 +18,7 @@ use crate::embed::langmap::ClassWeights;
 use crate::mapping::CategoricalMap;
 use crate::model::patch_kernel::{KernelScratch, PatchKernel, PatchPlan};
 use crate::model::{GoalPredictor, ModelConfig, SparseClasses, checkpoint, host};
-use crate::sim::{Action, Pose, geodesic_distance, wrap_angle};
+use crate::sim::{Action, Pose, aim, geodesic_distance};
 use crate::train::data::{Warp, warp_sparse};
 use crate::{Error, Result};
 
@@ -238,20 +238,6 @@ pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, coarse: &Coarse
             let cells: Vec<usize> = (0..side * side).filter(|&c| !coarse.explored[c] && dist[c].is_finite()).collect();
             ((!cells.is_empty()).then(|| cells[rng.random_range(0..cells.len())]), None)
         }
-    }
-}
-
-/// The action that turns towards, or steps to, world point `(x, z)` (turns of 30° as the agent).
-pub fn aim(pose: Pose, x: f32, z: f32) -> Action {
-    let desired = (-(x - pose.x)).atan2(-(z - pose.z));
-    let diff = wrap_angle(desired - pose.heading);
-    let half_turn = 15f32.to_radians();
-    if diff > half_turn {
-        Action::TurnLeft
-    } else if diff < -half_turn {
-        Action::TurnRight
-    } else {
-        Action::MoveForward
     }
 }
 

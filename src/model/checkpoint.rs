@@ -62,14 +62,9 @@ pub fn state_dict(m: &GoalPredictor) -> Vec<(String, Vec<usize>, Vec<f32>)> {
 /// Safetensors bytes of a model's state dict.
 pub fn to_safetensors(m: &GoalPredictor) -> Vec<u8> {
     let sd = state_dict(m);
-    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> =
-        sd.into_iter().map(|(n, s, v)| (n, s, v.iter().flat_map(|x| x.to_le_bytes()).collect())).collect();
-    let views: Vec<(String, safetensors::tensor::TensorView)> = bytes
-        .iter()
-        .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, s.clone(), b).expect("shape matches data")))
-        .collect();
+    let tensors: Vec<(&str, Vec<usize>, &[f32])> = sd.iter().map(|(n, s, v)| (n.as_str(), s.clone(), v.as_slice())).collect();
     let meta: HashMap<String, String> = [("format".to_string(), "pt".to_string())].into_iter().collect();
-    safetensors::serialize(views, Some(meta)).expect("serialising in-memory tensors")
+    crate::io::f32_safetensors(&tensors, Some(meta))
 }
 
 /// Writes `dir/<stem>.safetensors` and, if given, `dir/config.json` (atomically).
@@ -90,7 +85,7 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
         if t.dtype() != safetensors::Dtype::F32 || t.shape() != dims {
             return Err(Error::format(path, format!("tensor {name} is {:?} {:?}, the config needs F32 {dims:?}", t.dtype(), t.shape())));
         }
-        let v: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        let v = crate::io::f32_from_le(t.data());
         if v.iter().any(|x| !x.is_finite()) {
             return Err(Error::format(path, format!("tensor {name} holds NaN or infinite values")));
         }

@@ -9,7 +9,7 @@ use std::collections::HashSet;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use super::{Action, Pose, geodesic_distance, wrap_angle};
+use super::{Action, Pose, geodesic_distance};
 use crate::mapping::CategoricalMap;
 
 /// Explorer settings.
@@ -129,16 +129,7 @@ impl Explorer {
         }
         let fine_cell = ((cur / cs) * k + k / 2) * frame.size + (cur % cs) * k + k / 2;
         let (tx, tz) = frame.center(fine_cell as u32);
-        let desired = (-(tx - pose.x)).atan2(-(tz - pose.z));
-        let diff = wrap_angle(desired - pose.heading);
-        let half_turn = 15f32.to_radians();
-        if diff > half_turn {
-            Action::TurnLeft
-        } else if diff < -half_turn {
-            Action::TurnRight
-        } else {
-            Action::MoveForward
-        }
+        super::aim(pose, tx, tz)
     }
 
     /// Field value at a full-map coarse cell (∞ outside the window).

@@ -180,6 +180,21 @@ impl NavGrid {
     }
 }
 
+/// The action that turns towards, or steps to, world point `(x, z)`: a turn while the heading
+/// is more than 15° (half a 30° turn) off, else a step forward.
+pub fn aim(pose: Pose, x: f32, z: f32) -> Action {
+    let desired = (-(x - pose.x)).atan2(-(z - pose.z));
+    let diff = wrap_angle(desired - pose.heading);
+    let half_turn = 15f32.to_radians();
+    if diff > half_turn {
+        Action::TurnLeft
+    } else if diff < -half_turn {
+        Action::TurnRight
+    } else {
+        Action::MoveForward
+    }
+}
+
 /// Wraps an angle to `[-π, π)`.
 pub fn wrap_angle(a: f32) -> f32 {
     let two_pi = std::f32::consts::TAU;

@@ -303,10 +303,8 @@ fn kernel_tokens(kernel: &mut PatchKernel, plan: &PatchPlan, classes: &[f32], n:
 
 fn save_kernel_moments(kernel: &PatchKernel, path: &Path) -> Result<()> {
     let shape = vec![kernel.weight.len()];
-    let bytes: Vec<Vec<u8>> = [&kernel.moment_1, &kernel.moment_2].iter().map(|v| v.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
-    let views = [("moment_1", &bytes[0]), ("moment_2", &bytes[1])]
-        .map(|(n, b)| (n.to_string(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).expect("shape matches data")));
-    crate::io::write_atomic(path, &safetensors::serialize(views, None).expect("serialising in-memory tensors"))
+    let tensors = [("moment_1", shape.clone(), kernel.moment_1.as_slice()), ("moment_2", shape, kernel.moment_2.as_slice())];
+    crate::io::write_atomic(path, &crate::io::f32_safetensors(&tensors, None))
 }
 
 fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Result<()> {
@@ -317,9 +315,7 @@ fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Resu
         if t.dtype() != safetensors::Dtype::F32 || t.shape() != [dst.len()] {
             return Err(Error::format(path, format!("tensor {name} is {:?} {:?}, the model needs F32 [{}]", t.dtype(), t.shape(), dst.len())));
         }
-        for (d, b) in dst.iter_mut().zip(t.data().chunks_exact(4)) {
-            *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        }
+        *dst = crate::io::f32_from_le(t.data());
     }
     kernel.time = time;
     Ok(())
