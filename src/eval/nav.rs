@@ -14,7 +14,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::policy::{Coarse, GoalPolicy, Navigator, long_term_goal};
+use super::policy::{COARSE, Coarse, GoalPolicy, Navigator, Visited, long_term_goal};
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
 use crate::scene::Scene;
 use crate::sim::sensor::{self, CameraConfig, SpanScene};
@@ -36,6 +36,9 @@ pub struct NavConfig {
     pub stop_distance: f32,
     /// Episodes start at least this far (geodesic) from success (m).
     pub min_start_distance: f32,
+    /// Cells this close to a past position count as explored for goal selection (m; see
+    /// [`Visited`]).
+    pub visited_radius: f32,
     pub agent: AgentConfig,
     pub camera: CameraConfig,
     pub map: MapConfig,
@@ -50,6 +53,7 @@ impl Default for NavConfig {
             goal_reached: 0.75,
             stop_distance: 0.8,
             min_start_distance: 1.5,
+            visited_radius: 1.0,
             agent: AgentConfig::default(),
             camera: CameraConfig::default(),
             map: MapConfig::default(),
@@ -252,12 +256,15 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
     let mut goals_chosen = Vec::new();
     let mut stuck = 0usize;
     let mut steps = 0;
+    let mut visited = Visited::new(map.frame.size / COARSE, cfg.visited_radius / (cfg.map.cell * COARSE as f32));
     while steps < cfg.max_steps {
         let m = map.frame.size;
         let Some(agent_cell) = map.frame.cell_of(pose.x, pose.z).map(|c| c as usize) else { break };
         let mut coarse = Coarse::new(&map, &nav.collisions);
         let agent = coarse.of(agent_cell, m);
         coarse.free(agent);
+        visited.visit(agent);
+        coarse.add_visited(&visited);
         // The goal category on the agent's map: go there and stop when close.
         let seen: Vec<u32> = map.semantic.iter().filter(|&(&(_, k), &v)| k == ep.goal && v > 0).map(|(&(c, _), _)| c).collect();
         let action = if !seen.is_empty() {
@@ -266,19 +273,26 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
                 ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt()
             });
             if near.fold(f32::INFINITY, f32::min) <= cfg.stop_distance {
-                Action::Stop
+                Some(Action::Stop)
             } else {
-                let mut targets: Vec<usize> = seen.iter().map(|&c| coarse.of(c as usize, m)).collect();
-                targets.sort_unstable();
-                targets.dedup();
-                nav.act(&coarse, &map, pose, agent, &targets).unwrap_or(Action::TurnLeft)
+                // Walk to where stopping would be allowed: planning cells within the stop
+                // distance of the goal (the object's own cells are obstacles).
+                let targets = coarse.near(seen.iter().map(|&c| coarse.of(c as usize, m)), cfg.stop_distance - coarse.cell);
+                nav.act(&coarse, &map, pose, agent, &targets)
             }
+        } else {
+            None
+        };
+        // Explore: the goal is not on the map yet, or no place near it is reachable.
+        let action = if let Some(a) = action {
+            a
         } else {
             let reached = ltg.is_some_and(|g| {
                 let (x, z) = map.frame.center(coarse.center(g, m) as u32);
                 ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt() <= cfg.goal_reached
             });
             if ltg.is_none() || since_goal >= cfg.goal_every || reached {
+                coarse.exclude_near(agent, cfg.goal_reached);
                 let (g, prob) = long_term_goal(policy, &map, &coarse, agent, goal, &mut rng);
                 ltg = g;
                 since_goal = 0;

@@ -145,9 +145,12 @@ impl Coarse {
                 }
             }
         }
+        // Where forward moves were blocked: obstacles the camera missed (closer than its
+        // minimum depth, or below the obstacle band). Not dilated and never freed.
         for &c in collisions {
             if c < passable.len() {
                 passable[c] = false;
+                blocked[c] = true;
             }
         }
         let half = (COARSE * COARSE / 2) as u16;
@@ -164,6 +167,43 @@ impl Coarse {
         ((c / self.side) * COARSE + COARSE / 2) * map_size + (c % self.side) * COARSE + COARSE / 2
     }
 
+    /// Marks the planning cells within `radius` (m) of planning cell `agent` as explored, so
+    /// that goal selection never proposes a goal that counts as reached where the agent stands.
+    pub fn exclude_near(&mut self, agent: usize, radius: f32) {
+        let side = self.side;
+        disc(side, agent, radius / self.cell, |c| self.explored[c] = true);
+    }
+
+    /// Marks `visited` planning cells as explored (see [`Visited`]).
+    pub fn add_visited(&mut self, visited: &Visited) {
+        for (e, &v) in self.explored.iter_mut().zip(&visited.cells) {
+            *e |= v;
+        }
+    }
+
+    /// Passable planning cells within `radius` (m) of any of `cells`, sorted.
+    pub fn near(&self, cells: impl IntoIterator<Item = usize>, radius: f32) -> Vec<usize> {
+        let mut mark = vec![false; self.passable.len()];
+        for c in cells {
+            disc(self.side, c, radius / self.cell, |n| mark[n] = true);
+        }
+        (0..mark.len()).filter(|&c| mark[c] && self.passable[c]).collect()
+    }
+
+    /// Whether the straight segment `from → to` (world m) crosses only passable planning cells
+    /// (the agent's own cell and `allowed` cells count as passable).
+    pub fn line_clear(&self, map: &CategoricalMap, from: (f32, f32), to: (f32, f32), agent: usize, allowed: &[usize]) -> bool {
+        let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
+        let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
+        (1..=n).all(|s| {
+            let t = s as f32 / n as f32;
+            map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|c| {
+                let c = self.of(c as usize, map.frame.size);
+                self.passable[c] || c == agent || allowed.contains(&c)
+            })
+        })
+    }
+
     /// Frees the agent's own cell and its unblocked neighbours (it stands there, so the
     /// dilation is too cautious) so it can always plan out of it.
     pub fn free(&mut self, c: usize) {
@@ -174,6 +214,42 @@ impl Coarse {
                 self.passable[n] = true;
             }
         }
+    }
+}
+
+/// Calls `f` on every cell of a `side × side` grid within `radius` cells of cell `center`.
+fn disc(side: usize, center: usize, radius: f32, mut f: impl FnMut(usize)) {
+    let r = radius.floor() as isize;
+    let (cx, cz) = ((center % side) as isize, (center / side) as isize);
+    for dz in -r..=r {
+        for dx in -r..=r {
+            let (x, z) = (cx + dx, cz + dz);
+            if x >= 0 && z >= 0 && (x as usize) < side && (z as usize) < side && ((dx * dx + dz * dz) as f32).sqrt() <= radius {
+                f(z as usize * side + x as usize);
+            }
+        }
+    }
+}
+
+/// Planning cells near the agent's past positions. A level camera never sees the floor within
+/// `camera_height / tan(VFOV / 2)` of itself (1.46 m for the ObjectNav camera), so the cells the
+/// agent just crossed stay unexplored on its map; counting them as explored for goal selection
+/// keeps nearest-frontier goals from pointing back at them, which made the agent oscillate.
+pub struct Visited {
+    cells: Vec<bool>,
+    side: usize,
+    radius: f32,
+}
+
+impl Visited {
+    /// `radius` in planning cells.
+    pub fn new(side: usize, radius: f32) -> Self {
+        Visited { cells: vec![false; side * side], side, radius }
+    }
+
+    pub fn visit(&mut self, cell: usize) {
+        let (side, radius) = (self.side, self.radius);
+        disc(side, cell, radius, |c| self.cells[c] = true);
     }
 }
 
@@ -268,28 +344,41 @@ impl Navigator {
         if !self.field[agent].is_finite() {
             return None;
         }
-        // Follow the field downhill for a few cells and aim at that point.
-        let mut cur = agent;
+        // Follow the field downhill for a few cells and aim at the farthest of them that the
+        // agent sees in a straight line over passable cells (no corner cutting).
+        let m = map.frame.size;
+        let point = |c: usize| map.frame.center(coarse.center(c, m) as u32);
+        let (mut cur, mut aim_at) = (agent, agent);
         for _ in 0..3 {
             let best = neighbours(cur % side, cur / side, side, false).map(|(x, z)| z * side + x).min_by(|&a, &b| self.field[a].total_cmp(&self.field[b]));
             match best {
                 Some(n) if self.field[n] < self.field[cur] => cur = n,
                 _ => break,
             }
+            if aim_at != agent && !coarse.line_clear(map, (pose.x, pose.z), point(cur), agent, targets) {
+                break;
+            }
+            aim_at = cur;
         }
-        let (x, z) = map.frame.center(coarse.center(cur, map.frame.size) as u32);
+        let (x, z) = point(aim_at);
         Some(aim(pose, x, z))
     }
 
-    /// Records a blocked forward move (the planning cell ahead becomes impassable).
+    /// Records a blocked forward move: the planning cells of a 0.2 m wide strip 0.15–0.35 m
+    /// ahead (PEANUT's collision map) become obstacles, except the agent's own cell.
     pub fn collided(&mut self, coarse: &Coarse, map: &CategoricalMap, pose: Pose, agent: usize) {
         let (dx, dz) = pose.forward();
-        if let Some(c) = map.frame.cell_of(pose.x + dx * 0.2, pose.z + dz * 0.2) {
-            let c = coarse.of(c as usize, map.frame.size);
-            if c != agent {
-                self.collisions.insert(c);
-                self.since = usize::MAX; // replan
+        for along in [0.15f32, 0.25, 0.35] {
+            for side in [-0.1f32, 0.0, 0.1] {
+                let (x, z) = (pose.x + dx * along - dz * side, pose.z + dz * along + dx * side);
+                if let Some(c) = map.frame.cell_of(x, z) {
+                    let c = coarse.of(c as usize, map.frame.size);
+                    if c != agent {
+                        self.collisions.insert(c);
+                    }
+                }
             }
         }
+        self.since = usize::MAX; // replan
     }
 }

@@ -1,5 +1,5 @@
 //! Closed-loop ObjectNav in the simulator on a procedural house: the nearest-start episode is
-//! reached and stopped at. Ignored until the local planner works (issue 6).
+//! reached and stopped at.
 
 use ovexp::eval::nav::{NavConfig, NavWorld, run_episode};
 use ovexp::eval::policy::GoalPolicy;
@@ -17,7 +17,6 @@ fn house(index: usize) -> (tempfile::TempDir, ovexp::scene::Scene) {
 }
 
 #[test]
-#[ignore = "known failure, issue 6 open: the closed-loop agent does not reach goals yet (moves too little)"]
 fn frontier_agent_finds_a_nearby_goal_and_stops() {
     let vocab = Vocabulary::embedded();
     let (_d, sc) = house(0);
