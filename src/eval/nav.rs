@@ -352,7 +352,7 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         goal: ep.goal_name.clone(),
         split: ep.split.clone(),
         success,
-        spl: if success { shortest / path.max(shortest).max(1e-9) } else { 0.0 },
+        spl: spl(success, shortest, path),
         distance_to_goal: if end.is_finite() { end as f64 } else { shortest },
         steps,
         path_length: path,
@@ -362,6 +362,12 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         map: keep.then_some(map),
         long_term_goals: goals_chosen,
     }
+}
+
+/// Success weighted by path length (Anderson et al. 2018): `S · ℓ / max(p, ℓ)` for shortest
+/// path length `ℓ` and the agent's path length `p`.
+pub fn spl(success: bool, shortest: f64, path: f64) -> f64 {
+    if success && shortest.is_finite() { shortest / path.max(shortest).max(1e-9) } else { 0.0 }
 }
 
 /// Mean Success, SPL and distance to goal of a set of results.

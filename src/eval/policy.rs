@@ -123,19 +123,31 @@ pub struct Coarse {
 
 impl Coarse {
     /// Builds the grid; `collisions` are planning cells where a forward move was blocked.
+    ///
+    /// Only the window around the explored part of the map (plus [`MARGIN`] planning cells) is
+    /// passable: everything beyond it is unknown, so plans and goals never need it, and
+    /// building and searching the grid costs the size of the explored area, not of the map.
     pub fn new(map: &CategoricalMap, collisions: &HashSet<usize>) -> Self {
         let m = map.frame.size;
         let side = m / COARSE;
         let mut blocked = vec![false; side * side];
         let mut explored = vec![0u16; side * side];
-        for r in 0..side * COARSE {
-            for c in 0..side * COARSE {
-                let (i, li) = (r * m + c, (r / COARSE) * side + c / COARSE);
-                blocked[li] |= map.obstacle[i] >= OBSTACLE;
-                explored[li] += (map.explored[i] > 0) as u16;
+        let mut passable = vec![false; side * side];
+        let [z0, z1, x0, x1] = known_window(map, side);
+        for z in z0..z1 {
+            for x in x0..x1 {
+                passable[z * side + x] = true;
             }
         }
-        let mut passable = vec![true; side * side];
+        for r in z0 * COARSE..(z1 * COARSE).min(m) {
+            let row = r * m;
+            let lrow = (r / COARSE) * side;
+            for c in x0 * COARSE..(x1 * COARSE).min(m) {
+                let li = lrow + c / COARSE;
+                blocked[li] |= map.obstacle[row + c] >= OBSTACLE;
+                explored[li] += (map.explored[row + c] > 0) as u16;
+            }
+        }
         for z in 0..side {
             for x in 0..side {
                 if blocked[z * side + x] {
@@ -215,6 +227,28 @@ impl Coarse {
             }
         }
     }
+}
+
+/// Planning cells beyond the explored part of the map kept passable (unknown space to plan into).
+pub const MARGIN: usize = 3;
+
+/// `[z0, z1, x0, x1)` (planning cells): the bounding box of the map's explored cells grown by
+/// [`MARGIN`], or an empty window for an empty map.
+fn known_window(map: &CategoricalMap, side: usize) -> [usize; 4] {
+    let m = map.frame.size;
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for (r, row) in map.explored.chunks_exact(m).enumerate() {
+        if let Some(first) = row.iter().position(|&v| v > 0) {
+            let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
+            (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(first), c1.max(last));
+        }
+    }
+    if r0 == usize::MAX {
+        return [0; 4];
+    }
+    let lo = |v: usize| (v / COARSE).saturating_sub(MARGIN);
+    let hi = |v: usize| (v / COARSE + 1 + MARGIN).min(side);
+    [lo(r0), hi(r1), lo(c0), hi(c1)]
 }
 
 /// Calls `f` on every cell of a `side × side` grid within `radius` cells of cell `center`.

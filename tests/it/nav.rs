@@ -1,10 +1,13 @@
-//! Closed-loop ObjectNav in the simulator on a procedural house: the nearest-start episode is
-//! reached and stopped at.
+//! Closed-loop ObjectNav in the simulator on a procedural house: frontier exploration finds
+//! and stops at goals, a goal in view is reached in a few steps, SPL, unreachable goals, and
+//! results independent of the thread count.
 
-use ovexp::eval::nav::{NavConfig, NavWorld, run_episode};
+use ovexp::eval::nav::{NavConfig, NavEpisode, NavWorld, run_episode, spl};
 use ovexp::eval::policy::GoalPolicy;
 use ovexp::scene::{self, LoadOptions, SceneSource};
+use ovexp::sim::Pose;
 use ovexp::vocab::Vocabulary;
+use rayon::prelude::*;
 
 fn house(index: usize) -> (tempfile::TempDir, ovexp::scene::Scene) {
     let vocab = Vocabulary::embedded();
@@ -16,22 +19,100 @@ fn house(index: usize) -> (tempfile::TempDir, ovexp::scene::Scene) {
     (dir, sc)
 }
 
+fn chair_episodes(w: &mut NavWorld, n: usize, cfg: &NavConfig) -> Vec<NavEpisode> {
+    let chair = Vocabulary::embedded().category_index("chair").unwrap();
+    w.episodes(&[(chair, "chair".into(), "seen".into())], n, 1, cfg)
+}
+
 #[test]
-fn frontier_agent_finds_a_nearby_goal_and_stops() {
+fn frontier_agent_finds_chairs_and_stops_within_success_distance() {
+    let vocab = Vocabulary::embedded();
+    let (_d, sc) = house(0);
+    let cfg = NavConfig::default();
+    let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
+    let eps = chair_episodes(&mut w, 6, &cfg);
+    assert_eq!(eps.len(), 6);
+    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, false)).collect();
+    for (e, r) in eps.iter().zip(&results) {
+        eprintln!("shortest {:.2} → success {} stop {} steps {} path {:.2} dtg {:.2} spl {:.2}", e.shortest, r.success, r.called_stop, r.steps, r.path_length, r.distance_to_goal, r.spl);
+        if r.success {
+            assert_eq!(r.distance_to_goal, 0.0);
+            assert!(r.spl > 0.0 && r.spl <= 1.0 && r.path_length + 1e-6 >= e.shortest as f64 * 0.9, "{r:?}");
+        }
+    }
+    let successes = results.iter().filter(|r| r.success).count();
+    assert!(successes >= 5, "FBE found {successes}/6 chairs");
+}
+
+#[test]
+fn goal_in_view_from_the_start_is_reached_in_a_few_steps() {
     let vocab = Vocabulary::embedded();
     let (_d, sc) = house(0);
     let cfg = NavConfig::default();
     let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
     let chair = vocab.category_index("chair").unwrap();
-    let eps = w.episodes(&[(chair, "chair".into(), "seen".into())], 6, 1, &cfg);
-    assert!(!eps.is_empty());
-    let mut near = eps.clone();
-    near.sort_by(|a, b| a.shortest.total_cmp(&b.shortest));
-    for e in &near {
-        let r = run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
-        eprintln!("shortest {:.2} → success {} stop {} steps {} path {:.2} dtg {:.2}", e.shortest, r.success, r.called_stop, r.steps, r.path_length, r.distance_to_goal);
+    let dist = w.distance_to_success(chair, &cfg).to_vec();
+    let gt = &w.ground_truth;
+    let goal_cells: Vec<(f32, f32)> = gt.semantic.keys().filter(|&&(_, k)| k == chair).map(|&(c, _)| gt.frame.center(c)).collect();
+    // A navigable start 1.8–2.5 m from a chair cell with a straight, navigable walk to it.
+    let mut start = None;
+    'search: for c in w.nav.navigable_cells().into_iter().step_by(7) {
+        let (x, z) = w.nav.center(c);
+        for &(gx, gz) in &goal_cells {
+            let d = ((gx - x).powi(2) + (gz - z).powi(2)).sqrt();
+            if !(1.8..=2.5).contains(&d) || !dist[c].is_finite() {
+                continue;
+            }
+            let walk = (d - 0.8) / d;
+            if (0..=40).all(|s| w.nav.is_navigable(x + (gx - x) * walk * s as f32 / 40.0, z + (gz - z) * walk * s as f32 / 40.0)) {
+                start = Some((Pose { x, z, heading: (-(gx - x)).atan2(-(gz - z)) }, dist[c]));
+                break 'search;
+            }
+        }
     }
-    let e = &near[0];
-    let r = run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
+    let (pose, shortest) = start.expect("a start with a chair in view");
+    let e = NavEpisode { scene: "h0".into(), id: 0, start: pose, goal: chair, goal_name: "chair".into(), split: "seen".into(), shortest };
+    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
     assert!(r.success, "{r:?}");
+    assert!(r.steps <= 15, "took {} steps for a chair ~2 m ahead", r.steps);
+}
+
+#[test]
+fn spl_is_one_for_a_shortest_path_walk_and_scales_with_detours() {
+    assert_eq!(spl(true, 4.0, 4.0), 1.0);
+    assert_eq!(spl(true, 4.0, 3.9), 1.0, "a discretised walk shorter than the geodesic is capped at 1");
+    assert!((spl(true, 4.0, 8.0) - 0.5).abs() < 1e-12);
+    assert_eq!(spl(false, 4.0, 4.0), 0.0);
+    assert_eq!(spl(true, f64::INFINITY, 4.0), 0.0);
+}
+
+#[test]
+fn absent_and_unreachable_goals_give_no_episodes_and_failed_runs_not_panics() {
+    let vocab = Vocabulary::embedded();
+    let (_d, sc) = house(0);
+    let cfg = NavConfig { max_steps: 60, ..NavConfig::default() };
+    let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
+    let present = w.present();
+    let absent = (0..vocab.len() as u16).find(|k| !present.contains(k)).expect("a category not in the house");
+    assert!(w.episodes(&[(absent, "x".into(), "seen".into())], 3, 0, &cfg).is_empty());
+    assert!(w.distance_to_success(absent, &cfg).iter().all(|d| d.is_infinite()));
+    let start = w.nav.center(w.nav.navigable_cells()[0]);
+    let e = NavEpisode { scene: "h0".into(), id: 9, start: Pose { x: start.0, z: start.1, heading: 0.0 }, goal: absent, goal_name: "x".into(), split: "seen".into(), shortest: f32::INFINITY };
+    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
+    assert!(!r.success && r.spl == 0.0 && r.steps <= 60);
+    serde_json::to_string(&r).expect("an unreachable episode still serialises");
+}
+
+#[test]
+fn episode_results_do_not_depend_on_the_thread_count() {
+    let vocab = Vocabulary::embedded();
+    let (_d, sc) = house(1);
+    let cfg = NavConfig { max_steps: 120, ..NavConfig::default() };
+    let mut w = NavWorld::new("h1", &sc, vocab.len(), &cfg);
+    let eps = chair_episodes(&mut w, 4, &cfg);
+    let run = |threads: usize| -> Vec<String> {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| eps.par_iter().map(|e| serde_json::to_string(&run_episode(&w, e, &GoalPolicy::Random, &[], &cfg, 3, false)).unwrap()).collect())
+    };
+    assert_eq!(run(1), run(3));
 }

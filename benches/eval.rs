@@ -1,0 +1,59 @@
+//! Closed-loop evaluation benchmark: ObjectNav episodes/s (and simulator steps/s) of the
+//! frontier (FBE) and random policies on a procedural house, on one thread and on all threads,
+//! with the full agent loop of `ovexp-eval checkpoints` (sensor, mapping, planning, local
+//! navigation). A checkpoint policy adds one goal-predictor inference per long-term goal; its
+//! episodes/s is printed by `ovexp-eval checkpoints` itself.
+//! Prints one JSON line per figure. Run: `cargo bench --bench eval [-- --quick]`.
+
+use std::time::Instant;
+
+use ovexp::eval::nav::{NavConfig, NavWorld, run_episode};
+use ovexp::eval::policy::GoalPolicy;
+use ovexp::scene::{self, LoadOptions, SceneSource};
+use ovexp::vocab::Vocabulary;
+use rayon::prelude::*;
+
+mod common;
+
+fn main() {
+    let quick = common::quick();
+    let vocab = Vocabulary::embedded();
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let house = ovexp::synth::generate(0, 1, vocab);
+    let path = house.write(dir.path()).expect("write house");
+    let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
+    let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
+    let cfg = NavConfig { max_steps: if quick { 150 } else { 500 }, ..NavConfig::default() };
+    let mut world = NavWorld::new(&house.id, &sc, vocab.len(), &cfg);
+    let goals: Vec<(u16, String, String)> = vocab.split("objectnav6").unwrap().iter().filter_map(|n| Some((vocab.category_index(n)?, n.clone(), "seen".to_string()))).collect();
+    let threads = common::threads();
+    let n = if quick { 2 } else { 4 } * threads.max(1);
+    let episodes = world.episodes(&goals, n, 7, &cfg);
+    for e in &episodes {
+        world.distance_to_success(e.goal, &cfg);
+    }
+    let config = serde_json::json!({"house": house.id, "episodes": episodes.len(), "max_steps": cfg.max_steps, "map": cfg.map.size});
+    for (name, policy) in [("fbe", GoalPolicy::Frontier), ("random", GoalPolicy::Random)] {
+        let mut c = config.clone();
+        c["policy"] = name.into();
+        // One thread: each episode timed alone.
+        let (mut eps, mut steps) = (Vec::new(), Vec::new());
+        for e in episodes.iter().take(if quick { 2 } else { 4 }) {
+            let t = Instant::now();
+            let r = run_episode(&world, e, &policy, &[], &cfg, 0, false);
+            let s = t.elapsed().as_secs_f64();
+            eps.push(1.0 / s);
+            steps.push(r.steps as f64 / s);
+        }
+        common::figure("eval.episodes_per_s", c.clone(), &eps, "episodes/s", 1, "cpu");
+        common::figure("eval.steps_per_s", c.clone(), &steps, "steps/s", 1, "cpu");
+        // All threads: the episode set in parallel (as `ovexp-eval checkpoints` runs it).
+        let mut all = Vec::new();
+        for _ in 0..if quick { 1 } else { 2 } {
+            let t = Instant::now();
+            let done = episodes.par_iter().map(|e| run_episode(&world, e, &policy, &[], &cfg, 0, false).steps).count();
+            all.push(done as f64 / t.elapsed().as_secs_f64());
+        }
+        common::figure("eval.episodes_per_s", c, &all, "episodes/s", threads, "cpu");
+    }
+}
