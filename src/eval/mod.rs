@@ -21,7 +21,7 @@ use crate::sim::geodesic_distance;
 use crate::store::Dataset;
 use crate::vocab::Vocabulary;
 use crate::{Error, Result};
-use nav::{NavConfig, NavEpisode, NavResult, NavSummary, NavWorld};
+use nav::{GoalClass, NavConfig, NavEpisode, NavResult, NavSummary, NavWorld};
 use policy::{GoalPolicy, Predictor};
 use report::Row;
 
@@ -78,14 +78,23 @@ pub fn find_checkpoints(path: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
-/// Category indices of the dataset vocabulary for the seen (ObjectNav) and unseen goal splits.
-pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<u16>, Vec<String>)>> {
+/// The goal classes of the seen (ObjectNav, training categories) and unseen (never in a
+/// training map) goal splits: `(split, [(class, name)])`. Seen goals must be categories of the
+/// dataset's vocabulary.
+pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<(GoalClass, String)>)>> {
     let cats = &ds.manifest.vocab.categories;
     let mut out = Vec::new();
     for (name, split) in [("seen", "objectnav6"), ("unseen", "unseen")] {
-        let names: Vec<String> = vocab.split(split)?.iter().filter(|n| cats.contains(n)).cloned().collect();
-        let idx = names.iter().map(|n| cats.iter().position(|c| c == n).expect("filtered") as u16).collect();
-        out.push((name.to_string(), idx, names));
+        let goals = vocab
+            .split(split)?
+            .iter()
+            .filter_map(|n| match vocab.find(n)?.0 {
+                crate::vocab::Label::Category(_) => cats.iter().position(|c| c == n).map(|k| (GoalClass::Category(k as u16), n.clone())),
+                crate::vocab::Label::Unseen(u) => Some((GoalClass::Unseen(u), n.clone())),
+                _ => None,
+            })
+            .collect();
+        out.push((name.to_string(), goals));
     }
     Ok(out)
 }
@@ -136,29 +145,29 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let mut worlds: Vec<NavWorld> = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
     let mut episodes = Vec::new();
     for (wi, w) in worlds.iter_mut().enumerate() {
-        for (name, idx, names) in &splits {
-            let goals: Vec<(u16, String, String)> = idx.iter().zip(names).map(|(&k, n)| (k, n.clone(), name.clone())).collect();
+        for (name, classes) in &splits {
+            let goals: Vec<(GoalClass, String, String)> = classes.iter().map(|(k, n)| (*k, n.clone(), name.clone())).collect();
             for e in w.episodes(&goals, job.episodes, job.seed ^ name.len() as u64, &job.nav) {
                 w.distance_to_success(e.goal, &job.nav);
                 episodes.push((wi, e));
             }
         }
     }
-    let offline_splits: Vec<(String, Vec<u16>)> = splits.iter().map(|(n, i, _)| (n.clone(), i.clone())).collect();
-    let cases = offline::cases(&ds, &offline_splits, job.offline_cases, job.seed)?;
+    let truth = offline::Truth::new(&scenes, &job.nav);
+    let cases = offline::cases(&ds, &splits, &truth, job.offline_cases, job.seed)?;
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
-    let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(u16) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {
+    let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(&str) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {
         episodes
             .par_iter()
             .enumerate()
-            .map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(e.goal)?, &job.nav, job.seed, i < keep)))
+            .map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(&e.goal_name)?, &job.nav, job.seed, i < keep)))
             .collect()
     };
     let mut rows = Vec::new();
     let mut results = Vec::new();
     let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: Vec<(String, offline::OfflineSummary)>| {
-        for (name, _, _) in &splits {
+        for (name, _) in &splits {
             let nav = NavSummary::of(res.iter().filter(|r| &r.split == name));
             rows.push(Row {
                 method: method.to_string(),
@@ -169,35 +178,35 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             });
         }
     };
-    let no_goal = |_: u16| Ok(Vec::new());
+    let no_goal = |_: &str| Ok(Vec::new());
     for (method, policy) in [("fbe", GoalPolicy::Frontier), ("random", GoalPolicy::Random)] {
         let res = run_nav(&policy, &no_goal, 0)?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &offline::Method::Policy(policy), job.seed)?;
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed)?;
         summarise(&mut rows, method, None, &res, off);
         results.extend(res);
         if job.progress {
             eprintln!("eval: {method} done ({:.1} s)", t0.elapsed().as_secs_f64());
         }
     }
-    summarise(&mut rows, "ground_truth", None, &[], offline::evaluate(&ds, &cases, &offline::Method::GroundTruth, job.seed)?);
+    summarise(&mut rows, "ground_truth", None, &[], offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed)?);
     let mut renders = Vec::new();
     for (ci, path) in checkpoints.iter().enumerate() {
         let p = if ci == 0 { None } else { Some(Predictor::load(path)?) };
         let p = p.as_ref().unwrap_or(&first);
         let last = ci + 1 == checkpoints.len();
         let policy = GoalPolicy::Model(p);
-        let goal_of = |k: u16| p.goal_embedding(k);
+        let goal_of = |name: &str| p.goal_embedding(name);
         let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed)?;
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed)?;
         let name = policy.name();
         summarise(&mut rows, &name, p.epoch, &res, off);
         if last {
             // results come in episode order
             for (r, (wi, e)) in res.iter().zip(&episodes).filter(|(r, _)| r.map.is_some()) {
                 let w = &worlds[*wi];
-                let goal_cells: Vec<(f32, f32)> = w.ground_truth.semantic.keys().filter(|&&(_, k)| k == e.goal).map(|&(c, _)| w.ground_truth.frame.center(c)).collect();
+                let goal_cells = w.goal_points(e.goal);
                 let file = job.out.join(format!("episode-{}-{:03}-{}.png", r.scene, r.episode, r.split));
                 report::render_episode(r, &goal_cells, &file)?;
                 renders.push(file);

@@ -8,7 +8,7 @@
 //! ground-truth map: navigable cells within 1 m of a goal cell whose straight line to it crosses
 //! no obstacle other than the goal object itself.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -61,13 +61,62 @@ impl Default for NavConfig {
     }
 }
 
+/// What an episode looks for: a training category (a channel of the agent's map) or a category
+/// of the `unseen` split (never in training maps: `other` on the agent's map, so the model only
+/// has its name's embedding and the room context to go on).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalClass {
+    Category(u16),
+    Unseen(u16),
+}
+
+impl GoalClass {
+    /// The class of an instance label (`None` for structure and `other`).
+    pub fn of(label: &Label) -> Option<GoalClass> {
+        match *label {
+            Label::Category(k) => Some(GoalClass::Category(k)),
+            Label::Unseen(u) => Some(GoalClass::Unseen(u)),
+            _ => None,
+        }
+    }
+}
+
+/// Map cells of every goal class in `frame`: columns of `scene` holding an instance of the class
+/// between `category_min` above the floor and 3 m (the band the agent's map labels).
+pub fn goal_cells(scene: &Scene, frame: MapFrame, cfg: &MapConfig, floor: f32) -> HashMap<GoalClass, Vec<u32>> {
+    let labels = scene.label_table();
+    let g = &scene.grid;
+    let yi = |h: f32| (((h - g.origin[1]) / g.size).floor().max(0.0) as usize).min(g.dims[1]);
+    let (lo, hi) = (yi(floor + cfg.category_min), yi(floor + 3.0));
+    let mut sets: HashMap<GoalClass, HashSet<u32>> = HashMap::new();
+    for z in 0..g.dims[2] {
+        for x in 0..g.dims[0] {
+            let (wx, wz) = (g.origin[0] + (x as f32 + 0.5) * g.size, g.origin[2] + (z as f32 + 0.5) * g.size);
+            let Some(cell) = frame.cell_of(wx, wz) else { continue };
+            for &v in &g.column(x, z)[lo..hi] {
+                if let Some(k) = labels.get(v as usize).and_then(GoalClass::of) {
+                    sets.entry(k).or_default().insert(cell);
+                }
+            }
+        }
+    }
+    sets.into_iter()
+        .map(|(k, s)| {
+            let mut v: Vec<u32> = s.into_iter().collect();
+            v.sort_unstable();
+            (k, v)
+        })
+        .collect()
+}
+
 /// One ObjectNav episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NavEpisode {
     pub scene: String,
     pub id: u32,
     pub start: Pose,
-    pub goal: u16,
+    pub goal: GoalClass,
     pub goal_name: String,
     /// `seen` (a training goal) or `unseen`.
     pub split: String,
@@ -83,9 +132,11 @@ pub struct NavWorld<'a> {
     pub spans: SpanScene,
     pub labels: Vec<Label>,
     pub categories: usize,
-    /// Per goal category: geodesic distance (m) from every navigation cell to success.
-    to_success: HashMap<u16, Vec<f32>>,
+    /// Per goal class: geodesic distance (m) from every navigation cell to success.
+    to_success: HashMap<GoalClass, Vec<f32>>,
     pub ground_truth: CategoricalMap,
+    /// Ground-truth cells of every goal class (seen and unseen) in the ground truth's frame.
+    pub goals: HashMap<GoalClass, Vec<u32>>,
 }
 
 impl<'a> NavWorld<'a> {
@@ -95,22 +146,27 @@ impl<'a> NavWorld<'a> {
         let side = ((nav.width.max(nav.depth) as f32 * nav.cell / cfg.map.cell) as usize + 8).max(16);
         let frame = MapFrame { center_x: cx, center_z: cz, size: side, cell: cfg.map.cell };
         let ground_truth = CategoricalMap::ground_truth(scene, frame, categories, &cfg.map, cfg.camera.camera_height, nav.floor);
-        NavWorld { id: id.into(), scene, spans: SpanScene::from_scene(scene), labels: scene.label_table(), categories, to_success: HashMap::new(), ground_truth, nav }
+        let goals = goal_cells(scene, frame, &cfg.map, nav.floor);
+        NavWorld { id: id.into(), scene, spans: SpanScene::from_scene(scene), labels: scene.label_table(), categories, to_success: HashMap::new(), ground_truth, goals, nav }
     }
 
-    /// Categories with at least one ground-truth cell.
-    pub fn present(&self) -> Vec<u16> {
-        let mut k: Vec<u16> = self.ground_truth.semantic.keys().map(|&(_, k)| k).collect();
+    /// Goal classes with at least one ground-truth cell, sorted.
+    pub fn present(&self) -> Vec<GoalClass> {
+        let mut k: Vec<GoalClass> = self.goals.keys().copied().collect();
         k.sort_unstable();
-        k.dedup();
         k
     }
 
+    /// World positions of goal `k`'s ground-truth cells.
+    pub fn goal_points(&self, k: GoalClass) -> Vec<(f32, f32)> {
+        self.goals.get(&k).map(|v| v.iter().map(|&c| self.ground_truth.frame.center(c)).collect()).unwrap_or_default()
+    }
+
     /// Navigation cells from which stopping succeeds for goal `k`.
-    pub fn success_cells(&self, k: u16, cfg: &NavConfig) -> Vec<usize> {
+    pub fn success_cells(&self, k: GoalClass, cfg: &NavConfig) -> Vec<usize> {
         let gt = &self.ground_truth;
         let m = gt.frame.size;
-        let goal: std::collections::HashSet<u32> = gt.semantic.keys().filter(|&&(_, c)| c == k).map(|&(cell, _)| cell).collect();
+        let goal: HashSet<u32> = self.goals.get(&k).map(|v| v.iter().copied().collect()).unwrap_or_default();
         let blocks = |cell: u32| gt.obstacle[cell as usize] >= 128 && !goal.contains(&cell);
         // Boundary goal cells suffice: the line to an interior cell passes a boundary one.
         let boundary: Vec<u32> = goal
@@ -155,13 +211,13 @@ impl<'a> NavWorld<'a> {
     }
 
     /// Geodesic distance (m) to success for goal `k` from every navigation cell.
-    fn success_field(&self, k: u16, cfg: &NavConfig) -> Vec<f32> {
+    fn success_field(&self, k: GoalClass, cfg: &NavConfig) -> Vec<f32> {
         let cells = self.success_cells(k, cfg);
         geodesic_distance(&self.nav.navigable, self.nav.width, self.nav.depth, &cells).iter().map(|v| v * self.nav.cell).collect()
     }
 
     /// [`Self::success_field`], cached (fill it before running episodes in parallel).
-    pub fn distance_to_success(&mut self, k: u16, cfg: &NavConfig) -> &[f32] {
+    pub fn distance_to_success(&mut self, k: GoalClass, cfg: &NavConfig) -> &[f32] {
         if !self.to_success.contains_key(&k) {
             let d = self.success_field(k, cfg);
             self.to_success.insert(k, d);
@@ -171,9 +227,9 @@ impl<'a> NavWorld<'a> {
 
     /// Seeded episodes: goals drawn from `goals` (category, split) present in the scene, starts
     /// uniform over navigable cells at least `min_start_distance` from success.
-    pub fn episodes(&mut self, goals: &[(u16, String, String)], n: usize, seed: u64, cfg: &NavConfig) -> Vec<NavEpisode> {
+    pub fn episodes(&mut self, goals: &[(GoalClass, String, String)], n: usize, seed: u64, cfg: &NavConfig) -> Vec<NavEpisode> {
         let present = self.present();
-        let candidates: Vec<&(u16, String, String)> = goals.iter().filter(|g| present.contains(&g.0)).collect();
+        let candidates: Vec<&(GoalClass, String, String)> = goals.iter().filter(|g| present.contains(&g.0)).collect();
         let mut out = Vec::new();
         if candidates.is_empty() {
             return out;
@@ -240,13 +296,22 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
     let mut map = CategoricalMap::new(frame, world.categories);
     let (mut hits, mut scratch) = (Vec::new(), FrameCounts::default());
     let floor = world.nav.floor;
-    let mut observe = |map: &mut CategoricalMap, pose: Pose| {
+    // The goal detector: cells where the camera saw an instance of the goal class (an oracle
+    // open-vocabulary detector; for training categories it marks what the map's channel marks).
+    let mut detected: std::collections::BTreeSet<u32> = Default::default();
+    let cat_lo = floor + cfg.map.category_min;
+    let mut observe = |map: &mut CategoricalMap, detected: &mut std::collections::BTreeSet<u32>, pose: Pose| {
         hits.clear();
         sensor::render(&world.spans, &cfg.camera, pose, floor, &mut hits);
         map.integrate(&cfg.map, cfg.camera.camera_height, &hits, &world.labels, floor, (pose.x, pose.z), &mut scratch);
+        for h in hits.iter().filter(|h| h.y >= cat_lo) {
+            if world.labels.get(h.id as usize).and_then(GoalClass::of) == Some(ep.goal) {
+                detected.extend(map.frame.cell_of(h.x, h.z));
+            }
+        }
     };
     let mut pose = ep.start;
-    observe(&mut map, pose);
+    observe(&mut map, &mut detected, pose);
     let mut trajectory = vec![pose];
     let mut nav = Navigator::default();
     let (mut ltg, mut since_goal) = (None::<usize>, 0usize);
@@ -265,8 +330,8 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         coarse.free(agent);
         visited.visit(agent);
         coarse.add_visited(&visited);
-        // The goal category on the agent's map: go there and stop when close.
-        let seen: Vec<u32> = map.semantic.iter().filter(|&(&(_, k), &v)| k == ep.goal && v > 0).map(|(&(c, _), _)| c).collect();
+        // The goal detected: go there and stop when close.
+        let seen: Vec<u32> = detected.iter().copied().collect();
         let action = if !seen.is_empty() {
             let near = seen.iter().map(|&c| {
                 let (x, z) = map.frame.center(c);
@@ -339,7 +404,7 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         }
         path += (((p.x - pose.x).powi(2) + (p.z - pose.z).powi(2)) as f64).sqrt();
         pose = p;
-        observe(&mut map, pose);
+        observe(&mut map, &mut detected, pose);
         trajectory.push(pose);
     }
     let end = world.nav.cell_of(pose.x, pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);

@@ -6,20 +6,65 @@
 //! with the same selection: nearest frontier (flat prediction), random unexplored cell, and the
 //! ground truth itself as prediction (upper bound).
 
+use std::collections::HashMap;
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::nav::{GoalClass, NavConfig, goal_cells};
 use super::policy::{Coarse, GoalPolicy, LAMBDA, coarse_probabilities, long_term_goal};
 use super::select_long_term_goal;
 use crate::Result;
+use crate::mapping::{MapConfig, MapFrame};
+use crate::scene::Scene;
 use crate::store::{Dataset, EpisodeMaps, SampleRef};
+
+/// Ground-truth goal cells of the held-out scenes in any stored map's frame — for unseen goals
+/// too, which no stored map labels.
+pub struct Truth<'a> {
+    scenes: HashMap<&'a str, &'a Scene>,
+    map: MapConfig,
+}
+
+impl<'a> Truth<'a> {
+    pub fn new(scenes: &'a [(String, Scene)], cfg: &NavConfig) -> Self {
+        Truth { scenes: scenes.iter().map(|(id, s)| (id.as_str(), s)).collect(), map: cfg.map.clone() }
+    }
+
+    /// Goal cells of every class of `scene` in `frame` (`None` if the scene is not loaded).
+    pub fn cells(&self, scene: &str, frame: MapFrame) -> Option<HashMap<GoalClass, Vec<u32>>> {
+        let s = self.scenes.get(scene)?;
+        let floor = s.floors.first().copied().unwrap_or(s.bounds.min[1]);
+        Some(goal_cells(s, frame, &self.map, floor))
+    }
+}
+
+/// A stored episode with its ground-truth goal cells.
+struct Episode {
+    index: usize,
+    maps: EpisodeMaps,
+    goals: HashMap<GoalClass, Vec<u32>>,
+}
+
+fn read_episode(ds: &Dataset, truth: &Truth, index: usize, cache: &mut Option<Episode>) -> Result<bool> {
+    if cache.as_ref().is_none_or(|e| e.index != index) {
+        let maps = ds.read_episode(index)?;
+        let Some(goals) = truth.cells(&ds.manifest.episodes[index].scene, maps.frame) else {
+            *cache = None;
+            return Ok(false);
+        };
+        *cache = Some(Episode { index, maps, goals });
+    }
+    Ok(true)
+}
 
 /// One (sample, goal) to score.
 #[derive(Debug, Clone)]
 pub struct OfflineCase {
     pub sample: SampleRef,
-    pub goal: u16,
+    pub goal: GoalClass,
+    pub goal_name: String,
     /// `seen` or `unseen`.
     pub split: String,
 }
@@ -33,32 +78,38 @@ pub struct OfflineSummary {
     pub hit_rate: f64,
 }
 
-/// Up to `limit` cases per split, seeded: each validation sample with a goal of each split that
-/// the final map shows in the input's unexplored part.
-pub fn cases(ds: &Dataset, splits: &[(String, Vec<u16>)], limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
+/// The target of a case: ground-truth cells of the goal that the episode's final map observed
+/// and the input had not (PEANUT's label, for unseen goals too).
+fn target(ep: &Episode, input: &crate::mapping::CategoricalMap, goal: GoalClass) -> Vec<u32> {
+    let last = ep.maps.snapshots.last().expect("final map");
+    ep.goals.get(&goal).map(|v| v.iter().copied().filter(|&c| last.explored[c as usize] > 0 && input.explored[c as usize] == 0).collect()).unwrap_or_default()
+}
+
+/// Up to `limit` cases per split, seeded: validation samples with a goal of each split whose
+/// target (see [`target`]) is not empty.
+pub fn cases(ds: &Dataset, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
     let mut out = Vec::new();
     let samples = ds.samples(Some("val"));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut per_split = vec![0usize; splits.len()];
-    let mut episode_cache: Option<(usize, EpisodeMaps)> = None;
+    let mut cache = None;
     for s in samples {
         if per_split.iter().all(|&n| n >= limit) {
             break;
         }
-        if episode_cache.as_ref().is_none_or(|(e, _)| *e != s.episode) {
-            episode_cache = Some((s.episode, ds.read_episode(s.episode)?));
+        if !read_episode(ds, truth, s.episode, &mut cache)? {
+            continue;
         }
-        let maps = &episode_cache.as_ref().expect("just read").1;
-        let (input, last) = (&maps.snapshots[s.snapshot], maps.snapshots.last().expect("final map"));
+        let ep = cache.as_ref().expect("just read");
+        let input = &ep.maps.snapshots[s.snapshot];
         for (i, (name, goals)) in splits.iter().enumerate() {
             if per_split[i] >= limit {
                 continue;
             }
-            let mut present: Vec<u16> = last.semantic.iter().filter(|&(&(c, k), &v)| v > 0 && input.explored[c as usize] == 0 && goals.contains(&k)).map(|(&(_, k), _)| k).collect();
-            present.sort_unstable();
-            present.dedup();
+            let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty()).collect();
             if !present.is_empty() {
-                out.push(OfflineCase { sample: s, goal: present[rng.random_range(0..present.len())], split: name.clone() });
+                let (goal, goal_name) = present[rng.random_range(0..present.len())].clone();
+                out.push(OfflineCase { sample: s, goal, goal_name, split: name.clone() });
                 per_split[i] += 1;
             }
         }
@@ -92,16 +143,16 @@ pub enum Method<'a> {
 }
 
 /// Scores `cases` with `method`; one summary per split name, in first-seen order.
-pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], method: &Method, seed: u64) -> Result<Vec<(String, OfflineSummary)>> {
+pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64) -> Result<Vec<(String, OfflineSummary)>> {
     let mut sums: Vec<(String, OfflineSummary, f64, f64, usize)> = Vec::new();
-    let mut episode_cache: Option<(usize, EpisodeMaps)> = None;
+    let mut cache = None;
     for (ci, case) in cases.iter().enumerate() {
-        if episode_cache.as_ref().is_none_or(|(e, _)| *e != case.sample.episode) {
-            episode_cache = Some((case.sample.episode, ds.read_episode(case.sample.episode)?));
+        if !read_episode(ds, truth, case.sample.episode, &mut cache)? {
+            continue;
         }
-        let maps = &episode_cache.as_ref().expect("just read").1;
+        let ep = cache.as_ref().expect("just read");
+        let maps = &ep.maps;
         let input = &maps.snapshots[case.sample.snapshot];
-        let last = maps.snapshots.last().expect("final map");
         let m = input.frame.size;
         let step = maps.steps[case.sample.snapshot] as usize;
         let pose = maps.trajectory[step.min(maps.trajectory.len() - 1)];
@@ -109,7 +160,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], method: &Method, seed: u64)
         let mut coarse = Coarse::new(input, &Default::default());
         let agent = coarse.of(agent_cell, m);
         coarse.free(agent);
-        let gt_cells: Vec<usize> = maps.ground_truth.semantic.keys().filter(|&&(_, k)| k == case.goal).map(|&(c, _)| c as usize).collect();
+        let gt_cells: Vec<usize> = ep.goals.get(&case.goal).map(|v| v.iter().map(|&c| c as usize).collect()).unwrap_or_default();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ci as u64);
         let (ltg, scores) = match method {
             Method::GroundTruth => {
@@ -120,7 +171,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], method: &Method, seed: u64)
             }
             Method::Policy(policy) => {
                 let goal = match policy {
-                    GoalPolicy::Model(p) => p.goal_embedding(case.goal)?,
+                    GoalPolicy::Model(p) => p.goal_embedding(&case.goal_name)?,
                     _ => Vec::new(),
                 };
                 let (g, prob) = long_term_goal(policy, input, &coarse, agent, &goal, &mut rng);
@@ -143,10 +194,8 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], method: &Method, seed: u64)
         let (mut bce, mut ap) = (None, None);
         if let Some((prob, (r0, c0), crop)) = scores {
             let mut label = vec![0f32; m * m];
-            for (&(c, k), &v) in &last.semantic {
-                if k == case.goal && input.explored[c as usize] == 0 {
-                    label[c as usize] = v as f32 / 255.0;
-                }
+            for c in target(ep, input, case.goal) {
+                label[c as usize] = 1.0;
             }
             let (mut b, mut s, mut l) = (0.0f64, Vec::new(), Vec::new());
             for r in r0..r0 + crop {

@@ -67,9 +67,9 @@ impl Predictor {
         Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, device })
     }
 
-    /// The goal embedding of category `k` (its name through the table).
-    pub fn goal_embedding(&self, k: u16) -> Result<Vec<f32>> {
-        Ok(self.table.get(&self.categories[k as usize])?.to_vec())
+    /// The goal embedding of a category name (through the checkpoint's embedding table).
+    pub fn goal_embedding(&self, name: &str) -> Result<Vec<f32>> {
+        Ok(self.table.get(name)?.to_vec())
     }
 
     /// The crop window `(row0, col0)` of side `config.crop` around map cell `center`.

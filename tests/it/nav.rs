@@ -2,7 +2,7 @@
 //! and stops at goals, a goal in view is reached in a few steps, SPL, unreachable goals, and
 //! results independent of the thread count.
 
-use ovexp::eval::nav::{NavConfig, NavEpisode, NavWorld, run_episode, spl};
+use ovexp::eval::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode, spl};
 use ovexp::eval::policy::GoalPolicy;
 use ovexp::scene::{self, LoadOptions, SceneSource};
 use ovexp::sim::Pose;
@@ -20,7 +20,7 @@ fn house(index: usize) -> (tempfile::TempDir, ovexp::scene::Scene) {
 }
 
 fn chair_episodes(w: &mut NavWorld, n: usize, cfg: &NavConfig) -> Vec<NavEpisode> {
-    let chair = Vocabulary::embedded().category_index("chair").unwrap();
+    let chair = GoalClass::Category(Vocabulary::embedded().category_index("chair").unwrap());
     w.episodes(&[(chair, "chair".into(), "seen".into())], n, 1, cfg)
 }
 
@@ -50,10 +50,9 @@ fn goal_in_view_from_the_start_is_reached_in_a_few_steps() {
     let (_d, sc) = house(0);
     let cfg = NavConfig::default();
     let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
-    let chair = vocab.category_index("chair").unwrap();
+    let chair = GoalClass::Category(vocab.category_index("chair").unwrap());
     let dist = w.distance_to_success(chair, &cfg).to_vec();
-    let gt = &w.ground_truth;
-    let goal_cells: Vec<(f32, f32)> = gt.semantic.keys().filter(|&&(_, k)| k == chair).map(|&(c, _)| gt.frame.center(c)).collect();
+    let goal_cells = w.goal_points(chair);
     // A navigable start 1.8–2.5 m from a chair cell with a straight, navigable walk to it.
     let mut start = None;
     'search: for c in w.nav.navigable_cells().into_iter().step_by(7) {
@@ -93,7 +92,7 @@ fn absent_and_unreachable_goals_give_no_episodes_and_failed_runs_not_panics() {
     let cfg = NavConfig { max_steps: 60, ..NavConfig::default() };
     let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
     let present = w.present();
-    let absent = (0..vocab.len() as u16).find(|k| !present.contains(k)).expect("a category not in the house");
+    let absent = (0..vocab.len() as u16).map(GoalClass::Category).find(|k| !present.contains(k)).expect("a category not in the house");
     assert!(w.episodes(&[(absent, "x".into(), "seen".into())], 3, 0, &cfg).is_empty());
     assert!(w.distance_to_success(absent, &cfg).iter().all(|d| d.is_infinite()));
     let start = w.nav.center(w.nav.navigable_cells()[0]);
@@ -115,4 +114,30 @@ fn episode_results_do_not_depend_on_the_thread_count() {
         pool.install(|| eps.par_iter().map(|e| serde_json::to_string(&run_episode(&w, e, &GoalPolicy::Random, &[], &cfg, 3, false)).unwrap()).collect())
     };
     assert_eq!(run(1), run(3));
+}
+
+#[test]
+fn unseen_goals_are_found_with_the_detector_though_no_map_channel_labels_them() {
+    let vocab = Vocabulary::embedded();
+    let (_d, sc) = house(0);
+    let cfg = NavConfig::default();
+    let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
+    let unseen: Vec<(GoalClass, String, String)> = w
+        .present()
+        .into_iter()
+        .filter_map(|k| match k {
+            GoalClass::Unseen(u) => Some((k, vocab.unseen()[u as usize].name.clone(), "unseen".to_string())),
+            _ => None,
+        })
+        .collect();
+    assert!(!unseen.is_empty(), "procedural houses hold unseen-split objects");
+    let eps = w.episodes(&unseen, 4, 2, &cfg);
+    assert_eq!(eps.len(), 4);
+    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, true)).collect();
+    for r in &results {
+        let m = r.map.as_ref().unwrap();
+        assert!(m.semantic.keys().all(|&(_, k)| (k as usize) < vocab.len()), "maps hold training categories only");
+        eprintln!("{} success {} steps {} spl {:.2}", r.goal, r.success, r.steps, r.spl);
+    }
+    assert!(results.iter().filter(|r| r.success).count() >= 2);
 }
