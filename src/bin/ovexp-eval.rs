@@ -48,6 +48,46 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Run one closed-loop episode and render it step by step (frame-NNNN.png, episode.png,
+    /// trace.jsonl, result.json) for inspection.
+    Episode {
+        /// The scene: a `*.semantic.glb` or a folder holding one (e.g. datasets/synth/maps/houses/ID).
+        #[arg(long)]
+        scene: PathBuf,
+        /// Goal category (training or unseen-split name), e.g. chair.
+        #[arg(long)]
+        goal: String,
+        /// A checkpoint to drive the agent (default: --policy).
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// Baseline policy without a checkpoint.
+        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random"])]
+        policy: String,
+        /// Free-text goal for the checkpoint, embedded with --encoder and --weights.
+        #[arg(long, requires = "weights", conflicts_with = "goal_vector")]
+        goal_text: Option<String>,
+        /// Text encoder for --goal-text.
+        #[arg(long, default_value = "minilm", value_parser = ["minilm", "clip"])]
+        encoder: String,
+        /// Encoder model folder for --goal-text.
+        #[arg(long)]
+        weights: Option<PathBuf>,
+        /// Goal embedding from a file (JSON array or whitespace/comma separated numbers).
+        #[arg(long)]
+        goal_vector: Option<PathBuf>,
+        /// Start pose `X,Z,HEADING_DEG` (default: a seeded start).
+        #[arg(long, value_parser = parse_start)]
+        start: Option<(f32, f32, f32)>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A frame every this many steps.
+        #[arg(long, default_value_t = 25)]
+        every: usize,
+        #[arg(long, default_value_t = 500)]
+        max_steps: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Summarise a Habitat ObjectNav episode file (`<split>.json.gz`, with `content/` beside it).
     EpisodesInfo {
         file: PathBuf,
@@ -86,6 +126,40 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, out } => {
+            use ovexp::eval::inspect::{EpisodeJob, GoalEmbedding};
+            let embedding = match (goal_text, goal_vector) {
+                (Some(text), _) => {
+                    let encoder = if encoder == "clip" { ovexp::embed::EncoderKind::Clip } else { ovexp::embed::EncoderKind::MiniLm };
+                    GoalEmbedding::Text { text, encoder, weights: weights.expect("clap requires --weights") }
+                }
+                (None, Some(f)) => GoalEmbedding::File(f),
+                (None, None) => GoalEmbedding::Name,
+            };
+            let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
+            let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
+            match ovexp::eval::inspect::run_episode_job(&job, ovexp::vocab::Vocabulary::embedded()) {
+                Ok(v) => {
+                    let r = &v["result"];
+                    println!(
+                        "episode: {} goal {} — success {} spl {:.3} steps {} path {:.2} m, distance to goal {:.2} m → {}/{{episode.png,frame-*.png,trace.jsonl,result.json}}",
+                        v["policy"].as_str().unwrap_or(""),
+                        r["goal"].as_str().unwrap_or(""),
+                        r["success"],
+                        r["spl"].as_f64().unwrap_or(0.0),
+                        r["steps"],
+                        r["path_length"].as_f64().unwrap_or(0.0),
+                        r["distance_to_goal"].as_f64().unwrap_or(f64::NAN),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("ovexp-eval: error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::EpisodesInfo { file, json } => match ovexp::eval::episodes::EpisodeSet::load(&file) {
             Ok(set) => {
                 if json {
@@ -102,5 +176,13 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
+    }
+}
+
+fn parse_start(s: &str) -> Result<(f32, f32, f32), String> {
+    let v: Vec<f32> = s.split(',').map(|p| p.trim().parse::<f32>().map_err(|_| format!("{p:?} is not a number"))).collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, z, h] => Ok((x, z, h)),
+        _ => Err("expected X,Z,HEADING_DEG (three numbers)".into()),
     }
 }

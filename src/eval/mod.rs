@@ -6,6 +6,7 @@
 //! Habitat ObjectNav episode files are read by [`episodes`].
 
 pub mod episodes;
+pub mod inspect;
 pub mod nav;
 pub mod offline;
 pub mod policy;
@@ -140,6 +141,12 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
                 skipped.push(format!("{}: {e}", s.id));
             }
         }
+    }
+    if scenes.is_empty() {
+        return Err(Error::format(
+            ds.root.join("manifest.json"),
+            format!("no loadable scene in split {:?} to evaluate on (skipped: {}); generate more scenes or pass --split", job.split, skipped.len()),
+        ));
     }
     let categories = ds.manifest.vocab.categories.len();
     let mut worlds: Vec<NavWorld> = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();

@@ -272,6 +272,9 @@ pub struct NavResult {
     pub called_stop: bool,
     #[serde(skip)]
     pub trajectory: Vec<Pose>,
+    /// `actions[i]` took `trajectory[i]` to `trajectory[i + 1]` (a final `stop` has no pose).
+    #[serde(skip)]
+    pub actions: Vec<Action>,
     #[serde(skip)]
     pub last_probabilities: Option<Vec<f32>>,
     #[serde(skip)]
@@ -283,6 +286,14 @@ pub struct NavResult {
 /// Runs one episode with `policy`. `goal` is the goal embedding given to a model policy.
 /// `keep` keeps the final map, probabilities and trajectory for rendering.
 pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> NavResult {
+    run_episode_with(world, ep, policy, goal, cfg, seed, keep, 0, &mut |_| {})
+}
+
+/// [`run_episode`], calling `on_frame` with the episode so far (map, trajectory, actions,
+/// probabilities, goals: as with `keep`) after every `every` steps (never when 0) — what
+/// `ovexp-eval episode` renders step by step.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool, every: usize, on_frame: &mut dyn FnMut(&NavResult)) -> NavResult {
     let computed;
     let dist: &[f32] = match world.to_success.get(&ep.goal) {
         Some(d) => d,
@@ -313,6 +324,7 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
     let mut pose = ep.start;
     observe(&mut map, &mut detected, pose);
     let mut trajectory = vec![pose];
+    let mut actions = Vec::new();
     let mut nav = Navigator::default();
     let (mut ltg, mut since_goal) = (None::<usize>, 0usize);
     let mut path = 0.0f64;
@@ -385,6 +397,9 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         steps += 1;
         if action == Action::Stop {
             called_stop = true;
+            if keep {
+                actions.push(action);
+            }
             break;
         }
         // Stuck against something the map does not show: turn away.
@@ -405,11 +420,30 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         path += (((p.x - pose.x).powi(2) + (p.z - pose.z).powi(2)) as f64).sqrt();
         pose = p;
         observe(&mut map, &mut detected, pose);
-        trajectory.push(pose);
+        if keep {
+            trajectory.push(pose);
+            actions.push(action);
+        }
+        if every > 0 && steps % every == 0 {
+            let kept = (trajectory.clone(), actions.clone(), last_prob.clone(), map.clone(), goals_chosen.clone());
+            on_frame(&finish(world, ep, policy, dist, pose, false, path, steps, Some(kept)));
+        }
     }
+    finish(world, ep, policy, dist, pose, called_stop, path, steps, keep.then_some((trajectory, actions, last_prob, map, goals_chosen)))
+}
+
+type Kept = (Vec<Pose>, Vec<Action>, Option<Vec<f32>>, CategoricalMap, Vec<usize>);
+
+/// The result of an episode ending (or paused) at `pose` after `steps`.
+#[allow(clippy::too_many_arguments)]
+fn finish(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, dist: &[f32], pose: Pose, called_stop: bool, path: f64, steps: usize, kept: Option<Kept>) -> NavResult {
     let end = world.nav.cell_of(pose.x, pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);
     let success = called_stop && end == 0.0;
     let shortest = ep.shortest as f64;
+    let (trajectory, actions, last_probabilities, map, long_term_goals) = match kept {
+        Some((t, a, p, m, g)) => (t, a, p, Some(m), g),
+        None => Default::default(),
+    };
     NavResult {
         scene: ep.scene.clone(),
         episode: ep.id,
@@ -422,10 +456,11 @@ pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal:
         steps,
         path_length: path,
         called_stop,
-        trajectory: if keep { trajectory } else { Vec::new() },
-        last_probabilities: last_prob,
-        map: keep.then_some(map),
-        long_term_goals: goals_chosen,
+        trajectory,
+        actions,
+        last_probabilities,
+        map,
+        long_term_goals,
     }
 }
 

@@ -5,6 +5,7 @@ mod util;
 mod cli_data;
 mod embed;
 mod episodes;
+mod eval_cli;
 mod factory;
 mod model;
 mod nav;

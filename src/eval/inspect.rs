@@ -1,0 +1,149 @@
+//! `ovexp-eval episode`: one closed-loop episode rendered step by step for inspection — any
+//! policy (a checkpoint, FBE, random), any scene, a goal by category name whose embedding can be
+//! replaced by free text through a text encoder or by a vector from a file (image goals,
+//! InstanceImageNav-style). Writes `frame-NNNN.png` every few steps, `episode.png`,
+//! `trace.jsonl` (pose and action per step) and `result.json`.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::json;
+
+use super::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode_with};
+use super::policy::{GoalPolicy, Predictor};
+use super::report;
+use crate::embed::EncoderKind;
+use crate::scene::{self, LoadOptions};
+use crate::sim::Pose;
+use crate::vocab::{Label, Vocabulary};
+use crate::{Error, Result};
+
+/// Where the goal embedding given to a checkpoint comes from.
+#[derive(Debug, Clone)]
+pub enum GoalEmbedding {
+    /// The category name through the checkpoint's embedding table.
+    Name,
+    /// Free text through a text encoder (`weights` = its model folder).
+    Text { text: String, encoder: EncoderKind, weights: PathBuf },
+    /// A vector from a file: a JSON array, or numbers separated by spaces, commas or newlines.
+    File(PathBuf),
+}
+
+/// `ovexp-eval episode` options.
+#[derive(Debug, Clone)]
+pub struct EpisodeJob {
+    /// A checkpoint file, or `None` with `baseline` `fbe` / `random`.
+    pub checkpoint: Option<PathBuf>,
+    pub baseline: String,
+    /// A scene: `*.semantic.glb` or a folder holding one.
+    pub scene: PathBuf,
+    /// The goal category (a training or unseen-split name): what the detector looks for and
+    /// success is measured against.
+    pub goal: String,
+    pub embedding: GoalEmbedding,
+    /// Start `(x, z, heading in degrees)`; default: a seeded start as `checkpoints` draws them.
+    pub start: Option<(f32, f32, f32)>,
+    pub seed: u64,
+    /// A frame every this many steps.
+    pub every: usize,
+    pub nav: NavConfig,
+    pub out: PathBuf,
+}
+
+/// Reads a goal vector file (see [`GoalEmbedding::File`]).
+pub fn read_vector(path: &Path) -> Result<Vec<f32>> {
+    let text = crate::io::read_text(path)?;
+    let t = text.trim();
+    let v: Vec<f32> = if t.starts_with('[') {
+        serde_json::from_str(t).map_err(|e| Error::format(path, format!("not a JSON array of numbers: {e}")))?
+    } else {
+        t.split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|s| !s.is_empty())
+            .enumerate()
+            .map(|(i, s)| s.parse::<f32>().map_err(|_| Error::format(path, format!("value {} ({s:?}) is not a number", i + 1))))
+            .collect::<Result<_>>()?
+    };
+    if v.is_empty() || v.iter().any(|x| !x.is_finite()) {
+        return Err(Error::format(path, "the goal vector is empty or holds NaN/infinity"));
+    }
+    Ok(v)
+}
+
+/// Runs the episode and writes its outputs; returns the result as JSON.
+pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_json::Value> {
+    let predictor = job.checkpoint.as_deref().map(Predictor::load).transpose()?;
+    let policy = match (&predictor, job.baseline.as_str()) {
+        (Some(p), _) => GoalPolicy::Model(p),
+        (None, "fbe") => GoalPolicy::Frontier,
+        (None, "random") => GoalPolicy::Random,
+        (None, other) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random"))),
+    };
+    let (class, split) = match vocab.find(&job.goal).map(|(l, _)| l) {
+        Some(Label::Category(k)) => (GoalClass::Category(k), "seen"),
+        Some(Label::Unseen(u)) => (GoalClass::Unseen(u), "unseen"),
+        _ => {
+            return Err(Error::Config(format!(
+                "goal {:?} is not a category of vocabulary {}: the simulator's detector and success need a labelled class; use a category name and give free text with --goal-text",
+                job.goal, vocab.name()
+            )));
+        }
+    };
+    let goal = match (&predictor, &job.embedding) {
+        (None, _) => Vec::new(),
+        (Some(p), GoalEmbedding::Name) => p.goal_embedding(&job.goal)?,
+        (Some(_), GoalEmbedding::Text { text, encoder, weights }) => {
+            let table = crate::embed::build_table(*encoder, weights, std::slice::from_ref(text), "{}", "ovexp-eval episode --goal-text")?;
+            table.get(text)?.to_vec()
+        }
+        (Some(_), GoalEmbedding::File(path)) => read_vector(path)?,
+    };
+    if let Some(p) = &predictor {
+        if goal.len() != p.config.embed_dim {
+            return Err(Error::Config(format!("the goal embedding is {}-d but {} takes {}-d goals", goal.len(), p.path.display(), p.config.embed_dim)));
+        }
+    }
+    let src = scene::source::discover(&job.scene)?.into_iter().next().ok_or_else(|| Error::format(&job.scene, "no scene here"))?;
+    let sc = scene::load(&src, vocab, &LoadOptions::default())?;
+    let id = src.id.clone();
+    let mut world = NavWorld::new(&id, &sc, vocab.len(), &job.nav);
+    if !world.present().contains(&class) {
+        return Err(Error::Config(format!("scene {id} holds no {:?}; pick a goal the scene contains (ovexp-data inspect lists them)", job.goal)));
+    }
+    let ep = match job.start {
+        Some((x, z, deg)) => {
+            if !world.nav.is_navigable(x, z) {
+                return Err(Error::Config(format!("start ({x}, {z}) is not navigable in scene {id}")));
+            }
+            let cell = world.nav.cell_of(x, z);
+            let dist = world.distance_to_success(class, &job.nav);
+            let shortest = cell.map_or(f32::INFINITY, |c| dist[c]);
+            NavEpisode { scene: id.clone(), id: 0, start: Pose { x, z, heading: crate::sim::wrap_angle(deg.to_radians()) }, goal: class, goal_name: job.goal.clone(), split: split.into(), shortest }
+        }
+        None => world
+            .episodes(&[(class, job.goal.clone(), split.to_string())], 1, job.seed, &job.nav)
+            .pop()
+            .ok_or_else(|| Error::Config(format!("no start in scene {id} lies {} m or more from a {:?}", job.nav.min_start_distance, job.goal)))?,
+    };
+    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    let goal_points = world.goal_points(class);
+    let mut frame_error = None;
+    let every = job.every.max(1);
+    let r = run_episode_with(&world, &ep, &policy, &goal, &job.nav, job.seed, true, every, &mut |r| {
+        if frame_error.is_none() {
+            frame_error = report::render_episode(r, &goal_points, &job.out.join(format!("frame-{:04}.png", r.steps))).err();
+        }
+    });
+    if let Some(e) = frame_error {
+        return Err(e);
+    }
+    report::render_episode(&r, &goal_points, &job.out.join("episode.png"))?;
+    let mut trace = String::new();
+    for (i, a) in r.actions.iter().enumerate() {
+        let p = r.trajectory[i];
+        trace.push_str(&json!({"step": i, "x": p.x, "z": p.z, "heading_deg": p.heading.to_degrees(), "action": a}).to_string());
+        trace.push('\n');
+    }
+    crate::io::write_atomic(&job.out.join("trace.jsonl"), trace.as_bytes())?;
+    let out = json!({"episode": ep, "result": r, "policy": policy.name(), "scene": job.scene.display().to_string()});
+    crate::io::write_atomic(&job.out.join("result.json"), serde_json::to_string_pretty(&out).expect("serialise").as_bytes())?;
+    Ok(out)
+}

@@ -1,0 +1,96 @@
+//! `ovexp-eval checkpoints` and `ovexp-eval episode` end to end on a tiny generated dataset and
+//! a briefly trained checkpoint: outputs are written, results are deterministic, goal inputs
+//! (name, vector file) work, and bad goals are clear errors with exit code 1.
+
+use std::path::Path;
+use std::process::Command;
+
+use ovexp::factory::{GenerateConfig, GenerateJob, generate};
+use ovexp::train::{FitJob, TrainConfig};
+use ovexp::vocab::Vocabulary;
+
+fn tiny_run(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let data = dir.join("maps");
+    let mut c = GenerateConfig::default();
+    c.steps = 100;
+    c.inputs_until = 75;
+    c.episodes_per_scene = 2;
+    c.map.size = 240;
+    c.min_explored_cells = 200;
+    generate(&GenerateJob { config: c, scenes: None, houses: 5, out: data.clone(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
+    let mut cfg = TrainConfig::default();
+    cfg.data.dir = data.clone();
+    cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
+    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], ..Default::default() };
+    cfg.optim.batch_size = 4;
+    cfg.optim.epochs = 1;
+    let run = dir.join("run");
+    ovexp::train::fit(&FitJob { config: cfg, out: run.clone(), max_steps: Some(4), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
+    (data, run)
+}
+
+fn eval(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_ovexp-eval")).args(args).output().unwrap()
+}
+
+#[test]
+fn checkpoints_and_episode_commands_write_their_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = tiny_run(dir.path());
+    let out = dir.path().join("eval");
+    let (o, r) = (out.to_str().unwrap(), run.to_str().unwrap());
+    let args = ["checkpoints", r, "--episodes", "1", "--offline-cases", "3", "--max-steps", "60", "--renders", "1", "--out", o];
+    let first = eval(&args);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let table = String::from_utf8_lossy(&first.stdout);
+    for m in ["fbe", "random", "ground_truth", "epoch-000", "seen", "unseen"] {
+        assert!(table.contains(m), "{m} missing from\n{table}");
+    }
+    for f in ["eval.json", "eval.csv", "eval.png"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let results = report["results"].as_array().unwrap();
+    assert!(!results.is_empty());
+    assert!(std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with("episode-")), "an episode render");
+    // same seed, other thread count: the same results
+    let again = eval(&[&args[..], &["--threads", "1"]].concat());
+    assert!(again.status.success());
+    let report2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(report["results"], report2["results"]);
+
+    // one episode, step by step, with a checkpoint and a goal vector from a file
+    let scene = std::fs::read_dir(data.join("houses/val")).unwrap().next().unwrap().unwrap().path();
+    let present: Vec<String> = {
+        let v = Vocabulary::embedded();
+        let src = ovexp::scene::source::discover(&scene).unwrap().remove(0);
+        let sc = ovexp::scene::load(&src, v, &Default::default()).unwrap();
+        let w = ovexp::eval::nav::NavWorld::new("x", &sc, v.len(), &Default::default());
+        w.present().into_iter().filter_map(|k| match k { ovexp::eval::nav::GoalClass::Category(k) => Some(v.categories()[k as usize].name.clone()), _ => None }).collect()
+    };
+    let goal = present.first().expect("a category in the house").clone();
+    let table = ovexp::embed::EmbeddingTable::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors")).unwrap();
+    let vector = dir.path().join("goal.json");
+    std::fs::write(&vector, serde_json::to_string(table.get(&goal).unwrap()).unwrap()).unwrap();
+    let ep = dir.path().join("episode");
+    let s = scene.to_str().unwrap();
+    let ckpt = run.join("last.safetensors");
+    let c = ckpt.to_str().unwrap();
+    let o = eval(&["episode", "--scene", s, "--goal", &goal, "--checkpoint", c, "--goal-vector", vector.to_str().unwrap(), "--every", "20", "--max-steps", "60", "--out", ep.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["episode.png", "trace.jsonl", "result.json", "frame-0020.png"] {
+        assert!(ep.join(f).exists(), "{f}");
+    }
+    let trace = std::fs::read_to_string(ep.join("trace.jsonl")).unwrap();
+    let result: serde_json::Value = serde_json::from_slice(&std::fs::read(ep.join("result.json")).unwrap()).unwrap();
+    assert_eq!(trace.lines().count() as u64, result["result"]["steps"].as_u64().unwrap());
+
+    // bad goals: exit 1 with a message naming the problem
+    std::fs::write(&vector, "[0.1, 0.2, 0.3]").unwrap();
+    let bad = eval(&["episode", "--scene", s, "--goal", &goal, "--checkpoint", c, "--goal-vector", vector.to_str().unwrap(), "--out", ep.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("3-d"), "{}", String::from_utf8_lossy(&bad.stderr));
+    let bad = eval(&["episode", "--scene", s, "--goal", "unicorn", "--out", ep.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unicorn"));
+}
