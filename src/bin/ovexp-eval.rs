@@ -47,6 +47,13 @@ enum Command {
         /// Worker threads (default: all cores); results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
+        /// Closed-loop episodes from a Habitat ObjectNav file (`<split>.json.gz`, e.g. HM3D
+        /// objectnav v2 val) instead of seeded ones; needs --scenes.
+        #[arg(long, requires = "scenes")]
+        habitat_episodes: Option<PathBuf>,
+        /// HM3DSem scenes folder for --habitat-episodes (scenes matched by id).
+        #[arg(long, requires = "habitat_episodes")]
+        scenes: Option<PathBuf>,
     },
     /// Run one closed-loop episode and render it step by step (frame-NNNN.png, episode.png,
     /// trace.jsonl, result.json) for inspection.
@@ -99,13 +106,13 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, episodes, offline_cases, split, out, renders, max_steps, seed, threads } => {
+        Command::Checkpoints { runs, data, episodes, offline_cases, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
             if let Some(t) = threads {
                 let _ = rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global();
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
-            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, out: out.clone(), seed, renders, nav, progress: true };
+            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
             match ovexp::eval::run_checkpoints(&job, ovexp::vocab::Vocabulary::embedded()) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));

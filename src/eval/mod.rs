@@ -45,6 +45,53 @@ pub struct CheckpointsJob {
     pub renders: usize,
     pub nav: NavConfig,
     pub progress: bool,
+    /// Closed-loop episodes from a Habitat ObjectNav file (`<split>.json.gz`) on the HM3DSem
+    /// scenes under the folder, instead of seeded episodes on the dataset's held-out scenes.
+    pub habitat: Option<(PathBuf, PathBuf)>,
+}
+
+/// Habitat ObjectNav episodes converted to ours: scenes from `scenes` matched by id, each
+/// episode on the floor nearest its start height, its start as given (Habitat's world frame is
+/// ours), its category through the vocabulary (`seen` when an ObjectNav goal of the `objectnav6`
+/// split, else `unseen`), its shortest path recomputed exactly on our grid. Episodes that cannot
+/// be converted are returned with the reason.
+pub fn habitat_scenes(file: &Path, scenes: &Path, vocab: &Vocabulary) -> Result<(episodes::EpisodeSet, Vec<(String, scene::Scene)>, Vec<String>)> {
+    let set = episodes::EpisodeSet::load(file)?;
+    let sources = scene::source::discover(scenes)?;
+    let mut wanted: Vec<&str> = set.episodes.iter().map(|e| e.scene.as_str()).collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let (mut loaded, mut skipped) = (Vec::new(), Vec::new());
+    for id in wanted {
+        match sources.iter().find(|s| s.id == id || s.id.ends_with(&format!("-{id}"))) {
+            None => skipped.push(format!("{id}: no {id}.semantic.glb under {}", scenes.display())),
+            Some(src) => match scene::load(src, vocab, &LoadOptions::default()) {
+                Ok(sc) => loaded.push((id.to_string(), sc)),
+                Err(e) => skipped.push(format!("{id}: {e}")),
+            },
+        }
+    }
+    Ok((set, loaded, skipped))
+}
+
+/// Our episode for Habitat episode `e` in `world`, or why not.
+fn convert_episode(world: &mut NavWorld, e: &episodes::ObjectNavEpisode, id: u32, vocab: &Vocabulary, cfg: &NavConfig) -> std::result::Result<NavEpisode, String> {
+    let (goal, split) = match vocab.find(&e.category).map(|(l, _)| l) {
+        Some(crate::vocab::Label::Category(k)) => {
+            let seen = vocab.split("objectnav6").is_ok_and(|s| s.iter().any(|n| n == &e.category));
+            (GoalClass::Category(k), if seen { "seen" } else { "unseen" })
+        }
+        Some(crate::vocab::Label::Unseen(u)) => (GoalClass::Unseen(u), "unseen"),
+        _ => return Err(format!("category {:?} is not in vocabulary {}", e.category, vocab.name())),
+    };
+    let Some(cell) = world.nav.cell_of(e.start.x, e.start.z).filter(|&c| world.nav.navigable[c]) else {
+        return Err(format!("start ({:.2}, {:.2}, {:.2}) is not navigable on our grid", e.start.x, e.start_height, e.start.z));
+    };
+    let shortest = world.distance_to_success(goal, cfg)[cell];
+    if !shortest.is_finite() {
+        return Err(format!("no {} reachable from the start on our grid", e.category));
+    }
+    Ok(NavEpisode { scene: e.scene.clone(), id, start: e.start, goal, goal_name: e.category.clone(), split: split.into(), shortest })
 }
 
 /// Everything `eval.json` holds.
@@ -127,7 +174,16 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     // Held-out scenes, loaded once; a scene that fails is reported and skipped.
     let mut scenes = Vec::new();
     let mut skipped = Vec::new();
-    for s in ds.manifest.scenes.iter().filter(|s| s.split == job.split && s.status == "ok") {
+    let habitat = match &job.habitat {
+        Some((file, dir)) => {
+            let (set, loaded, sk) = habitat_scenes(file, dir, vocab)?;
+            scenes = loaded;
+            skipped = sk;
+            Some(set)
+        }
+        None => None,
+    };
+    for s in ds.manifest.scenes.iter().filter(|s| habitat.is_none() && s.split == job.split && s.status == "ok") {
         // sources are recorded relative to the dataset folder when they lie inside it
         let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
         let loaded = scene::source::discover(&source).and_then(|src| {
@@ -143,15 +199,44 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         }
     }
     if scenes.is_empty() {
+        if let Some((file, dir)) = &job.habitat {
+            return Err(Error::format(file, format!("none of its scenes loads from {}: {}", dir.display(), skipped.join("; "))));
+        }
         return Err(Error::format(
             ds.root.join("manifest.json"),
             format!("no loadable scene in split {:?} to evaluate on (skipped: {}); generate more scenes or pass --split", job.split, skipped.len()),
         ));
     }
     let categories = ds.manifest.vocab.categories.len();
-    let mut worlds: Vec<NavWorld> = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
+    let mut worlds: Vec<NavWorld> = Vec::new();
     let mut episodes = Vec::new();
-    for (wi, w) in worlds.iter_mut().enumerate() {
+    if let Some(set) = &habitat {
+        // one world per (scene, floor)
+        let mut keys: Vec<(usize, usize)> = Vec::new();
+        for (i, e) in set.episodes.iter().enumerate() {
+            let Some(si) = scenes.iter().position(|(id, _)| id == &e.scene) else { continue };
+            let sc = &scenes[si].1;
+            let floor = (0..sc.floors.len()).min_by(|&a, &b| (sc.floors[a] - e.start_height).abs().total_cmp(&(sc.floors[b] - e.start_height).abs())).unwrap_or(0);
+            let wi = match keys.iter().position(|&k| k == (si, floor)) {
+                Some(wi) => wi,
+                None => {
+                    keys.push((si, floor));
+                    worlds.push(NavWorld::on_floor(&e.scene, sc, categories, &job.nav, sc.floors.get(floor).copied()));
+                    worlds.len() - 1
+                }
+            };
+            match convert_episode(&mut worlds[wi], e, i as u32, vocab, &job.nav) {
+                Ok(ep) => episodes.push((wi, ep)),
+                Err(why) => skipped.push(format!("{} episode {}: {why}", e.scene, e.episode_id)),
+            }
+        }
+        if episodes.is_empty() {
+            return Err(Error::format(&job.habitat.as_ref().expect("habitat").0, format!("no episode could be converted: {}", skipped.join("; "))));
+        }
+    } else {
+        worlds = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
+    }
+    for (wi, w) in worlds.iter_mut().enumerate().filter(|_| habitat.is_none()) {
         for (name, classes) in &splits {
             let goals: Vec<(GoalClass, String, String)> = classes.iter().map(|(k, n)| (*k, n.clone(), name.clone())).collect();
             for e in w.episodes(&goals, job.episodes, job.seed ^ name.len() as u64, &job.nav) {

@@ -140,8 +140,17 @@ pub struct NavWorld<'a> {
 }
 
 impl<'a> NavWorld<'a> {
+    /// The world on the scene's lowest floor.
     pub fn new(id: &str, scene: &'a Scene, categories: usize, cfg: &NavConfig) -> Self {
-        let nav = NavGrid::build(scene, &cfg.agent);
+        Self::on_floor(id, scene, categories, cfg, None)
+    }
+
+    /// The world on the floor at height `floor` (world y; default the lowest).
+    pub fn on_floor(id: &str, scene: &'a Scene, categories: usize, cfg: &NavConfig, floor: Option<f32>) -> Self {
+        let nav = match floor {
+            Some(f) => NavGrid::build_on(scene, &cfg.agent, f),
+            None => NavGrid::build(scene, &cfg.agent),
+        };
         let (cx, cz) = (nav.origin[0] + nav.width as f32 * nav.cell / 2.0, nav.origin[1] + nav.depth as f32 * nav.cell / 2.0);
         let side = ((nav.width.max(nav.depth) as f32 * nav.cell / cfg.map.cell) as usize + 8).max(16);
         let frame = MapFrame { center_x: cx, center_z: cz, size: side, cell: cfg.map.cell };

@@ -80,8 +80,12 @@ pub struct NavGrid {
 impl NavGrid {
     /// Builds the grid for the lowest floor of `scene` (or the scene's bottom if no floor was found).
     pub fn build(scene: &Scene, agent: &AgentConfig) -> NavGrid {
+        Self::build_on(scene, agent, scene.floors.first().copied().unwrap_or(scene.bounds.min[1]))
+    }
+
+    /// Builds the grid for the floor at height `floor` (world y).
+    pub fn build_on(scene: &Scene, agent: &AgentConfig, floor: f32) -> NavGrid {
         let g = &scene.grid;
-        let floor = scene.floors.first().copied().unwrap_or(scene.bounds.min[1]);
         let yi = |h: f32| ((h - g.origin[1]) / g.size).floor();
         let clamp = |v: f32| v.max(0.0).min(g.dims[1] as f32) as usize;
         let floor_lo = clamp(yi(floor - 0.15));

@@ -94,3 +94,45 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unicorn"));
 }
+
+#[test]
+fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = tiny_run(dir.path());
+    let v = Vocabulary::embedded();
+    let scene = std::fs::read_dir(data.join("houses/val")).unwrap().next().unwrap().unwrap().path();
+    let src = ovexp::scene::source::discover(&scene).unwrap().remove(0);
+    let sc = ovexp::scene::load(&src, v, &Default::default()).unwrap();
+    let nav = ovexp::sim::NavGrid::build(&sc, &Default::default());
+    let cells = nav.navigable_cells();
+    let (x, z) = nav.center(cells[cells.len() / 2]);
+    let h = 0.7f64;
+    let ep = |id: &str, x: f32, z: f32, cat: &str| serde_json::json!({
+        "episode_id": id, "scene_id": format!("hm3d/val/00800-{0}/{0}.basis.glb", src.id),
+        "start_position": [x, nav.floor, z], "start_rotation": [0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()],
+        "object_category": cat, "info": {"geodesic_distance": 3.0}
+    });
+    let file = serde_json::json!({"episodes": [ep("0", x, z, "chair"), ep("1", 1e4, 1e4, "chair"), ep("2", x, z, "unicorn")], "category_to_task_category_id": {"chair": 0}});
+    let path = dir.path().join("val.json.gz");
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    gz.write_all(file.to_string().as_bytes()).unwrap();
+    std::fs::write(&path, gz.finish().unwrap()).unwrap();
+    let out = dir.path().join("eval");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--habitat-episodes", path.to_str().unwrap(), "--scenes", data.join("houses").to_str().unwrap(), "--max-steps", "40", "--offline-cases", "2", "--renders", "0", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let eps = report["episodes"].as_array().unwrap();
+    assert_eq!(eps.len(), 1, "only the convertible episode runs");
+    let start = &eps[0]["start"];
+    assert!((start["x"].as_f64().unwrap() - x as f64).abs() < 1e-5 && (start["heading"].as_f64().unwrap() - h).abs() < 1e-5);
+    let skipped = report["skipped_scenes"].to_string();
+    assert!(skipped.contains("not navigable") && skipped.contains("unicorn"), "{skipped}");
+    // a scenes folder without the file's scene is a clear error naming what is missing
+    let empty = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(empty.path().join("val/00001-other")).unwrap();
+    std::fs::copy(src.glb.clone(), empty.path().join("val/00001-other/other.semantic.glb")).unwrap();
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--habitat-episodes", path.to_str().unwrap(), "--scenes", empty.path().to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&src.id), "{}", String::from_utf8_lossy(&o.stderr));
+}
