@@ -90,6 +90,30 @@ fn main() {
         let empty = ovexp::mapping::CategoricalMap::new(maps.frame, maps.categories);
         alone.push(enc.finish(&empty, &[], cfg.zstd_level).len() as f64);
     }
+    // Encode and decode throughput, in MB of the dense (N+2)×M×M maps per second: an episode's
+    // snapshots delta-encoded + zstd (what the factory writes), and decoded back (what the
+    // loader reads), median of repetitions over the episodes.
+    let (mut enc_mbs, mut dec_mbs) = (Vec::new(), Vec::new());
+    for o in &outputs {
+        let maps = ovexp::store::decode_record(&o.record).unwrap();
+        let n_maps = maps.snapshots.len() + 1;
+        let dense_mb = n_maps as f64 * ((maps.categories + 2) * maps.frame.size * maps.frame.size) as f64 / 1e6;
+        for _ in 0..if quick { 1 } else { 3 } {
+            let t = Instant::now();
+            let mut enc = ovexp::store::RecordEncoder::new(maps.frame, maps.categories);
+            for (m, &step) in maps.snapshots.iter().zip(&maps.steps) {
+                enc.push(step, m);
+            }
+            let bytes = enc.finish(&maps.ground_truth, &maps.trajectory, cfg.zstd_level);
+            enc_mbs.push(dense_mb / t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let back = ovexp::store::decode_record(&bytes).unwrap();
+            dec_mbs.push(dense_mb / t.elapsed().as_secs_f64());
+            assert_eq!(back.snapshots.len(), maps.snapshots.len());
+        }
+    }
+    line("store.encode_mb_per_s", &config, &enc_mbs, "MB/s", 1);
+    line("store.decode_mb_per_s", &config, &dec_mbs, "MB/s", 1);
     line("store.bytes_per_map", &config, &ours, "bytes", 1);
     line("store.bytes_per_standalone_final_map", &config, &alone, "bytes", 1);
     line("store.peanut_savez_bytes_per_map", &config, &peanut, "bytes", 1);

@@ -1,5 +1,5 @@
-//! What every bench target shares: one JSON line per figure (name, config, median, min, max,
-//! unit, threads, backend) and the process's peak memory.
+//! What every bench target shares: one JSON line per figure (name, config, median, p90, min,
+//! max, unit, threads, backend) and the process's peak memory.
 
 #![allow(dead_code)]
 
@@ -12,6 +12,7 @@ pub fn figure(name: &str, config: serde_json::Value, values: &[f64], unit: &str,
         "name": name,
         "config": config,
         "median": round(s[s.len() / 2]),
+        "p90": round(s[((s.len() as f64 * 0.9).ceil() as usize).clamp(1, s.len()) - 1]),
         "min": round(s[0]),
         "max": round(s[s.len() - 1]),
         "unit": unit,
