@@ -1,5 +1,6 @@
 //! Closed-loop evaluation benchmark: ObjectNav episodes/s (and simulator steps/s) of the
-//! frontier (FBE) and random policies on a procedural house, on one thread and on all threads,
+//! frontier (FBE) and random policies on a procedural house, the same episodes on one thread and
+//! on all threads,
 //! with the full agent loop of `ovexp-eval checkpoints` (sensor, mapping, planning, local
 //! navigation). A checkpoint policy adds one goal-predictor inference per long-term goal; its
 //! episodes/s is printed by `ovexp-eval checkpoints` itself.
@@ -36,24 +37,20 @@ fn main() {
     for (name, policy) in [("fbe", GoalPolicy::Frontier), ("random", GoalPolicy::Random)] {
         let mut c = config.clone();
         c["policy"] = name.into();
-        // One thread: each episode timed alone.
-        let (mut eps, mut steps) = (Vec::new(), Vec::new());
-        for e in episodes.iter().take(if quick { 2 } else { 4 }) {
-            let t = Instant::now();
-            let r = run_episode(&world, e, &policy, &[], &cfg, 0, false);
-            let s = t.elapsed().as_secs_f64();
-            eps.push(1.0 / s);
-            steps.push(r.steps as f64 / s);
+        // The same episode set on one thread and on all threads (as `ovexp-eval checkpoints`
+        // runs it: episodes in parallel).
+        for t in [1, threads] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("thread pool");
+            let (mut eps, mut steps) = (Vec::new(), Vec::new());
+            for _ in 0..if quick { 1 } else { 3 } {
+                let t0 = Instant::now();
+                let n: usize = pool.install(|| episodes.par_iter().map(|e| run_episode(&world, e, &policy, &[], &cfg, 0, false).steps).sum());
+                let s = t0.elapsed().as_secs_f64();
+                eps.push(episodes.len() as f64 / s);
+                steps.push(n as f64 / s);
+            }
+            common::figure("eval.episodes_per_s", c.clone(), &eps, "episodes/s", t, "cpu");
+            common::figure("eval.steps_per_s", c.clone(), &steps, "steps/s", t, "cpu");
         }
-        common::figure("eval.episodes_per_s", c.clone(), &eps, "episodes/s", 1, "cpu");
-        common::figure("eval.steps_per_s", c.clone(), &steps, "steps/s", 1, "cpu");
-        // All threads: the episode set in parallel (as `ovexp-eval checkpoints` runs it).
-        let mut all = Vec::new();
-        for _ in 0..if quick { 1 } else { 2 } {
-            let t = Instant::now();
-            let done = episodes.par_iter().map(|e| run_episode(&world, e, &policy, &[], &cfg, 0, false).steps).count();
-            all.push(done as f64 / t.elapsed().as_secs_f64());
-        }
-        common::figure("eval.episodes_per_s", c, &all, "episodes/s", threads, "cpu");
     }
 }

@@ -112,8 +112,8 @@ fn main() {
             assert_eq!(back.snapshots.len(), maps.snapshots.len());
         }
     }
-    line("store.encode_mb_per_s", &config, &enc_mbs, "MB/s", 1);
-    line("store.decode_mb_per_s", &config, &dec_mbs, "MB/s", 1);
+    line("store.encode_dense_mb_per_s", &config, &enc_mbs, "MB/s", 1);
+    line("store.decode_dense_mb_per_s", &config, &dec_mbs, "MB/s", 1);
     line("store.bytes_per_map", &config, &ours, "bytes", 1);
     line("store.bytes_per_standalone_final_map", &config, &alone, "bytes", 1);
     line("store.peanut_savez_bytes_per_map", &config, &peanut, "bytes", 1);

@@ -74,10 +74,13 @@ fn loader(ds: &Dataset, samples: &[SampleRef], quick: bool) {
     }
 }
 
-fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &str, quick: bool) {
+fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &str, backend: &str, quick: bool) {
     let cfg = ModelConfig { embed_dim: c_dim, crop, ..ModelConfig::default() };
     let k = ds.manifest.vocab.categories.len() + 1;
-    let device = Device::flex().autodiff();
+    let device = match backend {
+        "ndarray" => Device::ndarray().autodiff(),
+        _ => Device::flex().autodiff(),
+    };
     let mut model = cfg.init(&device);
     let mut optim = AdamWConfig::new().with_weight_decay(1e-4).with_epsilon(1e-8).init();
     let table_v: Vec<f32> = Tensor::<2>::random([k, c_dim], Distribution::Normal(0.0, 0.05), &Device::flex()).into_data().try_to_vec::<f32>().unwrap();
@@ -128,17 +131,23 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
         other => panic!("unknown path {other}"),
     }
     let config = serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "categories": k - 1, "path": path, "entries": entries, "peak_rss_mib": common::peak_rss_mib().round()});
-    common::figure("train.step", config, &times, "samples/s", common::threads(), "flex");
+    common::figure("train.step", config, &times, "samples/s", common::threads(), backend);
 }
 
 fn main() {
     let quick = common::quick();
+    // The quick start's maps (or OVEXP_BENCH_DATA); without them, a small dataset generated here.
     let root = std::env::var("OVEXP_BENCH_DATA").unwrap_or_else(|_| "datasets/synth/maps".into());
+    let generated = tempfile::tempdir().expect("temporary folder");
     let ds = match Dataset::open(std::path::Path::new(&root)) {
         Ok(d) => d,
-        Err(e) => {
-            eprintln!("bench train: {e}; run ./scripts/quickstart.sh first or set OVEXP_BENCH_DATA");
-            return;
+        Err(_) => {
+            let out = generated.path().join("maps");
+            eprintln!("bench train: no dataset at {root}; generating 2 houses into {}", out.display());
+            let config = ovexp::factory::GenerateConfig { episodes_per_scene: 2, ..Default::default() };
+            let job = ovexp::factory::GenerateJob { config, scenes: None, houses: 2, out: out.clone(), part: None, progress: false };
+            ovexp::factory::generate(&job, ovexp::vocab::Vocabulary::embedded()).expect("generate the bench dataset");
+            Dataset::open(&out).expect("the generated dataset opens")
         }
     };
     let samples = ds.samples(Some("train"));
@@ -146,24 +155,30 @@ fn main() {
     if let Some(i) = args.iter().position(|a| a == "--one") {
         let crop: usize = args[i + 1].parse().unwrap();
         let c: usize = args[i + 2].parse().unwrap();
-        step(&ds, &samples, crop, c, &args[i + 3], quick);
+        step(&ds, &samples, crop, c, &args[i + 3], &args[i + 4], quick);
         return;
     }
     loader(&ds, &samples, quick);
-    let mut runs: Vec<(usize, usize, &str)> = Vec::new();
+    // Each (crop, C, path, backend) in its own process so peak memory is its own. The dense
+    // path at crop 720 needs > 24 GiB; ndarray is measured at crop 240 (it is ~3x slower).
+    let mut runs: Vec<(usize, usize, &str, &str)> = Vec::new();
     for &crop in if quick { &[240usize][..] } else { &[240, 720][..] } {
         for &c in &[384usize, 512] {
             for path in ["kernel", "sparse", "dense"] {
                 if !(path == "dense" && crop > 240) && !(quick && path != "kernel") {
-                    runs.push((crop, c, path));
+                    runs.push((crop, c, path, "flex"));
+                }
+                if !quick && crop == 240 && c == 384 && path != "dense" {
+                    runs.push((crop, c, path, "ndarray"));
                 }
             }
         }
     }
     let exe = std::env::current_exe().expect("own path");
-    for (crop, c, path) in runs {
+    for (crop, c, path, backend) in runs {
         let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["--one", &crop.to_string(), &c.to_string(), path]);
+        cmd.args(["--one", &crop.to_string(), &c.to_string(), path, backend]);
+        cmd.env("OVEXP_BENCH_DATA", &ds.root);
         if quick {
             cmd.arg("--quick");
         }
