@@ -8,6 +8,7 @@ mod episodes;
 mod eval_cli;
 mod factory;
 mod model;
+mod mutation;
 mod nav;
 mod glb_reader;
 mod synth_roundtrip;

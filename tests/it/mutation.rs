@@ -1,0 +1,281 @@
+//! Seeded mutation tests (stable Rust, run by CI; `fuzz/` holds the cargo-fuzz targets): every
+//! parser of a file a user hands us answers truncated, bit-flipped, spliced, zeroed and
+//! garbage-extended versions of a valid file with an error or a valid parse — never a panic,
+//! never a hang. A failure names the target, the seed and the mutation index.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use ovexp::mapping::{CategoricalMap, MapFrame};
+use ovexp::vocab::Vocabulary;
+
+const SEED: u64 = 0x0e5a_11ed;
+
+/// `n` seeded mutations of `valid` (with `other` for splices).
+fn mutations(valid: &[u8], other: &[u8], seed: u64, n: usize) -> Vec<Vec<u8>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let len = valid.len().max(1);
+    (0..n)
+        .map(|i| {
+            let mut v = valid.to_vec();
+            match i % 6 {
+                0 => v.truncate(rng.random_range(0..len)),
+                1 => {
+                    for _ in 0..rng.random_range(1..9) {
+                        if !v.is_empty() {
+                            let j = rng.random_range(0..v.len());
+                            v[j] ^= 1 << rng.random_range(0..8);
+                        }
+                    }
+                }
+                2 => {
+                    let (a, b) = (rng.random_range(0..len), rng.random_range(0..other.len().max(1)));
+                    v.truncate(a);
+                    v.extend_from_slice(other.get(b..).unwrap_or_default());
+                }
+                3 => {
+                    let a = rng.random_range(0..len);
+                    let garbage: Vec<u8> = (0..rng.random_range(1..64)).map(|_| rng.random()).collect();
+                    v.splice(a.min(v.len())..a.min(v.len()), garbage);
+                }
+                4 => {
+                    let a = rng.random_range(0..len).min(v.len());
+                    let b = (a + rng.random_range(1..256)).min(v.len());
+                    v[a..b].iter_mut().for_each(|x| *x = 0);
+                }
+                _ => {
+                    // a byte set to an extreme value (lengths, counts, indices)
+                    if !v.is_empty() {
+                        let j = rng.random_range(0..v.len());
+                        v[j] = if rng.random_bool(0.5) { 0xff } else { 0x7f };
+                    }
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+/// Runs `parse` on every mutation in a worker thread: a panic fails with the mutation's index,
+/// and the whole target must finish within `deadline`.
+fn no_panic_no_hang(target: &str, inputs: Vec<Vec<u8>>, deadline: Duration, parse: impl Fn(&[u8]) + Send + 'static) {
+    let (tx, rx) = mpsc::channel();
+    let name = target.to_string();
+    std::thread::spawn(move || {
+        for (i, input) in inputs.iter().enumerate() {
+            if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| parse(input))).is_err() {
+                let _ = tx.send(Err(format!("{name}: mutation {i} (seed {SEED:#x}) panicked; {} bytes", input.len())));
+                return;
+            }
+        }
+        let _ = tx.send(Ok(inputs.len()));
+    });
+    match rx.recv_timeout(deadline) {
+        Ok(Ok(n)) => eprintln!("{target}: {n} mutations, no panic"),
+        Ok(Err(e)) => panic!("{e}"),
+        Err(_) => panic!("{target}: mutations did not finish within {deadline:?} (a hang?)"),
+    }
+}
+
+fn house_files() -> (tempfile::TempDir, PathBuf, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let h = ovexp::synth::generate(0, 0, Vocabulary::embedded());
+    let folder = h.write(dir.path()).unwrap();
+    (dir, folder, h.id)
+}
+
+#[test]
+fn semantic_txt_mutations_are_errors_not_panics() {
+    let (_d, folder, id) = house_files();
+    let valid = std::fs::read(folder.join(format!("{id}.semantic.txt"))).unwrap();
+    let other = b"HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n".to_vec();
+    no_panic_no_hang("semantic.txt", mutations(&valid, &other, SEED, 600), Duration::from_secs(60), |b| {
+        let _ = ovexp::scene::semantic_txt::SemanticTable::parse(&String::from_utf8_lossy(b), Path::new("x.semantic.txt"));
+    });
+}
+
+#[test]
+fn glb_mutations_are_errors_not_panics() {
+    let (_d, folder, id) = house_files();
+    let valid = std::fs::read(folder.join(format!("{id}.semantic.glb"))).unwrap();
+    let txt = std::fs::read_to_string(folder.join(format!("{id}.semantic.txt"))).unwrap();
+    let table = ovexp::scene::semantic_txt::SemanticTable::parse(&txt, Path::new("x")).unwrap();
+    let other = ovexp::synth::generate(0, 1, Vocabulary::embedded());
+    let odir = tempfile::tempdir().unwrap();
+    let other = std::fs::read(other.write(odir.path()).unwrap().join(format!("{}.semantic.glb", other.id))).unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let path = work.path().join("m.semantic.glb");
+    no_panic_no_hang("glb", mutations(&valid, &other, SEED, 150), Duration::from_secs(240), move |b| {
+        std::fs::write(&path, b).unwrap();
+        let _ = ovexp::scene::glb::read_glb(&path, &table);
+    });
+}
+
+fn small_maps() -> (CategoricalMap, CategoricalMap) {
+    let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: 64, cell: 0.05 };
+    let mut a = CategoricalMap::new(frame, 5);
+    for c in 0..400usize {
+        a.explored[c * 7 % 4096] = 255;
+        a.obstacle[c * 13 % 4096] = (c % 256) as u8;
+    }
+    a.semantic.insert((10, 2), 200);
+    a.semantic.insert((500, 4), 255);
+    let mut b = a.clone();
+    for c in 0..900usize {
+        b.explored[c * 3 % 4096] = 255;
+    }
+    b.semantic.insert((77, 1), 128);
+    (a, b)
+}
+
+#[test]
+fn shard_record_mutations_are_errors_not_panics() {
+    let (a, b) = small_maps();
+    let mut enc = ovexp::store::RecordEncoder::new(a.frame, a.categories);
+    enc.push(25, &a);
+    enc.push(50, &b);
+    let pose = ovexp::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 };
+    let valid = enc.finish(&b, &[pose, pose], 3);
+    let mut enc = ovexp::store::RecordEncoder::new(a.frame, a.categories);
+    enc.push(25, &b);
+    let other = enc.finish(&a, &[pose], 3);
+    assert!(ovexp::store::decode_record(&valid).is_ok());
+    // zstd frames are checksummed: mutate the decompressed payload too, recompressed
+    let raw = zstd::decode_all(&valid[..]).unwrap();
+    let mut inputs = mutations(&valid, &other, SEED, 600);
+    inputs.extend(mutations(&raw, &zstd::decode_all(&other[..]).unwrap(), SEED + 1, 900).into_iter().map(|m| zstd::encode_all(&m[..], 1).unwrap()));
+    no_panic_no_hang("shard record", inputs, Duration::from_secs(120), |b| {
+        let _ = ovexp::store::decode_record(b);
+    });
+}
+
+#[test]
+fn manifest_and_shard_mutations_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 50;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 1;
+    c.map.size = 240;
+    c.min_explored_cells = 100;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("ds"), part: None, progress: false };
+    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    let root = dir.path().join("ds");
+    let manifest = std::fs::read(root.join("manifest.json")).unwrap();
+    let shard = std::fs::read_dir(root.join("shards")).unwrap().next().unwrap().unwrap().path();
+    let shard_bytes = std::fs::read(&shard).unwrap();
+    let check = |root: &Path| {
+        if let Ok(ds) = ovexp::store::Dataset::open(root) {
+            let _ = ds.verify();
+            for i in 0..ds.manifest.episodes.len() {
+                let _ = ds.read_episode(i);
+            }
+            for s in ds.samples(None).into_iter().take(2) {
+                let _ = ds.sample_dense(s);
+            }
+        }
+    };
+    let r = root.clone();
+    let m = manifest.clone();
+    no_panic_no_hang("manifest.json", mutations(&manifest, br#"{"episodes": [{"offset": 18446744073709551615}]}"#, SEED, 300), Duration::from_secs(120), move |b| {
+        std::fs::write(r.join("manifest.json"), b).unwrap();
+        check(&r);
+        std::fs::write(r.join("manifest.json"), &m).unwrap();
+    });
+    let r = root.clone();
+    no_panic_no_hang("shard file", mutations(&shard_bytes, &manifest, SEED, 300), Duration::from_secs(120), move |b| {
+        std::fs::write(&shard, b).unwrap();
+        check(&r);
+    });
+}
+
+#[test]
+fn embedding_table_mutations_are_errors_not_panics() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
+    let valid = std::fs::read(&path).unwrap();
+    // the header is where parsing happens: mutate a copy with a short payload as well
+    let n = u64::from_le_bytes(valid[..8].try_into().unwrap()) as usize;
+    let head = valid[..8 + n].to_vec();
+    let mut inputs = mutations(&valid, &head, SEED, 200);
+    inputs.extend(mutations(&head, &valid, SEED + 1, 400));
+    no_panic_no_hang("embedding table", inputs, Duration::from_secs(120), |b| {
+        let _ = ovexp::embed::EmbeddingTable::from_bytes(b);
+    });
+}
+
+#[test]
+fn checkpoint_and_config_mutations_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = ovexp::model::ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
+    let device = burn::tensor::Device::flex();
+    let model = cfg.init(&device);
+    let ckpt = dir.path().join("epoch-000.safetensors");
+    ovexp::model::checkpoint::save(&model, &ckpt).unwrap();
+    let valid = std::fs::read(&ckpt).unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let p = work.path().join("m.safetensors");
+    let c2 = cfg.clone();
+    no_panic_no_hang("checkpoint", mutations(&valid, &valid[..valid.len() / 3], SEED, 300), Duration::from_secs(120), move |b| {
+        std::fs::write(&p, b).unwrap();
+        let _ = ovexp::model::checkpoint::load(&p, &c2, &burn::tensor::Device::flex());
+    });
+    // config.json beside a checkpoint, read by the evaluator
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
+    let v = Vocabulary::embedded();
+    let meta = serde_json::json!({
+        "model": cfg, "train": {"data": {"table": table}},
+        "vocab": {"categories": v.categories().iter().map(|c| c.name.clone()).collect::<Vec<_>>(), "other": v.other()},
+    });
+    let good = serde_json::to_vec_pretty(&meta).unwrap();
+    let cfg_dir = dir.path().to_path_buf();
+    std::fs::write(cfg_dir.join("config.json"), &good).unwrap();
+    let mut m = meta.clone();
+    m["model"]["embed_dim"] = 384.into();
+    std::fs::write(cfg_dir.join("config.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+    let loaded = ovexp::eval::policy::Predictor::load(&ckpt);
+    assert!(loaded.is_ok(), "the valid config loads: {:?}", loaded.err());
+    let good = serde_json::to_vec(&m).unwrap();
+    no_panic_no_hang("checkpoint config.json", mutations(&good, b"{\"model\": {\"crop\": 0, \"patch\": 0}}", SEED, 120), Duration::from_secs(180), move |b| {
+        std::fs::write(cfg_dir.join("config.json"), b).unwrap();
+        let _ = ovexp::eval::policy::Predictor::load(&ckpt);
+    });
+}
+
+#[test]
+fn toml_config_mutations_are_errors_not_panics() {
+    let valid = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("train_configs/paper.toml")).unwrap();
+    let other = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("train_configs/demo.toml")).unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let p = work.path().join("c.toml");
+    no_panic_no_hang("train TOML", mutations(&valid, &other, SEED, 600), Duration::from_secs(60), move |b| {
+        std::fs::write(&p, b).unwrap();
+        let _ = ovexp::train::TrainConfig::load(&p);
+    });
+}
+
+#[test]
+fn objectnav_episode_file_mutations_are_errors_not_panics() {
+    use std::io::Write;
+    let file = serde_json::json!({
+        "episodes": [{"episode_id": "0", "scene_id": "hm3d/val/00800-A/A.basis.glb", "start_position": [1.0, 0.0, 2.0],
+                      "start_rotation": [0.0, 0.5, 0.0, 0.866], "object_category": "chair", "info": {"geodesic_distance": 3.0}}],
+        "goals_by_category": {"A.basis.glb_chair": [{"object_id": 3, "position": [0.0, 0.5, 0.0], "view_points": []}]},
+        "category_to_task_category_id": {"chair": 0}
+    });
+    let plain = file.to_string().into_bytes();
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    gz.write_all(&plain).unwrap();
+    let gz = gz.finish().unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let p = work.path().join("val.json.gz");
+    let mut inputs = mutations(&plain, br#"{"episodes": [{"start_rotation": [1e999]}]}"#, SEED, 400);
+    inputs.extend(mutations(&gz, &plain, SEED + 1, 200));
+    no_panic_no_hang("ObjectNav episodes", inputs, Duration::from_secs(60), move |b| {
+        std::fs::write(&p, b).unwrap();
+        let _ = ovexp::eval::episodes::EpisodeSet::load(&p);
+    });
+}
