@@ -147,46 +147,7 @@ struct SceneResult {
     episodes: Vec<EpisodeEntry>,
 }
 
-/// Exclusive lock on an output folder: `.lock` holding the owner's pid.
-pub struct DirLock {
-    path: PathBuf,
-}
-
-impl DirLock {
-    /// Takes the lock or explains who holds it. A lock left by a dead process is taken over.
-    pub fn acquire(dir: &Path) -> Result<Self> {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        let path = dir.join(".lock");
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    let _ = writeln!(f, "{}", std::process::id());
-                    return Ok(DirLock { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let pid: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
-                    let alive = pid.map(|p| Path::new(&format!("/proc/{p}")).exists()).unwrap_or(false);
-                    if alive {
-                        return Err(Error::format(
-                            &path,
-                            format!("output folder is in use by process {} (another ovexp-data run); wait for it or use another --out", pid.unwrap_or(0)),
-                        ));
-                    }
-                    let _ = std::fs::remove_file(&path); // stale
-                }
-                Err(e) => return Err(Error::io(&path, e)),
-            }
-        }
-        Err(Error::format(&path, "could not take the lock"))
-    }
-}
-
-impl Drop for DirLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
+pub use crate::io::DirLock;
 
 /// Split of a scene found outside split folders: deterministic by id.
 fn split_for(src: &SceneSource, val_fraction: f32) -> String {
@@ -293,6 +254,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     let cfg = &job.config;
     cfg.validate()?;
     let _lock = DirLock::acquire(&job.out)?;
+    crate::io::remove_stale_temporaries(&job.out);
     // The folder's config must match (a different config means a different dataset).
     let cfg_path = job.out.join("config.json");
     let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?;

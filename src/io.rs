@@ -21,6 +21,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
+        fault_point(path);
         fs::rename(&tmp, path)
     })();
     if let Err(e) = result {
@@ -28,6 +29,79 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         return Err(Error::io(path, e));
     }
     Ok(())
+}
+
+/// Exclusive lock on an output folder: `.lock` holding the owner's pid.
+pub struct DirLock {
+    path: PathBuf,
+}
+
+impl DirLock {
+    /// Takes the lock or explains who holds it. A lock left by a dead process is taken over.
+    pub fn acquire(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let path = dir.join(".lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    let _ = writeln!(f, "{}", std::process::id());
+                    return Ok(DirLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
+                    let alive = pid.map(|p| Path::new(&format!("/proc/{p}")).exists()).unwrap_or(false);
+                    if alive {
+                        return Err(Error::format(
+                            &path,
+                            format!("output folder is in use by process {} (another ovexp run writing here); wait for it or use another --out", pid.unwrap_or(0)),
+                        ));
+                    }
+                    let _ = std::fs::remove_file(&path); // stale
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::format(&path, "could not take the lock"))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Removes temporary files of [`write_atomic`] (`.NAME.tmp.PID`) left under `dir` (recursively)
+/// by processes that died before renaming them; returns how many. Call with the folder locked.
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let mut removed = 0;
+    let Ok(rd) = fs::read_dir(dir) else { return 0 };
+    for e in rd.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p.is_dir() {
+            removed += remove_stale_temporaries(&p);
+        } else if let Some((_, pid)) = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp.")) {
+            let alive = pid.parse::<u32>().is_ok_and(|pid| pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists());
+            if !alive && fs::remove_file(&p).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
+/// Crash-test hook: with `OVEXP_FAULT_ABORT_BEFORE_RENAME=NAME` in the environment the process
+/// aborts (as a SIGKILL would end it) right before renaming a fully written temporary file over a
+/// file called `NAME` — the worst moment of an atomic write. Used by the crash-safety tests.
+fn fault_point(path: &Path) {
+    if let Some(name) = std::env::var_os("OVEXP_FAULT_ABORT_BEFORE_RENAME") {
+        if path.file_name() == Some(name.as_os_str()) {
+            eprintln!("fault injected: aborting before renaming {}", path.display());
+            std::process::abort();
+        }
+    }
 }
 
 /// Lower-case hex of `bytes` (digests, checksums).

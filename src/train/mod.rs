@@ -126,6 +126,11 @@ struct ResumeState {
     /// AdamW steps of the host patch-embedding kernel (its moments are in `patch_adam.safetensors`).
     #[serde(default)]
     patch_kernel_time: Option<i32>,
+    /// The folder under `resume/` holding this state's model and optimizer (`epoch-NNN`; empty:
+    /// `resume/` itself, as written before 0.1). `state.json` is written last, so a run killed
+    /// while saving resumes from the previous, complete state.
+    #[serde(default)]
+    dir: String,
 }
 
 /// `fit` options from the command line.
@@ -334,6 +339,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
     }
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    let _lock = crate::io::DirLock::acquire(&job.out)?;
+    crate::io::remove_stale_temporaries(&job.out);
     let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let k = names.len() + 1;
     let c = cfg.model.crop;
@@ -345,15 +352,21 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let resume_dir = job.out.join("resume");
     let cfg_json = serde_json::to_value(cfg).expect("configs serialise");
     let mut state: Option<ResumeState> = None;
-    if job.resume {
-        let sp = resume_dir.join("state.json");
+    let state_file = resume_dir.join("state.json");
+    if job.resume && !state_file.exists() {
+        // killed before its first epoch ended: there is nothing to resume
+        eprintln!("fit: no resume state in {} (no epoch finished yet); starting from the beginning", resume_dir.display());
+    }
+    if job.resume && state_file.exists() {
+        let sp = state_file;
         let st: ResumeState = serde_json::from_str(&crate::io::read_text(&sp)?)
             .map_err(|e| Error::format(&sp, format!("not a resume state: {e}")))?;
         if st.config != cfg_json {
             return Err(Error::format(&sp, "the run was started with a different config; resume with the same config or start a new --out"));
         }
         use burn::module::Module;
-        model = checkpoint::load(&resume_dir.join("model.safetensors"), &cfg.model, &device)?.map(&mut IdSetter(st.param_ids.clone().into_iter()));
+        let state_dir = resume_dir.join(&st.dir);
+        model = checkpoint::load(&state_dir.join("model.safetensors"), &cfg.model, &device)?.map(&mut IdSetter(st.param_ids.clone().into_iter()));
         state = Some(st);
     }
     let mut optim = {
@@ -366,11 +379,11 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let mut kernel = use_kernel.then(|| patch_kernel_of(&model, &cfg.model));
     let kernel_opt = AdamW::new(cfg.optim.weight_decay as f32, 1e-8, cfg.optim.grad_clip.map(|c| c as f32));
     if let Some(st) = &state {
-        let op = resume_dir.join("optimizer.bpk");
+        let op = resume_dir.join(&st.dir).join("optimizer.bpk");
         optim = optim.load(&op).map_err(|e| Error::format(&op, format!("cannot read the optimizer state: {e:?}")))?;
         if let Some(k) = kernel.as_mut() {
             let time = st.patch_kernel_time.ok_or_else(|| Error::format(resume_dir.join("state.json"), "this resume state was written by a GPU run; resume it with the same --device"))?;
-            load_kernel_moments(k, &resume_dir.join("patch_adam.safetensors"), time)?;
+            load_kernel_moments(k, &resume_dir.join(&st.dir).join("patch_adam.safetensors"), time)?;
         }
     }
     let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
@@ -498,16 +511,19 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
         if step % steps_per_epoch == 0 && step > 0 {
             // An epoch boundary: record what a resumed run needs (model, optimizer, counters).
-            std::fs::create_dir_all(&resume_dir).map_err(|e| Error::io(&resume_dir, e))?;
-            checkpoint::save(&model, &resume_dir.join("model.safetensors"))?;
-            let tmp = resume_dir.join(".optimizer.bpk.tmp");
+            // Into a fresh folder, committed by `state.json` (written last, atomically).
+            let dir = format!("epoch-{epoch:03}");
+            let state_dir = resume_dir.join(&dir);
+            std::fs::create_dir_all(&state_dir).map_err(|e| Error::io(&state_dir, e))?;
+            checkpoint::save(&model, &state_dir.join("model.safetensors"))?;
+            let tmp = state_dir.join(".optimizer.bpk.tmp");
             optim.save(&tmp).map_err(|e| Error::format(&tmp, format!("cannot write the optimizer state: {e:?}")))?;
-            std::fs::rename(&tmp, resume_dir.join("optimizer.bpk")).map_err(|e| Error::io(&resume_dir, e))?;
+            std::fs::rename(&tmp, state_dir.join("optimizer.bpk")).map_err(|e| Error::io(&state_dir, e))?;
             use burn::module::Module;
             let mut ids = IdCollector(Vec::new());
             model.visit(&mut ids);
             if let Some(k) = &kernel {
-                save_kernel_moments(k, &resume_dir.join("patch_adam.safetensors"))?;
+                save_kernel_moments(k, &state_dir.join("patch_adam.safetensors"))?;
             }
             let st = ResumeState {
                 epochs_done: epoch + 1,
@@ -518,8 +534,16 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 param_ids: ids.0,
                 config: cfg_json.clone(),
                 patch_kernel_time: kernel.as_ref().map(|k| k.time),
+                dir: dir.clone(),
             };
             crate::io::write_atomic(&resume_dir.join("state.json"), &serde_json::to_vec_pretty(&st).expect("serialise"))?;
+            // older states are superseded (and files of the pre-0.1 layout)
+            for e in std::fs::read_dir(&resume_dir).map_err(|e| Error::io(&resume_dir, e))?.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name != dir && name != "state.json" {
+                    let _ = if e.path().is_dir() { std::fs::remove_dir_all(e.path()) } else { std::fs::remove_file(e.path()) };
+                }
+            }
         }
         if step >= stop {
             break 'epochs;

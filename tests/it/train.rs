@@ -136,3 +136,78 @@ fn resume_equals_an_uninterrupted_run() {
     let e = ovexp::train::fit(&FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
     assert!(e.contains("different config"), "{e}");
 }
+
+/// SIGKILL at seeded random moments (mid-epoch) and aborts injected right before the atomic
+/// renames of `state.json` and `last.safetensors`; every restart uses `--resume`. The final
+/// weights equal an uninterrupted run, every checkpoint on disk loads, no temporary file stays.
+#[test]
+fn a_killed_fit_resumes_to_the_same_weights_and_leaves_no_corrupt_checkpoint() {
+    use rand::{RngExt, SeedableRng};
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let mut cfg = tiny_config(data.path());
+    cfg.optim.epochs = 3;
+    cfg.model.dropout = 0.1;
+    let cfg_path = data.path().join("tiny.toml");
+    std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+    let fit = |out: &Path, resume: bool| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"));
+        c.arg("fit").arg(&cfg_path).arg("--out").arg(out).stderr(std::process::Stdio::null()).stdout(std::process::Stdio::null());
+        if resume {
+            c.arg("--resume");
+        }
+        c
+    };
+    let full = tempfile::tempdir().unwrap();
+    assert!(fit(full.path(), false).status().unwrap().success());
+    let out = tempfile::tempdir().unwrap();
+    let all_checkpoints_load = |stage: &str| {
+        let mut dirs = vec![out.path().to_path_buf()];
+        while let Some(d) = dirs.pop() {
+            for e in std::fs::read_dir(&d).unwrap().flatten() {
+                let p = e.path();
+                let name = e.file_name().to_string_lossy().into_owned();
+                // a killed process leaves its temporary file; the next run removes it
+                assert!(stage != "final" || !name.contains(".tmp"), "temporary file left: {}", p.display());
+                if p.is_dir() {
+                    dirs.push(p);
+                } else if name == "model.safetensors" || (name.ends_with(".safetensors") && !name.starts_with("patch_adam")) {
+                    ovexp::model::checkpoint::load(&p, &cfg.model, &burn::tensor::Device::flex()).unwrap_or_else(|e| panic!("{stage}: {e}"));
+                }
+            }
+        }
+    };
+    // aborted right before the first resume state is committed, then before a `last` checkpoint
+    for (i, name) in ["state.json", "last.safetensors"].iter().enumerate() {
+        let st = fit(out.path(), i > 0).env("OVEXP_FAULT_ABORT_BEFORE_RENAME", name).status().unwrap();
+        assert!(!st.success(), "the fault before renaming {name} did not fire");
+        all_checkpoints_load(name);
+    }
+    // SIGKILL at seeded random moments
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut landed = 0;
+    for _ in 0..4 {
+        let mut child = fit(out.path(), true).spawn().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(rng.random_range(300..2500)));
+        let _ = child.kill();
+        landed += (!child.wait().unwrap().success()) as usize;
+        all_checkpoints_load("after SIGKILL");
+    }
+    assert!(landed >= 1, "no SIGKILL landed during a run; the runs are too fast for this test");
+    assert!(fit(out.path(), true).status().unwrap().success());
+    all_checkpoints_load("final");
+    let a = std::fs::read(full.path().join("last.safetensors")).unwrap();
+    let b = std::fs::read(out.path().join("last.safetensors")).unwrap();
+    assert!(a == b, "weights after kills and resumes differ from the uninterrupted run");
+    assert_eq!(std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap().lines().count(), 3);
+}
+
+#[test]
+fn a_second_fit_into_the_same_folder_is_refused_with_the_holders_pid() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let out = tempfile::tempdir().unwrap();
+    let _lock = ovexp::io::DirLock::acquire(out.path()).unwrap();
+    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains(&std::process::id().to_string()) && e.contains("in use"), "{e}");
+}
