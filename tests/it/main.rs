@@ -7,6 +7,7 @@ mod embed;
 mod episodes;
 mod eval_cli;
 mod factory;
+mod faults;
 mod model;
 mod mutation;
 mod nav;
