@@ -6,6 +6,7 @@ mod cli_data;
 mod embed;
 mod episodes;
 mod eval_cli;
+mod exit_codes;
 mod factory;
 mod faults;
 mod model;
