@@ -107,9 +107,19 @@ fn a_killed_run_resumes_to_the_same_dataset() {
         c
     };
     assert!(cli(reference.path()).status().unwrap().success());
+    // an abort right before the manifest's atomic rename (everything else written), resumed
+    let aborted = tempfile::tempdir().unwrap();
+    let st = cli(aborted.path()).env("OVEXP_FAULT_ABORT_BEFORE_RENAME", "manifest.json").stderr(std::process::Stdio::null()).status().unwrap();
+    assert!(!st.success(), "the fault before renaming manifest.json did not fire");
+    assert!(!aborted.path().join("manifest.json").exists(), "no manifest may claim the aborted run complete");
+    assert!(cli(aborted.path()).output().unwrap().status.success());
+    assert!(files(reference.path()) == files(aborted.path()), "dataset resumed after the abort differs from an uninterrupted run");
     let killed = tempfile::tempdir().unwrap();
+    // SIGKILL at seeded random moments
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut interrupted = 0;
-    for delay_ms in [300u64, 900, 1700] {
+    for delay_ms in (0..4).map(|_| rng.random_range(200u64..2000)) {
         let mut child = cli(killed.path()).stderr(std::process::Stdio::null()).spawn().unwrap();
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         let _ = child.kill(); // SIGKILL
