@@ -5,19 +5,12 @@
 use std::path::Path;
 use std::process::Command;
 
-use ovexp::factory::{GenerateConfig, GenerateJob, generate};
 use ovexp::train::{FitJob, TrainConfig};
 use ovexp::vocab::Vocabulary;
 
 fn tiny_run(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let data = dir.join("maps");
-    let mut c = GenerateConfig::default();
-    c.steps = 100;
-    c.inputs_until = 75;
-    c.episodes_per_scene = 2;
-    c.map.size = 240;
-    c.min_explored_cells = 200;
-    generate(&GenerateJob { config: c, scenes: None, houses: 5, out: data.clone(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
+    crate::util::tiny_dataset(&data, 5);
     let mut cfg = TrainConfig::default();
     cfg.data.dir = data.clone();
     cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");

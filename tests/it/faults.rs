@@ -53,13 +53,7 @@ fn generate_into_a_full_or_read_only_folder_fails_clearly_and_records_nothing_in
 #[test]
 fn fit_into_a_full_folder_fails_clearly_and_leaves_no_corrupt_checkpoint() {
     let data = tempfile::tempdir().unwrap();
-    let mut c = ovexp::factory::GenerateConfig::default();
-    c.steps = 100;
-    c.inputs_until = 75;
-    c.episodes_per_scene = 2;
-    c.map.size = 240;
-    c.min_explored_cells = 200;
-    ovexp::factory::generate(&ovexp::factory::GenerateJob { config: c, scenes: None, houses: 3, out: data.path().to_path_buf(), part: None, progress: false }, ovexp::vocab::Vocabulary::embedded()).unwrap();
+    crate::util::tiny_dataset(data.path(), 3);
     let mut cfg = ovexp::train::TrainConfig::default();
     cfg.data.dir = data.path().to_path_buf();
     cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");

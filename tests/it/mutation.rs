@@ -156,14 +156,7 @@ fn shard_record_mutations_are_errors_not_panics() {
 #[test]
 fn manifest_and_shard_mutations_are_errors_not_panics() {
     let dir = tempfile::tempdir().unwrap();
-    let mut c = ovexp::factory::GenerateConfig::default();
-    c.steps = 50;
-    c.inputs_until = 50;
-    c.episodes_per_scene = 1;
-    c.map.size = 240;
-    c.min_explored_cells = 100;
-    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("ds"), part: None, progress: false };
-    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    crate::util::tiny_dataset(&dir.path().join("ds"), 1);
     let root = dir.path().join("ds");
     let manifest = std::fs::read(root.join("manifest.json")).unwrap();
     let shard = std::fs::read_dir(root.join("shards")).unwrap().next().unwrap().unwrap().path();

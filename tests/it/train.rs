@@ -3,18 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use ovexp::factory::{GenerateConfig, GenerateJob, generate};
 use ovexp::train::{FitJob, TrainConfig};
 use ovexp::vocab::Vocabulary;
 
 fn tiny_dataset(dir: &Path) {
-    let mut c = GenerateConfig::default();
-    c.steps = 100;
-    c.inputs_until = 75;
-    c.episodes_per_scene = 2;
-    c.map.size = 240;
-    c.min_explored_cells = 200;
-    generate(&GenerateJob { config: c, scenes: None, houses: 3, out: dir.to_path_buf(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
+    crate::util::tiny_dataset(dir, 3);
 }
 
 fn tiny_config(data: &Path) -> TrainConfig {

@@ -71,3 +71,16 @@ pub fn write_scene(dir: &Path, id: &str, glb: &[u8], txt: &str) {
     std::fs::write(dir.join(format!("{id}.semantic.glb")), glb).unwrap();
     std::fs::write(dir.join(format!("{id}.semantic.txt")), txt).unwrap();
 }
+
+/// A tiny generated dataset in `dir`: `houses` procedural houses, 2 episodes of 100 steps each
+/// on 240×240 maps (what the training and evaluation tests run on).
+pub fn tiny_dataset(dir: &Path, houses: usize) {
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 100;
+    c.inputs_until = 75;
+    c.episodes_per_scene = 2;
+    c.map.size = 240;
+    c.min_explored_cells = 200;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses, out: dir.to_path_buf(), part: None, progress: false };
+    ovexp::factory::generate(&job, ovexp::vocab::Vocabulary::embedded()).unwrap();
+}
