@@ -11,6 +11,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use ovexp::mapping::{CategoricalMap, MapFrame};
+use ovexp::scene::Aabb;
+use ovexp::sim::Pose;
 use ovexp::vocab::Vocabulary;
 
 const SEED: u64 = 0x0e5a_11ed;
@@ -271,4 +273,116 @@ fn objectnav_episode_file_mutations_are_errors_not_panics() {
         std::fs::write(&p, b).unwrap();
         let _ = ovexp::eval::episodes::EpisodeSet::load(&p);
     });
+}
+
+/// The seed corpora of the cargo-fuzz targets, as `(target, name, bytes)`.
+fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
+    let mut seeds = Vec::new();
+    let mut put = |t: &'static str, n: &'static str, b: &[u8]| seeds.push((t, n, b.to_vec()));
+    let txt = "HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n2,00FF00,\"wall\",0\n3,0000FF,\"floor\",1\n";
+    put("semantic_txt", "three", txt.as_bytes());
+    put("semantic_txt", "quoted", b"HM3D Semantic Annotations\n1,AB12CD,\"tv, monitor\",-1\n");
+    // a floor slab and a chair box in two nodes
+    let floor = [Aabb { min: [0.0, -0.05, 0.0], max: [2.0, 0.0, 2.0] }];
+    let chair = [Aabb { min: [0.5, 0.0, 0.5], max: [0.9, 0.9, 0.9] }];
+    let parts = [ovexp::synth::glb_writer::Part { node: 0, color: 0x0000FF, boxes: &floor }, ovexp::synth::glb_writer::Part { node: 1, color: 0xFF0000, boxes: &chair }];
+    put("glb", "two-boxes", &ovexp::synth::glb_writer::write_glb(&["room0".into(), "room1".into()], &[[0.0; 3], [0.2, 0.0, 0.0]], &parts));
+    // a two-snapshot record
+    let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: 32, cell: 0.05 };
+    let mut a = CategoricalMap::new(frame, 3);
+    for c in (0..1024).step_by(5) {
+        a.explored[c] = 255;
+    }
+    a.obstacle[40] = 200;
+    a.semantic.insert((41, 2), 255);
+    let mut b = a.clone();
+    b.explored[3] = 255;
+    b.semantic.insert((3, 0), 128);
+    let mut enc = ovexp::store::RecordEncoder::new(frame, 3);
+    enc.push(25, &a);
+    enc.push(50, &b);
+    let pose = Pose { x: 0.0, z: 0.0, heading: 0.5 };
+    let rec = enc.finish(&b, &[pose, pose], 3);
+    let mut frame_mode = vec![0u8];
+    frame_mode.extend_from_slice(&rec);
+    put("shard_record", "frame", &frame_mode);
+    let mut payload = vec![1u8];
+    payload.extend(zstd::decode_all(&rec[..]).unwrap());
+    put("shard_record", "payload", &payload);
+    // a tiny dataset's manifest
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 50;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 1;
+    c.map.size = 96;
+    c.min_explored_cells = 10;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("ds"), part: None, progress: false };
+    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    put("manifest", "one-episode", &std::fs::read(dir.path().join("ds/manifest.json")).unwrap());
+    // a three-name embedding table
+    let table = ovexp::embed::EmbeddingTable::new(vec!["chair".into(), "bed".into(), "other".into()], (0..12).map(|i| i as f32 / 12.0).collect(), 4, "seed", "0", "{}", false, "make_seeds").unwrap();
+    put("embedding_table", "three", &table.to_bytes());
+    // a small checkpoint (the fuzz target's configuration)
+    let cfg = ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
+    let model = cfg.init(&burn::tensor::Device::flex());
+    let p = dir.path().join("c.safetensors");
+    ovexp::model::checkpoint::save(&model, &p).unwrap();
+    put("checkpoint", "small", &std::fs::read(&p).unwrap());
+    let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("train_configs");
+    put("train_toml", "demo", &std::fs::read(configs.join("demo.toml")).unwrap());
+    put("train_toml", "paper", &std::fs::read(configs.join("paper.toml")).unwrap());
+    let ep = r#"{"episodes":[{"episode_id":"0","scene_id":"hm3d/val/00800-A/A.basis.glb","start_position":[1.0,0.0,2.0],"start_rotation":[0,0.5,0,0.866],"object_category":"chair","info":{"geodesic_distance":3.0}}],"goals_by_category":{"A.basis.glb_chair":[{"object_id":3,"position":[0,0.5,0],"view_points":[]}]},"category_to_task_category_id":{"chair":0}}"#;
+    put("objectnav_episodes", "one", ep.as_bytes());
+    drop(put);
+    seeds
+}
+
+/// Writes the seed corpora (`fuzz/corpus/<target>/seed-*`, committed): a generator, run by hand.
+#[test]
+#[ignore = "generator: cargo test --test it write_fuzz_seed_corpus -- --ignored"]
+fn write_fuzz_seed_corpus() {
+    for (target, name, bytes) in fuzz_seeds() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus").join(target);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(format!("seed-{name}")), bytes).unwrap();
+    }
+}
+
+/// The committed seeds are valid inputs of their parsers (so fuzzing starts from real files).
+#[test]
+fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus");
+    let work = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for (target, name, _) in fuzz_seeds() {
+        let path = root.join(target).join(format!("seed-{name}"));
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}; regenerate with write_fuzz_seed_corpus", path.display()));
+        let f = work.path().join(match target { "glb" => "s.semantic.glb", "objectnav_episodes" => "val.json.gz", "train_toml" => "c.toml", _ => "s.bin" });
+        std::fs::write(&f, &bytes).unwrap();
+        let ok = match target {
+            "semantic_txt" => ovexp::scene::semantic_txt::SemanticTable::parse(&String::from_utf8_lossy(&bytes), &f).is_ok(),
+            "glb" => {
+                let t = ovexp::scene::semantic_txt::SemanticTable::parse("HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n2,00FF00,\"wall\",0\n", &f).unwrap();
+                ovexp::scene::glb::read_glb(&f, &t).is_ok()
+            }
+            "shard_record" => match bytes.split_first() {
+                Some((0, rest)) => ovexp::store::decode_record(rest).is_ok(),
+                Some((_, rest)) => ovexp::store::decode_record(&zstd::encode_all(rest, 1).unwrap()).is_ok(),
+                None => false,
+            },
+            "manifest" => serde_json::from_slice::<serde_json::Value>(&bytes).is_ok_and(|v| v["episodes"].is_array()),
+            "embedding_table" => ovexp::embed::EmbeddingTable::from_bytes(&bytes).is_ok(),
+            "checkpoint" => {
+                let cfg = ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
+                ovexp::model::checkpoint::load(&f, &cfg, &burn::tensor::Device::flex()).is_ok()
+            }
+            "train_toml" => ovexp::train::TrainConfig::load(&f).is_ok(),
+            "objectnav_episodes" => ovexp::eval::episodes::EpisodeSet::load(&f).is_ok_and(|s| s.episodes.len() == 1),
+            other => panic!("no parser for {other}"),
+        };
+        assert!(ok, "seed {} is not accepted by its parser", path.display());
+        checked += 1;
+    }
+    assert_eq!(checked, 11);
 }
