@@ -3,7 +3,8 @@
 //! ObjectNav in our simulator ([`nav`]) — beside the baselines (frontier exploration, random
 //! goals, ground-truth upper bound), with long-term goals chosen by Eq. 6 ([`policy`]).
 //! Outputs: a table, `eval.json`, `eval.csv`, `eval.png` and episode renders ([`report`]).
-//! Habitat ObjectNav episode files are read by [`episodes`].
+//! Habitat ObjectNav episode files are read by [`episodes`] and run on HM3DSem scenes
+//! ([`habitat_scenes`]); `ovexp-eval episode` (one episode step by step) is [`inspect`].
 
 pub mod episodes;
 pub mod inspect;
