@@ -132,6 +132,7 @@ impl LabeledMesh {
 pub fn read_glb(path: &Path, table: &SemanticTable) -> Result<LabeledMesh> {
     // gltf validates indices and buffer bounds; catch_unwind turns any remaining panic on
     // adversarial input into an error instead of aborting a long run.
+    check_images(path)?;
     let p = path.to_path_buf();
     let imported = std::panic::catch_unwind(move || gltf::import(&p))
         .map_err(|_| Error::format(path, "the glTF reader crashed on this file; it is malformed"))?;
@@ -139,6 +140,29 @@ pub fn read_glb(path: &Path, table: &SemanticTable) -> Result<LabeledMesh> {
     let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| build(path, &doc, &buffers, &images, table)))
         .map_err(|_| Error::format(path, "malformed mesh data (the reader crashed); the file is corrupt"))?;
     built
+}
+
+/// Image records `gltf::import` would panic on (found by fuzzing): an image needs a `uri` or a
+/// `bufferView` inside the file's views, and a `bufferView` image needs a `mimeType`.
+fn check_images(path: &Path) -> Result<()> {
+    let bytes = crate::io::read(path)?;
+    let Ok(g) = gltf::Gltf::from_slice(&bytes) else {
+        return Ok(()); // not parseable: the import below says why
+    };
+    let root = g.document.as_json();
+    for (i, img) in root.images.iter().enumerate() {
+        match (&img.buffer_view, &img.uri) {
+            (Some(v), _) if v.value() >= root.buffer_views.len() => {
+                return Err(Error::format(path, format!("image {i} points at bufferView {} of {}; the file is corrupt", v.value(), root.buffer_views.len())));
+            }
+            (Some(_), _) if img.mime_type.is_none() => {
+                return Err(Error::format(path, format!("image {i} is stored in a bufferView without a mimeType; the file is corrupt")));
+            }
+            (None, None) => return Err(Error::format(path, format!("image {i} has neither a uri nor a bufferView; the file is corrupt"))),
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 fn describe_gltf_error(e: gltf::Error) -> String {

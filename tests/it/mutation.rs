@@ -386,3 +386,14 @@ fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
     }
     assert_eq!(checked, 11);
 }
+
+/// Inputs on which fuzzing found a crash (`fuzz/regressions/<target>/`), each answered with the
+/// specific error its fix gives.
+#[test]
+fn fuzz_crash_regressions_are_clear_errors() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/regressions");
+    let table = ovexp::scene::semantic_txt::SemanticTable::parse("HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n", Path::new("t")).unwrap();
+    // gltf 1.4 panicked (unwrap in Image::source) on an image without uri and bufferView
+    let e = ovexp::scene::glb::read_glb(&root.join("glb/image-without-source.glb"), &table).unwrap_err().to_string();
+    assert!(e.contains("image 0 has neither a uri nor a bufferView"), "{e}");
+}
