@@ -303,6 +303,13 @@ fn add_primitive(
         Surface::Unlabeled
     };
     out.uvs.resize(out.positions.len(), [0.0; 2]);
+    // … and on colours that are not (u8 | u16 | f32) × (vec3 | vec4)
+    if let Some(acc) = prim.get(&gltf::Semantic::Colors(0)) {
+        use gltf::accessor::{DataType as T, Dimensions as D};
+        if !matches!((acc.data_type(), acc.dimensions()), (T::U8 | T::U16 | T::F32, D::Vec3 | D::Vec4)) {
+            return Err(Error::format(path, format!("primitive {} has COLOR_0 of type {:?} {:?}; glTF colours are vec3/vec4 of unsigned byte, short or float", prim.index(), acc.data_type(), acc.dimensions())));
+        }
+    }
     let surface = match (surface, reader.read_colors(0)) {
         (Surface::Unlabeled, Some(colors)) => {
             let floats: Vec<[f32; 4]> = colors.into_rgba_f32().collect();
@@ -319,6 +326,13 @@ fn add_primitive(
     out.colors.resize(out.positions.len(), 0);
     let surface_index = out.surfaces.len() as u32;
     out.surfaces.push(surface);
+    // gltf 1.4 hits `unreachable!` on indices that are not unsigned integers (found by fuzzing)
+    if let Some(acc) = prim.indices() {
+        use gltf::accessor::DataType;
+        if !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32) {
+            return Err(Error::format(path, format!("primitive {} has indices of type {:?}; glTF indices are unsigned byte, short or int", prim.index(), acc.data_type())));
+        }
+    }
     let indices: Vec<u32> = match reader.read_indices() {
         Some(ix) => ix.into_u32().collect(),
         None => (0..nv as u32).collect(),

@@ -396,4 +396,7 @@ fn fuzz_crash_regressions_are_clear_errors() {
     // gltf 1.4 panicked (unwrap in Image::source) on an image without uri and bufferView
     let e = ovexp::scene::glb::read_glb(&root.join("glb/image-without-source.glb"), &table).unwrap_err().to_string();
     assert!(e.contains("image 0 has neither a uri nor a bufferView"), "{e}");
+    // and hit `unreachable!` on float indices
+    let e = ovexp::scene::glb::read_glb(&root.join("glb/float-indices.glb"), &table).unwrap_err().to_string();
+    assert!(e.contains("has indices of type"), "{e}");
 }
