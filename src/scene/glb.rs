@@ -146,7 +146,9 @@ pub fn read_glb(path: &Path, table: &SemanticTable) -> Result<LabeledMesh> {
 /// `bufferView` inside the file's views, and a `bufferView` image needs a `mimeType`.
 fn check_images(path: &Path) -> Result<()> {
     let bytes = crate::io::read(path)?;
-    let Ok(g) = gltf::Gltf::from_slice(&bytes) else {
+    // gltf-json's validation itself can panic on malformed documents
+    let parsed = std::panic::catch_unwind(|| gltf::Gltf::from_slice(&bytes).ok()).map_err(|_| Error::format(path, "the glTF reader crashed on this file; it is malformed"))?;
+    let Some(g) = parsed else {
         return Ok(()); // not parseable: the import below says why
     };
     let root = g.document.as_json();
