@@ -78,6 +78,8 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
     let cfg = ModelConfig { embed_dim: c_dim, crop, ..ModelConfig::default() };
     let k = ds.manifest.vocab.categories.len() + 1;
     let device = match backend {
+        // burn 0.22 deprecates burn-ndarray, a backend the project is asked to support
+        #[allow(deprecated)]
         "ndarray" => Device::ndarray().autodiff(),
         _ => Device::flex().autodiff(),
     };

@@ -126,7 +126,7 @@ impl std::fmt::Display for SceneSummary {
 pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result<()> {
     let g = &scene.grid;
     let labels = scene.label_table();
-    let floor = scene.floors.first().copied().unwrap_or(scene.bounds.min[1]);
+    let floor = scene.lowest_floor();
     let y_lo = (((floor - 0.3 - g.origin[1]) / g.size).floor().max(0.0)) as usize;
     let y_hi = ((((floor + 2.0 - g.origin[1]) / g.size).floor().max(0.0)) as usize).min(g.dims[1]);
     let wall_y = floor + 0.3;

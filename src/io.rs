@@ -50,7 +50,7 @@ impl DirLock {
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     let pid: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
-                    let alive = pid.map(|p| Path::new(&format!("/proc/{p}")).exists()).unwrap_or(false);
+                    let alive = pid.is_some_and(pid_alive);
                     if alive {
                         return Err(Error::format(
                             &path,
@@ -72,6 +72,11 @@ impl Drop for DirLock {
     }
 }
 
+/// Whether process `pid` is running (Linux `/proc`).
+fn pid_alive(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
 /// Removes temporary files of [`write_atomic`] (`.NAME.tmp.PID`) left under `dir` (recursively)
 /// by processes that died before renaming them; returns how many. Call with the folder locked.
 pub fn remove_stale_temporaries(dir: &Path) -> usize {
@@ -83,7 +88,7 @@ pub fn remove_stale_temporaries(dir: &Path) -> usize {
         if p.is_dir() {
             removed += remove_stale_temporaries(&p);
         } else if let Some((_, pid)) = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp.")) {
-            let alive = pid.parse::<u32>().is_ok_and(|pid| pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists());
+            let alive = pid.parse::<u32>().is_ok_and(|pid| pid == std::process::id() || pid_alive(pid));
             if !alive && fs::remove_file(&p).is_ok() {
                 removed += 1;
             }

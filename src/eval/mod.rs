@@ -158,13 +158,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         return Err(Error::Config("no run folders given: ovexp-eval checkpoints RUN_DIR ...".into()));
     }
     let first = Predictor::load(&checkpoints[0])?;
-    let data = match &job.data {
-        Some(d) => d.clone(),
-        None => {
-            let cfg = checkpoints[0].with_file_name("config.json");
-            let meta: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg)?).map_err(|e| Error::format(&cfg, e.to_string()))?;
-            PathBuf::from(meta.pointer("/train/data/dir").and_then(|v| v.as_str()).ok_or_else(|| Error::format(&cfg, "no train.data.dir; pass --data"))?)
-        }
+    let data = match (&job.data, &first.data_dir) {
+        (Some(d), _) | (None, Some(d)) => d.clone(),
+        (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
     };
     let ds = Dataset::open(&data)?;
     if ds.manifest.vocab.categories != first.categories {

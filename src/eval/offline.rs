@@ -35,8 +35,7 @@ impl<'a> Truth<'a> {
     /// Goal cells of every class of `scene` in `frame` (`None` if the scene is not loaded).
     pub fn cells(&self, scene: &str, frame: MapFrame) -> Option<HashMap<GoalClass, Vec<u32>>> {
         let s = self.scenes.get(scene)?;
-        let floor = s.floors.first().copied().unwrap_or(s.bounds.min[1]);
-        Some(goal_cells(s, frame, &self.map, floor))
+        Some(goal_cells(s, frame, &self.map, s.lowest_floor()))
     }
 }
 

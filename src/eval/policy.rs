@@ -39,6 +39,8 @@ pub struct Predictor {
     classes: Vec<f32>,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
+    /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
+    pub data_dir: Option<PathBuf>,
     device: Device,
 }
 
@@ -55,6 +57,7 @@ impl Predictor {
         let table = EmbeddingTable::load(&table_path)?;
         let categories: Vec<String> = meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok())
             .ok_or_else(|| Error::format(&cfg_path, "no vocab.categories"))?;
+        let data_dir = meta.pointer("/train/data/dir").and_then(|v| v.as_str()).map(PathBuf::from);
         let other = meta.pointer("/vocab/other").and_then(|v| v.as_str()).unwrap_or("other").to_string();
         if table.dim != config.embed_dim {
             return Err(Error::format(&cfg_path, format!("the table {} is {}-d but the model takes {}-d goals", table_path.display(), table.dim, config.embed_dim)));
@@ -64,7 +67,7 @@ impl Predictor {
         let model = checkpoint::load(path, &config, &device)?;
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, data_dir, device })
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).
@@ -148,8 +151,8 @@ impl Coarse {
                 explored[li] += (map.explored[row + c] > 0) as u16;
             }
         }
-        for z in 0..side {
-            for x in 0..side {
+        for z in z0..z1 {
+            for x in x0..x1 {
                 if blocked[z * side + x] {
                     for (nx, nz) in neighbours(x, z, side, true) {
                         passable[nz * side + nx] = false;

@@ -104,6 +104,11 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Height of the lowest floor (world y), or the scene's bottom if no floor was found.
+    pub fn lowest_floor(&self) -> f32 {
+        self.floors.first().copied().unwrap_or(self.bounds.min[1])
+    }
+
     /// The instance with id `id`.
     pub fn object(&self, id: u16) -> Option<&ObjectInstance> {
         self.objects.binary_search_by_key(&id, |o| o.id).ok().map(|i| &self.objects[i])

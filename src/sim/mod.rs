@@ -80,7 +80,7 @@ pub struct NavGrid {
 impl NavGrid {
     /// Builds the grid for the lowest floor of `scene` (or the scene's bottom if no floor was found).
     pub fn build(scene: &Scene, agent: &AgentConfig) -> NavGrid {
-        Self::build_on(scene, agent, scene.floors.first().copied().unwrap_or(scene.bounds.min[1]))
+        Self::build_on(scene, agent, scene.lowest_floor())
     }
 
     /// Builds the grid for the floor at height `floor` (world y).
