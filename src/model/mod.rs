@@ -18,10 +18,17 @@ use burn::nn::{Dropout, DropoutConfig};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::module::{conv2d, conv_transpose2d};
 use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::{Device, Tensor};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
+
+/// Held by whoever seeds burn's backend RNG and then draws from it (dropout in a training step):
+/// burn keeps one RNG per backend for the whole process, so two fits in one process (tests, a
+/// notebook-style driver) would otherwise interleave their draws.
+pub static BACKEND_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Architecture settings. Defaults are the paper's (Sec. 3.4, 4.2): P = 16, D = 512, hidden 64,
 /// 2 layers, 8 heads, feed-forward 512, dropout 0.1, post-norm, ReLU, crop 720.
@@ -112,25 +119,35 @@ impl ModelConfig {
         Ok(())
     }
 
-    /// A freshly initialised model (PyTorch's default initialisation).
+    /// A freshly initialised model (PyTorch's default initialisation) drawn from seed 0.
     pub fn init(&self, device: &Device) -> GoalPredictor {
+        self.init_seeded(0, device)
+    }
+
+    /// A freshly initialised model (PyTorch's default initialisation) drawn from `seed`.
+    ///
+    /// The weights come from our own RNG, not the backend's: burn keeps one process-wide RNG per
+    /// backend, so anything else drawing from it at the same time (another fit in the same
+    /// process, a test) would otherwise change the initial weights.
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> GoalPredictor {
+        let rng = &mut ChaCha8Rng::seed_from_u64(seed ^ 0x1A17_5EED);
         let p = self.patch;
         let cin = self.embed_dim + 2;
         let n = self.grid() * self.grid();
         let [c0, c1] = self.decoder_channels;
         GoalPredictor {
-            patch_embed: PatchEmbed::init(self.patch_dim, cin, p, device),
-            pos_embed: Param::from_tensor(Tensor::random([n, self.patch_dim], Distribution::Normal(0.0, 0.02), device)),
+            patch_embed: PatchEmbed::init(self.patch_dim, cin, p, rng, device),
+            pos_embed: Param::from_tensor(normal([n, self.patch_dim], 0.02, rng, device)),
             film: Film {
-                h: Dense::init(self.patch_dim, self.hidden, device),
-                gamma: Dense::init(self.embed_dim, self.hidden, device),
-                beta: Dense::init(self.embed_dim, self.hidden, device),
+                h: Dense::init(self.patch_dim, self.hidden, rng, device),
+                gamma: Dense::init(self.embed_dim, self.hidden, rng, device),
+                beta: Dense::init(self.embed_dim, self.hidden, rng, device),
             },
-            encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, device)).collect() },
+            encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, rng, device)).collect() },
             decoder: Decoder {
-                conv: Conv::init(c0, self.hidden, 3, device),
-                up1: ConvT::init(c0, c1, self.up_strides[0], device),
-                up2: ConvT::init(c1, 1, self.up_strides[1], device),
+                conv: Conv::init(c0, self.hidden, 3, rng, device),
+                up1: ConvT::init(c0, c1, self.up_strides[0], rng, device),
+                up2: ConvT::init(c1, 1, self.up_strides[1], rng, device),
             },
             patch: p,
             up_strides: self.up_strides,
@@ -139,9 +156,29 @@ impl ModelConfig {
     }
 }
 
-fn uniform<const D: usize>(shape: [usize; D], fan_in: usize, device: &Device) -> Param<Tensor<D>> {
-    let k = 1.0 / (fan_in.max(1) as f64).sqrt();
-    Param::from_tensor(Tensor::random(shape, Distribution::Uniform(-k, k), device))
+/// Uniform in `[-a, a)` from `rng`.
+fn uniform_in<const D: usize>(shape: [usize; D], a: f64, rng: &mut ChaCha8Rng, device: &Device) -> Tensor<D> {
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.random_range(-a..a) as f32).collect();
+    Tensor::<1>::from_floats(v.as_slice(), device).reshape(shape)
+}
+
+/// PyTorch's default for linear and conv layers: uniform in ±1/√fan_in.
+fn uniform<const D: usize>(shape: [usize; D], fan_in: usize, rng: &mut ChaCha8Rng, device: &Device) -> Param<Tensor<D>> {
+    Param::from_tensor(uniform_in(shape, 1.0 / (fan_in.max(1) as f64).sqrt(), rng, device))
+}
+
+/// Normal(0, std) from `rng` (Box–Muller).
+fn normal<const D: usize>(shape: [usize; D], std: f64, rng: &mut ChaCha8Rng, device: &Device) -> Tensor<D> {
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
+            let u2: f64 = rng.random();
+            (std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+        })
+        .collect();
+    Tensor::<1>::from_floats(v.as_slice(), device).reshape(shape)
 }
 
 /// A linear layer in PyTorch layout: `weight [out, in]`, `bias [out]`.
@@ -152,8 +189,8 @@ pub struct Dense {
 }
 
 impl Dense {
-    fn init(n_in: usize, n_out: usize, device: &Device) -> Self {
-        Dense { weight: uniform([n_out, n_in], n_in, device), bias: uniform([n_out], n_in, device) }
+    fn init(n_in: usize, n_out: usize, rng: &mut ChaCha8Rng, device: &Device) -> Self {
+        Dense { weight: uniform([n_out, n_in], n_in, rng, device), bias: uniform([n_out], n_in, rng, device) }
     }
 
     /// `[B, L, in]` → `[B, L, out]`.
@@ -179,8 +216,8 @@ pub struct PatchEmbed {
 }
 
 impl PatchEmbed {
-    fn init(out: usize, cin: usize, p: usize, device: &Device) -> Self {
-        PatchEmbed { weight: uniform([cin, p * p, out], cin * p * p, device), bias: uniform([out], cin * p * p, device) }
+    fn init(out: usize, cin: usize, p: usize, rng: &mut ChaCha8Rng, device: &Device) -> Self {
+        PatchEmbed { weight: uniform([cin, p * p, out], cin * p * p, rng, device), bias: uniform([out], cin * p * p, rng, device) }
     }
 
     /// `[C + 2, P², D]` → PyTorch `[D, C + 2, P, P]`.
@@ -209,8 +246,8 @@ pub struct Conv {
 }
 
 impl Conv {
-    fn init(out: usize, cin: usize, k: usize, device: &Device) -> Self {
-        Conv { weight: uniform([out, cin, k, k], cin * k * k, device), bias: uniform([out], cin * k * k, device) }
+    fn init(out: usize, cin: usize, k: usize, rng: &mut ChaCha8Rng, device: &Device) -> Self {
+        Conv { weight: uniform([out, cin, k, k], cin * k * k, rng, device), bias: uniform([out], cin * k * k, rng, device) }
     }
 }
 
@@ -222,9 +259,9 @@ pub struct ConvT {
 }
 
 impl ConvT {
-    fn init(cin: usize, out: usize, k: usize, device: &Device) -> Self {
+    fn init(cin: usize, out: usize, k: usize, rng: &mut ChaCha8Rng, device: &Device) -> Self {
         // PyTorch computes fan_in of a ConvTranspose weight [in, out, k, k] as out·k·k.
-        ConvT { weight: uniform([cin, out, k, k], out * k * k, device), bias: uniform([out], out * k * k, device) }
+        ConvT { weight: uniform([cin, out, k, k], out * k * k, rng, device), bias: uniform([out], out * k * k, rng, device) }
     }
 
     /// `[B, in, H, W]` → `[B, out, kH, kW]`.
@@ -284,17 +321,17 @@ pub struct EncoderLayer {
 }
 
 impl EncoderLayer {
-    fn init(cfg: &ModelConfig, device: &Device) -> Self {
+    fn init(cfg: &ModelConfig, rng: &mut ChaCha8Rng, device: &Device) -> Self {
         let d = cfg.hidden;
         let a = (6.0 / (d + 3 * d) as f64).sqrt(); // xavier_uniform on [3d, d]
         EncoderLayer {
             self_attn: SelfAttention {
-                in_proj_weight: Param::from_tensor(Tensor::random([3 * d, d], Distribution::Uniform(-a, a), device)),
+                in_proj_weight: Param::from_tensor(uniform_in([3 * d, d], a, rng, device)),
                 in_proj_bias: Param::from_tensor(Tensor::zeros([3 * d], device)),
-                out_proj: Dense { weight: uniform([d, d], d, device), bias: Param::from_tensor(Tensor::zeros([d], device)) },
+                out_proj: Dense { weight: uniform([d, d], d, rng, device), bias: Param::from_tensor(Tensor::zeros([d], device)) },
             },
-            linear1: Dense::init(d, cfg.feed_forward, device),
-            linear2: Dense::init(cfg.feed_forward, d, device),
+            linear1: Dense::init(d, cfg.feed_forward, rng, device),
+            linear2: Dense::init(cfg.feed_forward, d, rng, device),
             norm1: Norm::init(d, device),
             norm2: Norm::init(d, device),
             dropout: DropoutConfig::new(cfg.dropout).init(),
@@ -560,5 +597,35 @@ impl GoalPredictor {
         let z = relu(conv2d(z, self.decoder.conv.weight.val(), Some(self.decoder.conv.bias.val()), ConvOptions::new([1, 1], [1, 1], [1, 1], 1)));
         let z = relu(self.decoder.up1.forward(z, self.up_strides[0]));
         self.decoder.up2.forward(z, self.up_strides[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(m: &GoalPredictor) -> Vec<f32> {
+        let mut v = m.pos_embed.val().into_data().to_vec::<f32>().unwrap();
+        v.extend(m.encoder.layers[0].self_attn.in_proj_weight.val().into_data().to_vec::<f32>().unwrap());
+        v.extend(m.decoder.up2.weight.val().into_data().to_vec::<f32>().unwrap());
+        v
+    }
+
+    #[test]
+    fn initial_weights_depend_on_the_seed_only_not_on_the_backend_rng() {
+        let cfg = ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 64, decoder_channels: [8, 4], ..Default::default() };
+        let device = Device::flex();
+        device.seed(1);
+        let a = flat(&cfg.init_seeded(7, &device));
+        device.seed(2);
+        let _ = Tensor::<1>::random([100], burn::tensor::Distribution::Default, &device); // someone else draws
+        let b = flat(&cfg.init_seeded(7, &device));
+        assert_eq!(a, b);
+        assert_ne!(a, flat(&cfg.init_seeded(8, &device)));
+        // the position embedding is N(0, 0.02) as in the reference
+        let pos = cfg.init_seeded(7, &device).pos_embed.val().into_data().to_vec::<f32>().unwrap();
+        let mean = pos.iter().sum::<f32>() / pos.len() as f32;
+        let std = (pos.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / pos.len() as f32).sqrt();
+        assert!(mean.abs() < 0.003 && (std - 0.02).abs() < 0.002, "mean {mean} std {std}");
     }
 }

@@ -347,8 +347,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let base_device = pick_device(&job.device)?;
     let use_kernel = uses_patch_kernel(&job.device);
     let device = base_device.clone().autodiff();
-    device.seed(cfg.optim.seed);
-    let mut model: GoalPredictor = cfg.model.init(&device);
+    let mut model: GoalPredictor = cfg.model.init_seeded(cfg.optim.seed, &device);
     let resume_dir = job.out.join("resume");
     let cfg_json = serde_json::to_value(cfg).expect("configs serialise");
     let mut state: Option<ResumeState> = None;
@@ -439,7 +438,10 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                     break;
                 }
                 let mut b = batch?;
-                device.seed(cfg.optim.seed ^ (step as u64).wrapping_mul(0x2545_F491_4F6C_DD1D)); // reproducible dropout
+                // Reproducible dropout: burn's dropout layers draw from the backend's one
+                // process-wide RNG, so the step holds it from seeding to the last draw.
+                let _rng = (cfg.model.dropout > 0.0).then(|| crate::model::BACKEND_RNG.lock().unwrap_or_else(|p| p.into_inner()));
+                device.seed(cfg.optim.seed ^ (step as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
                 let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
                 let current = slot.take().expect("the model is in its slot between steps");
                 let lr = learning_rate(&cfg.optim, step, total);

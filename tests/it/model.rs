@@ -182,8 +182,7 @@ fn host_training_steps_equal_burn_autodiff_and_adamw() {
     use ovexp::train::bce_with_logits;
     let device = Device::flex().autodiff();
     let cfg = ModelConfig { embed_dim: 8, patch: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, dropout: 0.0, crop: 32, ..ModelConfig::default() }.with_patch(8);
-    device.seed(11);
-    let init = cfg.init(&device);
+    let init = cfg.init_seeded(11, &device);
     let table_v: Vec<f32> = (0..5 * 8).map(|i| ((i * 37 % 11) as f32 - 5.0) / 10.0).collect();
     let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [5, 8]), &device);
     let goal = Tensor::<2>::from_data(TensorData::new((0..16).map(|i| (i as f32 - 8.0) / 9.0).collect::<Vec<_>>(), [2, 8]), &device);

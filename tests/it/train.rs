@@ -17,7 +17,7 @@ fn tiny_config(data: &Path) -> TrainConfig {
     cfg.data.augment = ovexp::train::data::AugmentConfig { flip: false, rotate: false, random_crop: false };
     cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], ..Default::default() };
     cfg.optim.batch_size = 4;
-    cfg.optim.lr = 2e-3;
+    cfg.optim.lr = 5e-3;
     cfg.optim.epochs = 8;
     cfg
 }
