@@ -243,7 +243,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         }
     }
     let truth = offline::Truth::new(&scenes, &job.nav);
-    let cases = offline::cases(&ds, &splits, &truth, job.offline_cases, job.seed)?;
+    let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed)?;
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
     let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(&str) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {

@@ -8,6 +8,7 @@
 
 use std::collections::HashMap;
 
+use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -74,6 +75,9 @@ pub struct OfflineSummary {
     pub cases: usize,
     pub bce: Option<f64>,
     pub average_precision: Option<f64>,
+    /// The AP a random ranking of the same cells expects: the fraction of them that are targets.
+    #[serde(default)]
+    pub chance_ap: Option<f64>,
     pub hit_rate: f64,
 }
 
@@ -84,15 +88,26 @@ fn target(ep: &Episode, input: &crate::mapping::CategoricalMap, goal: GoalClass)
     ep.goals.get(&goal).map(|v| v.iter().copied().filter(|&c| last.explored[c as usize] > 0 && input.explored[c as usize] == 0).collect()).unwrap_or_default()
 }
 
-/// Up to `limit` cases per split, seeded: validation samples with a goal of each split whose
-/// target (see [`target`]) is not empty.
-pub fn cases(ds: &Dataset, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
+/// Up to `limit` cases per goal split, seeded: samples of the dataset's `scene_split` scenes with
+/// a goal of each goal split whose target (see [`target`]) is not empty. The cases are spread
+/// over episodes: a pass takes one (shuffled) snapshot from each episode, in shuffled order, so
+/// a small `limit` still covers every scene rather than the first episode's snapshots.
+pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
     let mut out = Vec::new();
-    let samples = ds.samples(Some("val"));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut by_episode: Vec<Vec<SampleRef>> = Vec::new();
+    for s in ds.samples(Some(scene_split)) {
+        match by_episode.last_mut() {
+            Some(v) if v[0].episode == s.episode => v.push(s),
+            _ => by_episode.push(vec![s]),
+        }
+    }
+    by_episode.iter_mut().for_each(|v| v.shuffle(&mut rng));
+    by_episode.shuffle(&mut rng);
+    let passes = by_episode.iter().map(Vec::len).max().unwrap_or(0);
     let mut per_split = vec![0usize; splits.len()];
     let mut cache = None;
-    for s in samples {
+    for s in (0..passes).flat_map(|r| by_episode.iter().filter_map(move |v| v.get(r).copied())) {
         if per_split.iter().all(|&n| n >= limit) {
             break;
         }
@@ -113,6 +128,7 @@ pub fn cases(ds: &Dataset, splits: &[(String, Vec<(GoalClass, String)>)], truth:
             }
         }
     }
+    out.sort_by_key(|c| (c.sample.episode, c.sample.snapshot)); // one read per episode when scored
     Ok(out)
 }
 
@@ -143,7 +159,7 @@ pub enum Method<'a> {
 
 /// Scores `cases` with `method`; one summary per split name, in first-seen order.
 pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64) -> Result<Vec<(String, OfflineSummary)>> {
-    let mut sums: Vec<(String, OfflineSummary, f64, f64, usize)> = Vec::new();
+    let mut sums: Vec<(String, OfflineSummary, [f64; 3], usize)> = Vec::new();
     let mut cache = None;
     for (ci, case) in cases.iter().enumerate() {
         if !read_episode(ds, truth, case.sample.episode, &mut cache)? {
@@ -190,7 +206,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 tr * tr + tc * tc <= reach * reach
             })
         });
-        let (mut bce, mut ap) = (None, None);
+        let mut scored = None;
         if let Some((prob, (r0, c0), crop)) = scores {
             let mut label = vec![0f32; m * m];
             for c in target(ep, input, case.goal) {
@@ -209,32 +225,32 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                     }
                 }
             }
-            bce = Some(b / (crop * crop) as f64);
-            ap = Some(average_precision(&s, &l));
+            let chance = l.iter().filter(|&&y| y).count() as f64 / l.len().max(1) as f64;
+            scored = Some([b / (crop * crop) as f64, average_precision(&s, &l), chance]);
         }
         let slot = match sums.iter().position(|s| s.0 == case.split) {
             Some(i) => i,
             None => {
-                sums.push((case.split.clone(), OfflineSummary::default(), 0.0, 0.0, 0));
+                sums.push((case.split.clone(), OfflineSummary::default(), [0.0; 3], 0));
                 sums.len() - 1
             }
         };
         let e = &mut sums[slot];
         e.1.cases += 1;
         e.1.hit_rate += hit as u8 as f64;
-        if let (Some(b), Some(a)) = (bce, ap) {
-            e.2 += b;
-            e.3 += a;
-            e.4 += 1;
+        if let Some(v) = scored {
+            (0..3).for_each(|k| e.2[k] += v[k]);
+            e.3 += 1;
         }
     }
     Ok(sums
         .into_iter()
-        .map(|(name, mut s, b, a, n)| {
+        .map(|(name, mut s, v, n)| {
             s.hit_rate /= s.cases.max(1) as f64;
             if n > 0 {
-                s.bce = Some(b / n as f64);
-                s.average_precision = Some(a / n as f64);
+                s.bce = Some(v[0] / n as f64);
+                s.average_precision = Some(v[1] / n as f64);
+                s.chance_ap = Some(v[2] / n as f64);
             }
             (name, s)
         })

@@ -27,12 +27,12 @@ fn fmt(v: Option<f64>) -> String {
 
 /// The table printed by `ovexp-eval checkpoints`.
 pub fn table(rows: &[Row]) -> String {
-    let mut s = format!("{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7}\n", "method", "split", "eps", "Success", "SPL", "DTG(m)", "hit", "AP", "BCE");
+    let mut s = format!("{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}\n", "method", "split", "eps", "Success", "SPL", "DTG(m)", "hit", "AP", "AP0", "BCE");
     for r in rows {
         let n = r.nav.as_ref();
         let o = r.offline.as_ref();
         s += &format!(
-            "{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7}\n",
+            "{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}\n",
             r.method,
             r.split,
             n.map_or(0, |n| n.episodes),
@@ -41,6 +41,7 @@ pub fn table(rows: &[Row]) -> String {
             fmt(n.map(|n| n.distance_to_goal)),
             fmt(o.map(|o| o.hit_rate)),
             fmt(o.and_then(|o| o.average_precision)),
+            fmt(o.and_then(|o| o.chance_ap)),
             fmt(o.and_then(|o| o.bce)),
         );
     }
@@ -49,13 +50,13 @@ pub fn table(rows: &[Row]) -> String {
 
 /// `eval.csv`: one line per row.
 pub fn csv(rows: &[Row]) -> String {
-    let mut s = String::from("method,epoch,split,episodes,success,spl,distance_to_goal,offline_cases,hit_rate,average_precision,bce\n");
+    let mut s = String::from("method,epoch,split,episodes,success,spl,distance_to_goal,offline_cases,hit_rate,average_precision,chance_ap,bce\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
     for r in rows {
         let n = r.nav.as_ref();
         let o = r.offline.as_ref();
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.method,
             r.epoch.map_or(String::new(), |e| e.to_string()),
             r.split,
@@ -66,6 +67,7 @@ pub fn csv(rows: &[Row]) -> String {
             o.map_or(0, |o| o.cases),
             opt(o.map(|o| o.hit_rate)),
             opt(o.and_then(|o| o.average_precision)),
+            opt(o.and_then(|o| o.chance_ap)),
             opt(o.and_then(|o| o.bce)),
         );
     }

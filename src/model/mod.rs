@@ -55,6 +55,12 @@ pub struct ModelConfig {
     pub decoder_channels: [usize; 2],
     /// Kernel = stride of the two transposed convolutions; their product must equal P.
     pub up_strides: [usize; 2],
+    /// Initial goal probability: the output bias starts at logit(p) instead of PyTorch's default
+    /// (the prior-probability initialisation of Lin et al. 2017, RetinaNet). Goal cells are
+    /// ~0.1–1 % of a crop, so a default-initialised model spends its first hundreds of steps
+    /// learning that base rate; short runs (the demo) set it. `None` (the default) = the
+    /// reference's initialisation; the paper does not say.
+    pub output_prior: Option<f64>,
 }
 
 impl Default for ModelConfig {
@@ -72,6 +78,7 @@ impl Default for ModelConfig {
             crop: 720,
             decoder_channels: [64, 32],
             up_strides: [4, 4],
+            output_prior: None,
         }
     }
 }
@@ -113,6 +120,11 @@ impl ModelConfig {
         if !matches!(self.activation.as_str(), "relu" | "gelu") {
             return bad(format!("model.activation {:?}: use relu or gelu", self.activation));
         }
+        if let Some(p) = self.output_prior {
+            if !(p > 0.0 && p < 1.0) {
+                return bad(format!("model.output_prior {p} must lie strictly between 0 and 1 (a probability, e.g. 0.003)"));
+            }
+        }
         if self.embed_dim == 0 || self.patch_dim == 0 || self.layers == 0 || self.feed_forward == 0 {
             return bad("model dimensions must be positive".into());
         }
@@ -135,6 +147,10 @@ impl ModelConfig {
         let cin = self.embed_dim + 2;
         let n = self.grid() * self.grid();
         let [c0, c1] = self.decoder_channels;
+        let mut up2 = ConvT::init(c1, 1, self.up_strides[1], rng, device);
+        if let Some(prior) = self.output_prior {
+            up2.bias = Param::from_tensor(Tensor::<1>::from_floats([(prior / (1.0 - prior)).ln() as f32], device));
+        }
         GoalPredictor {
             patch_embed: PatchEmbed::init(self.patch_dim, cin, p, rng, device),
             pos_embed: Param::from_tensor(normal([n, self.patch_dim], 0.02, rng, device)),
@@ -147,7 +163,7 @@ impl ModelConfig {
             decoder: Decoder {
                 conv: Conv::init(c0, self.hidden, 3, rng, device),
                 up1: ConvT::init(c0, c1, self.up_strides[0], rng, device),
-                up2: ConvT::init(c1, 1, self.up_strides[1], rng, device),
+                up2,
             },
             patch: p,
             up_strides: self.up_strides,
@@ -627,5 +643,16 @@ mod tests {
         let mean = pos.iter().sum::<f32>() / pos.len() as f32;
         let std = (pos.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / pos.len() as f32).sqrt();
         assert!(mean.abs() < 0.003 && (std - 0.02).abs() < 0.002, "mean {mean} std {std}");
+    }
+
+    #[test]
+    fn output_prior_sets_the_initial_goal_probability() {
+        let cfg = ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 64, decoder_channels: [8, 4], output_prior: Some(0.01), ..Default::default() };
+        cfg.validate().unwrap();
+        let m = cfg.init_seeded(3, &Device::flex());
+        let b = m.decoder.up2.bias.val().into_data().to_vec::<f32>().unwrap();
+        assert!((1.0 / (1.0 + (-b[0]).exp()) - 0.01).abs() < 1e-6, "{b:?}");
+        let e = ModelConfig { output_prior: Some(1.0), ..cfg }.validate().unwrap_err().to_string();
+        assert!(e.contains("model.output_prior"), "{e}");
     }
 }

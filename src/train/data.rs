@@ -62,22 +62,42 @@ pub struct Warp {
 }
 
 impl Warp {
-    /// Samples a warp for a map of side `size`.
-    pub fn sample(rng: &mut ChaCha8Rng, size: usize, crop: usize, aug: &AugmentConfig) -> Warp {
-        let half = size as f32 / 2.0;
-        let slack = (size - crop) as f32 / 2.0;
-        let center = if aug.random_crop && slack > 0.0 {
-            (half + rng.random_range(-slack..=slack), half + rng.random_range(-slack..=slack))
-        } else {
-            (half, half)
-        };
+    /// Samples a warp for a map of side `size`: the crop is centred on `anchor` (row, col in map
+    /// pixels: the agent's cell when the snapshot was taken, as the evaluator's window is), moved
+    /// by up to ±crop/6 per axis when `random_crop` (the paper's 960 → 720 random crop, Sec. 4.2,
+    /// is ±120 px about an agent that starts at the map centre), and kept inside the map.
+    pub fn sample(rng: &mut ChaCha8Rng, size: usize, crop: usize, anchor: (f32, f32), aug: &AugmentConfig) -> Warp {
+        let h = crop.min(size) as f32 / 2.0;
+        let jitter = crop as f32 / 6.0;
+        let mut center = anchor;
+        if aug.random_crop && jitter > 0.0 {
+            center.0 += rng.random_range(-jitter..=jitter);
+            center.1 += rng.random_range(-jitter..=jitter);
+        }
+        let keep_inside = |v: f32| v.clamp(h, size as f32 - h);
         Warp {
             crop,
-            center,
+            center: (keep_inside(center.0), keep_inside(center.1)),
             angle: if aug.rotate { rng.random_range(-PI..PI) } else { 0.0 },
             flip_h: aug.flip && rng.random_bool(0.5),
             flip_v: aug.flip && rng.random_bool(0.5),
         }
+    }
+
+    /// Whether source pixel (row, col) lands inside the crop (the inverse of [`Self::source`]).
+    pub fn covers(&self, row: usize, col: usize) -> bool {
+        let h = self.crop as f32 / 2.0;
+        let (yr, xr) = (row as f32 + 0.5 - self.center.0, col as f32 + 0.5 - self.center.1);
+        let (s, co) = self.angle.sin_cos();
+        let (mut x, mut y) = (co * xr + s * yr, -s * xr + co * yr);
+        if self.flip_h {
+            x = -x;
+        }
+        if self.flip_v {
+            y = -y;
+        }
+        let inside = |v: f32| (0.0..self.crop as f32).contains(&(v + h));
+        inside(x) && inside(y)
     }
 
     /// Source (row, col) in map pixels of the centre of output pixel (r, c).
@@ -193,11 +213,20 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
         TargetKind::FullScene => &maps.ground_truth,
     };
     let m = input.frame.size;
-    // Goal: a category (not excluded) present in the target where the input is unexplored.
+    let step = maps.steps[s.snapshot] as usize;
+    let anchor = maps
+        .trajectory
+        .get(step.min(maps.trajectory.len().saturating_sub(1)))
+        .and_then(|p| input.frame.cell_of(p.x, p.z))
+        .map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c as usize / m) as f32, (c as usize % m) as f32));
+    let warp = Warp::sample(rng, m, crop, anchor, aug);
+    // Goal: a category (not excluded) present in the target inside the crop where the input is
+    // unexplored (federated: one goal per sample among the categories its target holds).
     let mut present: Vec<u16> = source
         .semantic
         .iter()
         .filter(|&(&(c, k), &v)| v > 0 && input.explored[c as usize] == 0 && !excluded.get(k as usize).copied().unwrap_or(false))
+        .filter(|&(&(c, _), _)| warp.covers(c as usize / m, c as usize % m))
         .map(|(&(_, k), _)| k)
         .collect();
     present.sort_unstable();
@@ -215,7 +244,6 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
             plane[c as usize] = v as f32 / 255.0;
         }
     }
-    let warp = Warp::sample(rng, m, crop, aug);
     let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
     let (planes, entries) = warp_sparse(&weights, &warp);
     Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal }
@@ -242,7 +270,7 @@ mod tests {
             }
         }
         let s = ClassWeights::from_map(&map);
-        let w = Warp::sample(&mut rng, m, 24, &AugmentConfig::default());
+        let w = Warp::sample(&mut rng, m, 24, (20.0, 20.0), &AugmentConfig::default());
         // reference: per output pixel, bilinear interpolation of the dense class planes
         let (planes, entries) = warp_sparse(&s, &w);
         let dense_src = s.dense_crop(0, 0, m, m);
@@ -272,6 +300,40 @@ mod tests {
     }
 
     #[test]
+    fn covers_agrees_with_the_nearest_warp_except_on_the_crop_border() {
+        // Every cell that lands in the crop is covered; without rotation the converse holds too
+        // (a rotated nearest-neighbour grid skips some source cells inside the crop).
+        let (m, crop) = (80, 32);
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        for i in 0..600 {
+            let anchor = (rng.random_range(0.0..m as f32), rng.random_range(0.0..m as f32));
+            let rotate = i % 2 == 0;
+            let w = Warp::sample(&mut rng, m, crop, anchor, &AugmentConfig { rotate, ..Default::default() });
+            let (r, c) = (rng.random_range(1..m - 1), rng.random_range(1..m - 1));
+            let mut plane = vec![0f32; m * m];
+            plane[r * m + c] = 1.0;
+            let lands = warp_nearest(&plane, m, &w).iter().any(|&v| v > 0.0);
+            let border = (0..9).any(|k| w.covers(r + k / 3 - 1, c + k % 3 - 1) != w.covers(r, c));
+            let agrees = if rotate { !lands || w.covers(r, c) } else { lands == w.covers(r, c) };
+            assert!(agrees || border, "cell {r},{c} lands {lands} for {w:?}");
+        }
+    }
+
+    #[test]
+    fn the_crop_is_centred_on_the_agent_and_stays_inside_the_map() {
+        let m = 100;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
+        assert_eq!(Warp::sample(&mut rng, m, 40, (30.0, 60.0), &still).center, (30.0, 60.0));
+        // near the edge the crop is pushed back inside
+        assert_eq!(Warp::sample(&mut rng, m, 40, (5.0, 98.0), &still).center, (20.0, 80.0));
+        for _ in 0..100 {
+            let w = Warp::sample(&mut rng, m, 60, (50.0, 50.0), &AugmentConfig::default());
+            assert!((w.center.0 - 50.0).abs() <= 10.0 && (w.center.1 - 50.0).abs() <= 10.0, "{w:?}");
+        }
+    }
+
+    #[test]
     fn a_marked_cell_moves_with_its_label() {
         // input: one explored cell with category 2; target: the same cell marked.
         let m = 64;
@@ -285,7 +347,7 @@ mod tests {
         plane[cell] = 1.0;
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for _ in 0..50 {
-            let w = Warp::sample(&mut rng, m, 48, &AugmentConfig::default());
+            let w = Warp::sample(&mut rng, m, 48, (32.0, 32.0), &AugmentConfig::default());
             let input = warp_inputs(&s, &w);
             let target = warp_nearest(&plane, m, &w);
             let plane_len = 48 * 48;
