@@ -51,6 +51,18 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert!(again.status.success());
     let report2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!(report["results"], report2["results"]);
+    // offline metrics come from the evaluated split: the training scenes with --split train
+    let train_out = dir.path().join("eval-train");
+    let t = eval(&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "3", "--renders", "0", "--out", train_out.to_str().unwrap()]);
+    assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+    let report_t: serde_json::Value = serde_json::from_slice(&std::fs::read(train_out.join("eval.json")).unwrap()).unwrap();
+    let ckpt_rows: Vec<&serde_json::Value> = report_t["rows"].as_array().unwrap().iter().filter(|r| r["method"] == "epoch-000").collect();
+    assert!(!ckpt_rows.is_empty());
+    for row in ckpt_rows {
+        assert_eq!(row["offline"]["cases"], 3, "{row}");
+        let (ap, chance) = (row["offline"]["average_precision"].as_f64().unwrap(), row["offline"]["chance_ap"].as_f64().unwrap());
+        assert!((0.0..=1.0).contains(&ap) && chance > 0.0 && chance <= 1.0, "{row}");
+    }
 
     // one episode, step by step, with a checkpoint and a goal vector from a file
     let scene = std::fs::read_dir(data.join("houses/val")).unwrap().next().unwrap().unwrap().path();
