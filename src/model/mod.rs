@@ -631,6 +631,7 @@ mod tests {
     fn initial_weights_depend_on_the_seed_only_not_on_the_backend_rng() {
         let cfg = ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 64, decoder_channels: [8, 4], ..Default::default() };
         let device = Device::flex();
+        let _rng = BACKEND_RNG.lock().unwrap_or_else(|p| p.into_inner());
         device.seed(1);
         let a = flat(&cfg.init_seeded(7, &device));
         device.seed(2);

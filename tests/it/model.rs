@@ -233,7 +233,9 @@ fn host_attention_inference_equals_the_burn_model() {
     let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
     let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
     let (g, _) = io_tensor::<2>("g", &device);
-    let t = Tensor::<3>::random([2, 16, cfg.patch_dim], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    // deterministic tokens: burn's backend RNG is shared with the fits running beside this test
+    let values: Vec<f32> = (0..2 * 16 * cfg.patch_dim).map(|i| ((i * 7919 % 1013) as f32 / 1013.0 - 0.5) * 3.0).collect();
+    let t = Tensor::<3>::from_data(TensorData::new(values, [2, 16, cfg.patch_dim]), &device);
     let reference = model.forward_tokens(t.clone(), g.clone()).into_data().try_to_vec::<f32>().unwrap();
     let d = max_diff(ovexp::model::host::forward(&model, t, g), &reference);
     assert!(d < 1e-4, "max |Δ| = {d}");
