@@ -35,8 +35,9 @@ pub struct Predictor {
     pub epoch: Option<usize>,
     model: GoalPredictor,
     kernel: PatchKernel,
-    /// `[K, C]` class embeddings (categories, then `other`), indexed by class id.
-    classes: Vec<f32>,
+    /// The class embeddings (`[K, C]`: categories, then `other`) folded into the patch weights,
+    /// `[K, P², D]`, once per checkpoint (a query then costs the token sums, not the fold).
+    folded: Vec<f32>,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
     /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
@@ -66,8 +67,9 @@ impl Predictor {
         let device = Device::flex();
         let model = checkpoint::load(path, &config, &device)?;
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
+        let folded = kernel.fold_all(&classes);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, data_dir, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, table, categories, data_dir, device })
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).
@@ -97,7 +99,7 @@ impl Predictor {
         }
         let plan = PatchPlan::new(&planes, &sparse, 1, crop, self.config.patch);
         let mut tokens = Vec::new();
-        self.kernel.forward_with(&plan, &self.classes, &mut tokens, &mut KernelScratch::default());
+        self.kernel.forward_prefolded(&plan, &self.folded, &mut tokens, &mut KernelScratch::default());
         let g = crop / self.config.patch;
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, g * g, self.config.patch_dim]), &self.device);
         let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);

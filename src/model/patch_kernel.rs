@@ -314,6 +314,36 @@ impl PatchKernel {
         if k > 0 {
             matmul(&mut scratch.folded, &scratch.table_used, false, &self.weight[2 * pp * d..], k, c, pp * d);
         }
+        self.accumulate(plan, tokens, scratch);
+    }
+
+    /// The class table folded into the weights for every class, `[K, P², D]`: `W'[k] = E[k]·W`.
+    /// Fixed weights and table (inference) fold once, then [`Self::forward_prefolded`] skips the
+    /// per-call fold (the `K_used × C × P²·D` matmul that dominates a single-map forward).
+    pub fn fold_all(&self, table: &[f32]) -> Vec<f32> {
+        let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
+        let k = table.len() / c;
+        let mut folded = vec![0f32; k * pp * d];
+        if k > 0 {
+            matmul(&mut folded, table, false, &self.weight[2 * pp * d..], k, c, pp * d);
+        }
+        folded
+    }
+
+    /// [`Self::forward_with`] from [`Self::fold_all`]'s output (same weights and table).
+    pub fn forward_prefolded(&self, plan: &PatchPlan, folded_all: &[f32], tokens: &mut Vec<f32>, scratch: &mut KernelScratch) {
+        let block = self.patch_area * self.dim;
+        assert_eq!(plan.patch_area, self.patch_area, "plan built for another patch size");
+        scratch.folded.clear();
+        for &cls in &plan.used {
+            scratch.folded.extend_from_slice(&folded_all[cls as usize * block..(cls as usize + 1) * block]);
+        }
+        self.accumulate(plan, tokens, scratch);
+    }
+
+    /// Tokens from the plan and `scratch.folded` (the used classes' folded rows).
+    fn accumulate(&self, plan: &PatchPlan, tokens: &mut Vec<f32>, scratch: &mut KernelScratch) {
+        let (pp, d) = (self.patch_area, self.dim);
         let (weight, folded) = (&self.weight, &scratch.folded);
         scratch.sums.resize(plan.blocks() * d, 0.0);
         scratch.sums.par_chunks_mut(d).enumerate().for_each(|(block, s)| {

@@ -152,7 +152,7 @@ fn kernel_batch(seed: u64, classes: usize) -> (Vec<f32>, ovexp::model::SparseCla
 }
 
 #[test]
-fn patch_kernel_forward_equals_the_sparse_path() {
+fn patch_kernel_forward_equals_the_sparse_path_and_the_prefolded_inference_path() {
     use ovexp::model::patch_kernel::{PatchKernel, PatchPlan};
     let device = Device::flex();
     let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
@@ -166,6 +166,11 @@ fn patch_kernel_forward_equals_the_sparse_path() {
     let mut kernel = PatchKernel::new(model.patch_weight_host(), cfg.embed_dim + 2, 64, cfg.patch_dim);
     let mut tokens = Vec::new();
     kernel.forward(&plan, &tv, &mut tokens);
+    // the inference path folds the whole table once: the same tokens
+    let mut prefolded = Vec::new();
+    kernel.forward_prefolded(&plan, &kernel.fold_all(&tv), &mut prefolded, &mut Default::default());
+    let fold_diff = tokens.iter().zip(&prefolded).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(prefolded.len() == tokens.len() && fold_diff < 1e-5, "prefolded tokens differ by {fold_diff}");
     let g = Tensor::<2>::from_data(TensorData::new(gv.clone(), [2, 8]), &device);
     let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, cfg.patch_dim]), &device);
     let fast = model.forward_tokens(t, g.clone());
