@@ -169,9 +169,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
         let maps = &ep.maps;
         let input = &maps.snapshots[case.sample.snapshot];
         let m = input.frame.size;
-        let step = maps.steps[case.sample.snapshot] as usize;
-        let pose = maps.trajectory[step.min(maps.trajectory.len() - 1)];
-        let Some(agent_cell) = input.frame.cell_of(pose.x, pose.z).map(|c| c as usize) else { continue };
+        let Some(agent_cell) = maps.agent_cell(case.sample.snapshot) else { continue };
         let mut coarse = Coarse::new(input, &Default::default());
         let agent = coarse.of(agent_cell, m);
         coarse.free(agent);

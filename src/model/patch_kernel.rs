@@ -303,17 +303,13 @@ impl PatchKernel {
 
     /// [`Self::forward`] with caller-owned buffers (shared kernel, several threads).
     pub fn forward_with(&self, plan: &PatchPlan, table: &[f32], tokens: &mut Vec<f32>, scratch: &mut KernelScratch) {
-        let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
-        assert_eq!(plan.patch_area, pp, "plan built for another patch size");
-        let k = plan.used.len();
+        let c = self.embed_dim();
+        assert_eq!(plan.patch_area, self.patch_area, "plan built for another patch size");
         scratch.table_used.clear();
         for &cls in &plan.used {
             scratch.table_used.extend_from_slice(&table[cls as usize * c..(cls as usize + 1) * c]);
         }
-        scratch.folded.resize(k * pp * d, 0.0);
-        if k > 0 {
-            matmul(&mut scratch.folded, &scratch.table_used, false, &self.weight[2 * pp * d..], k, c, pp * d);
-        }
+        self.fold_into(&scratch.table_used, &mut scratch.folded);
         self.accumulate(plan, tokens, scratch);
     }
 
@@ -321,13 +317,19 @@ impl PatchKernel {
     /// Fixed weights and table (inference) fold once, then [`Self::forward_prefolded`] skips the
     /// per-call fold (the `K_used × C × P²·D` matmul that dominates a single-map forward).
     pub fn fold_all(&self, table: &[f32]) -> Vec<f32> {
+        let mut folded = Vec::new();
+        self.fold_into(table, &mut folded);
+        folded
+    }
+
+    /// `out [K, P², D] = table [K, C] · W` over the class rows of the weights.
+    fn fold_into(&self, table: &[f32], out: &mut Vec<f32>) {
         let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
         let k = table.len() / c;
-        let mut folded = vec![0f32; k * pp * d];
+        out.resize(k * pp * d, 0.0);
         if k > 0 {
-            matmul(&mut folded, table, false, &self.weight[2 * pp * d..], k, c, pp * d);
+            matmul(out, table, false, &self.weight[2 * pp * d..], k, c, pp * d);
         }
-        folded
     }
 
     /// [`Self::forward_with`] from [`Self::fold_all`]'s output (same weights and table).

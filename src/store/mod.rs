@@ -32,6 +32,16 @@ pub struct EpisodeMaps {
     pub trajectory: Vec<Pose>,
 }
 
+impl EpisodeMaps {
+    /// The agent's map cell when snapshot `snapshot` was taken (its pose at that step; the last
+    /// pose if the trajectory is shorter), `None` if it lies off the map or there is no pose.
+    pub fn agent_cell(&self, snapshot: usize) -> Option<usize> {
+        let step = self.steps[snapshot] as usize;
+        let pose = self.trajectory.get(step.min(self.trajectory.len().checked_sub(1)?))?;
+        self.snapshots[snapshot].frame.cell_of(pose.x, pose.z).map(|c| c as usize)
+    }
+}
+
 fn put_varint(out: &mut Vec<u8>, mut v: u64) {
     while v >= 0x80 {
         out.push((v as u8) | 0x80);

@@ -213,12 +213,7 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
         TargetKind::FullScene => &maps.ground_truth,
     };
     let m = input.frame.size;
-    let step = maps.steps[s.snapshot] as usize;
-    let anchor = maps
-        .trajectory
-        .get(step.min(maps.trajectory.len().saturating_sub(1)))
-        .and_then(|p| input.frame.cell_of(p.x, p.z))
-        .map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c as usize / m) as f32, (c as usize % m) as f32));
+    let anchor = maps.agent_cell(s.snapshot).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
     let warp = Warp::sample(rng, m, crop, anchor, aug);
     // Goal: a category (not excluded) present in the target inside the crop where the input is
     // unexplored (federated: one goal per sample among the categories its target holds).
