@@ -24,12 +24,17 @@ enum Command {
         /// Dataset whose held-out scenes to use (default: the one the run trained on).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Closed-loop episodes per held-out scene and goal split (seen, unseen).
-        #[arg(long, default_value_t = 4)]
+        /// Closed-loop episodes per goal split (seen, unseen), spread evenly over the held-out
+        /// scenes; every policy runs the same episodes (paired comparison with FBE).
+        #[arg(long, default_value_t = 100)]
         episodes: usize,
         /// Offline (map, goal) cases per goal split.
-        #[arg(long, default_value_t = 40)]
+        #[arg(long, default_value_t = 500)]
         offline_cases: usize,
+        /// A quick look (the quick start's): 16 episodes and 100 offline cases per goal split
+        /// unless --episodes / --offline-cases say otherwise. Its intervals are wide.
+        #[arg(long)]
+        quick: bool,
         /// Scene split to evaluate on.
         #[arg(long, default_value = "val")]
         split: String,
@@ -68,7 +73,7 @@ enum Command {
         #[arg(long)]
         checkpoint: Option<PathBuf>,
         /// Baseline policy without a checkpoint.
-        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random"])]
+        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random", "cooccurrence"])]
         policy: String,
         /// Free-text goal for the checkpoint, embedded with --encoder and --weights.
         #[arg(long, requires = "weights", conflicts_with = "goal_vector")]
@@ -106,9 +111,18 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, episodes, offline_cases, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
+        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
             if let Some(t) = threads {
                 let _ = rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global();
+            }
+            if quick {
+                let given = |flag: &str| std::env::args().any(|a| a == flag || a.starts_with(&format!("{flag}=")));
+                if !given("--episodes") {
+                    episodes = 16;
+                }
+                if !given("--offline-cases") {
+                    offline_cases = 100;
+                }
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };

@@ -37,11 +37,32 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: String,
     },
+    /// Write the prepared samples `fit` trains on (the same batches, crops, augmentation, goals
+    /// and targets, in order) and the validation batches as safetensors, for other frameworks:
+    /// `python scripts/torch_train.py OUT` trains the PyTorch reference on them.
+    Export {
+        config: PathBuf,
+        /// Dataset folder (overrides [data] dir).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Export folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Training steps to export (default: the whole schedule).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
 }
 
 fn main() -> ExitCode {
-    let Cli { command: Command::Fit { config, data, out, max_steps, threads, resume, device } } = Cli::parse();
-    match run(config, data, out, max_steps, threads, resume, device) {
+    let result = match Cli::parse().command {
+        Command::Fit { config, data, out, max_steps, threads, resume, device } => run(config, data, out, max_steps, threads, resume, device),
+        Command::Export { config, data, out, steps, threads } => export(config, data, out, steps, threads),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("ovexp-train: error: {e:#}");
@@ -50,15 +71,36 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String) -> anyhow::Result<()> {
+fn setup(config: &std::path::Path, data: Option<PathBuf>, threads: Option<usize>) -> anyhow::Result<ovexp::train::TrainConfig> {
     if let Some(t) = threads {
         anyhow::ensure!(t >= 1, "--threads must be at least 1");
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
     }
-    let mut cfg = ovexp::train::TrainConfig::load(&config)?;
+    let mut cfg = ovexp::train::TrainConfig::load(config)?;
     if let Some(d) = data {
         cfg.data.dir = d;
     }
+    Ok(cfg)
+}
+
+fn export(config: PathBuf, data: Option<PathBuf>, out: PathBuf, steps: Option<usize>, threads: Option<usize>) -> anyhow::Result<()> {
+    let cfg = setup(&config, data, threads)?;
+    let job = ovexp::train::export::ExportJob { config: cfg, out: out.clone(), steps, progress: true };
+    let r = ovexp::train::export::export(&job, ovexp::vocab::Vocabulary::embedded())?;
+    eprintln!(
+        "export: {} training steps ({} samples), {} validation batches ({} samples), {:.1} MB → {}",
+        r.train_steps,
+        r.train_samples,
+        r.val_batches,
+        r.val_samples,
+        r.bytes as f64 / 1e6,
+        out.display()
+    );
+    Ok(())
+}
+
+fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String) -> anyhow::Result<()> {
+    let cfg = setup(&config, data, threads)?;
     let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, device };
     let r = ovexp::train::fit(&job, ovexp::vocab::Vocabulary::embedded())?;
     eprintln!(

@@ -10,6 +10,7 @@ use serde_json::json;
 
 use super::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode_with};
 use super::policy::{GoalPolicy, Predictor};
+use super::prior::CooccurrencePrior;
 use super::report;
 use crate::embed::EncoderKind;
 use crate::scene::{self, LoadOptions};
@@ -71,11 +72,14 @@ pub fn read_vector(path: &Path) -> Result<Vec<f32>> {
 /// Runs the episode and writes its outputs; returns the result as JSON.
 pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_json::Value> {
     let predictor = job.checkpoint.as_deref().map(Predictor::load).transpose()?;
+    let categories: Vec<String> = vocab.categories().iter().map(|c| c.name.clone()).collect();
+    let prior = CooccurrencePrior::from_room_stats(vocab, &categories, Default::default());
     let policy = match (&predictor, job.baseline.as_str()) {
         (Some(p), _) => GoalPolicy::Model(p),
         (None, "fbe") => GoalPolicy::Frontier,
         (None, "random") => GoalPolicy::Random,
-        (None, other) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random"))),
+        (None, "cooccurrence") => GoalPolicy::Prior(&prior),
+        (None, other) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence"))),
     };
     let (class, split) = match vocab.find(&job.goal).map(|(l, _)| l) {
         Some(Label::Category(k)) => (GoalClass::Category(k), "seen"),
@@ -88,6 +92,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         }
     };
     let goal = match (&predictor, &job.embedding) {
+        (None, _) if matches!(policy, GoalPolicy::Prior(_)) => prior.goal_weights(&job.goal)?,
         (None, _) => Vec::new(),
         (Some(p), GoalEmbedding::Name) => p.goal_embedding(&job.goal)?,
         (Some(_), GoalEmbedding::Text { text, encoder, weights }) => {

@@ -11,7 +11,9 @@ pub mod inspect;
 pub mod nav;
 pub mod offline;
 pub mod policy;
+pub mod prior;
 pub mod report;
+pub mod stats;
 
 use std::path::{Path, PathBuf};
 
@@ -233,17 +235,25 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     } else {
         worlds = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
     }
-    for (wi, w) in worlds.iter_mut().enumerate().filter(|_| habitat.is_none()) {
+    if habitat.is_none() {
+        // `job.episodes` per goal split in all, spread evenly over the held-out scenes
+        let per_world = job.episodes.div_ceil(worlds.len().max(1));
         for (name, classes) in &splits {
             let goals: Vec<(GoalClass, String, String)> = classes.iter().map(|(k, n)| (*k, n.clone(), name.clone())).collect();
-            for e in w.episodes(&goals, job.episodes, job.seed ^ name.len() as u64, &job.nav) {
-                w.distance_to_success(e.goal, &job.nav);
-                episodes.push((wi, e));
+            let mut taken = 0;
+            for (wi, w) in worlds.iter_mut().enumerate() {
+                for e in w.episodes(&goals, per_world.min(job.episodes - taken), job.seed ^ name.len() as u64, &job.nav) {
+                    w.distance_to_success(e.goal, &job.nav);
+                    episodes.push((wi, e));
+                    taken += 1;
+                }
             }
         }
     }
     let truth = offline::Truth::new(&scenes, &job.nav);
     let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed)?;
+    let crop = first.config.crop;
+    let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
     let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(&str) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {
@@ -254,10 +264,19 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             .collect()
     };
     let mut rows = Vec::new();
-    let mut results = Vec::new();
-    let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: Vec<(String, offline::OfflineSummary)>| {
+    let mut results: Vec<NavResult> = Vec::new();
+    // FBE first: every other method is compared with it on the same episodes and cases.
+    let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_: &str| Ok(Vec::new()), 0)?;
+    let fbe_off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Frontier), job.seed, crop)?;
+    let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: &[offline::CaseScore]| {
+        let is_fbe = method == "fbe";
+        let off = offline::summarise(off, (!is_fbe).then_some(fbe_off.as_slice()));
         for (name, _) in &splits {
-            let nav = NavSummary::of(res.iter().filter(|r| &r.split == name));
+            let mine = || res.iter().filter(|r| &r.split == name);
+            let mut nav = NavSummary::of(mine());
+            if !is_fbe {
+                nav = nav.paired_with(mine(), &fbe_nav);
+            }
             rows.push(Row {
                 method: method.to_string(),
                 epoch,
@@ -267,18 +286,23 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             });
         }
     };
-    let no_goal = |_: &str| Ok(Vec::new());
-    for (method, policy) in [("fbe", GoalPolicy::Frontier), ("random", GoalPolicy::Random)] {
-        let res = run_nav(&policy, &no_goal, 0)?;
+    n_episodes += fbe_nav.len();
+    summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
+    let prior_goal = |name: &str| prior.goal_weights(name);
+    let baselines: [(&str, GoalPolicy, &(dyn Fn(&str) -> Result<Vec<f32>> + Sync)); 2] =
+        [("random", GoalPolicy::Random, &|_: &str| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
+    for (method, policy, goal_of) in baselines {
+        let res = run_nav(&policy, goal_of, 0)?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed)?;
-        summarise(&mut rows, method, None, &res, off);
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed, crop)?;
+        summarise(&mut rows, method, None, &res, &off);
         results.extend(res);
         if job.progress {
             eprintln!("eval: {method} done ({:.1} s)", t0.elapsed().as_secs_f64());
         }
     }
-    summarise(&mut rows, "ground_truth", None, &[], offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed)?);
+    summarise(&mut rows, "ground_truth", None, &[], &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, crop)?);
+    results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
     for (ci, path) in checkpoints.iter().enumerate() {
         let p = if ci == 0 { None } else { Some(Predictor::load(path)?) };
@@ -288,9 +312,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         let goal_of = |name: &str| p.goal_embedding(name);
         let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed)?;
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, crop)?;
         let name = policy.name();
-        summarise(&mut rows, &name, p.epoch, &res, off);
+        summarise(&mut rows, &name, p.epoch, &res, &off);
         if last {
             // results come in episode order
             for (r, (wi, e)) in res.iter().zip(&episodes).filter(|(r, _)| r.map.is_some()) {

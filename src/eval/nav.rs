@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::policy::{COARSE, Coarse, GoalPolicy, Navigator, Visited, long_term_goal};
+use super::stats::{self, Interval};
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
 use crate::scene::Scene;
 use crate::sim::sensor::{self, CameraConfig, SpanScene};
@@ -479,30 +480,78 @@ pub fn spl(success: bool, shortest: f64, path: f64) -> f64 {
     if success && shortest.is_finite() { shortest / path.max(shortest).max(1e-9) } else { 0.0 }
 }
 
-/// Mean Success, SPL and distance to goal of a set of results.
+/// Mean Success, SPL and distance to goal of a set of results, each with its 95 % bootstrap
+/// interval over episodes ([`super::stats`]), and — for a policy other than FBE — the paired
+/// difference to FBE on the same episodes.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct NavSummary {
     pub episodes: usize,
     pub success: f64,
     pub spl: f64,
     pub distance_to_goal: f64,
+    #[serde(default)]
+    pub success_ci: Interval,
+    #[serde(default)]
+    pub spl_ci: Interval,
+    #[serde(default)]
+    pub distance_to_goal_ci: Interval,
+    /// This policy minus FBE on the same episodes (`None` for FBE itself).
+    #[serde(default)]
+    pub vs_fbe: Option<PairedNav>,
+}
+
+/// A policy against FBE on the same episodes: differences of the means and the SPL ratio, each
+/// with its paired bootstrap interval.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct PairedNav {
+    pub episodes: usize,
+    pub success_diff: Interval,
+    pub spl_diff: Interval,
+    /// `mean SPL / mean SPL of FBE`, pairs resampled together.
+    pub spl_ratio: Interval,
 }
 
 impl NavSummary {
     pub fn of<'a>(results: impl IntoIterator<Item = &'a NavResult>) -> Self {
-        let mut s = NavSummary::default();
-        for r in results {
-            s.episodes += 1;
-            s.success += r.success as u8 as f64;
-            s.spl += r.spl;
-            s.distance_to_goal += r.distance_to_goal;
+        let results: Vec<&NavResult> = results.into_iter().collect();
+        let success: Vec<f64> = results.iter().map(|r| r.success as u8 as f64).collect();
+        let spl: Vec<f64> = results.iter().map(|r| r.spl).collect();
+        let dtg: Vec<f64> = results.iter().map(|r| r.distance_to_goal).collect();
+        let (success_ci, spl_ci, distance_to_goal_ci) = (stats::mean_interval(&success, 1), stats::mean_interval(&spl, 2), stats::mean_interval(&dtg, 3));
+        NavSummary {
+            episodes: results.len(),
+            success: success_ci.mean,
+            spl: spl_ci.mean,
+            distance_to_goal: distance_to_goal_ci.mean,
+            success_ci,
+            spl_ci,
+            distance_to_goal_ci,
+            vs_fbe: None,
         }
-        if s.episodes > 0 {
-            let n = s.episodes as f64;
-            s.success /= n;
-            s.spl /= n;
-            s.distance_to_goal /= n;
+    }
+
+    /// Adds the paired comparison with `fbe`'s results on the same episodes (matched by scene,
+    /// episode id and split; episodes FBE did not run are left out).
+    pub fn paired_with<'a>(mut self, mine: impl IntoIterator<Item = &'a NavResult>, fbe: &[NavResult]) -> Self {
+        let by_key: HashMap<(&str, u32, &str), &NavResult> = fbe.iter().map(|r| ((r.scene.as_str(), r.episode, r.split.as_str()), r)).collect();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for r in mine {
+            if let Some(f) = by_key.get(&(r.scene.as_str(), r.episode, r.split.as_str())) {
+                a.push(r);
+                b.push(*f);
+            }
         }
-        s
+        if a.is_empty() {
+            return self;
+        }
+        let succ = |v: &[&NavResult]| v.iter().map(|r| r.success as u8 as f64).collect::<Vec<_>>();
+        let spl = |v: &[&NavResult]| v.iter().map(|r| r.spl).collect::<Vec<_>>();
+        self.vs_fbe = Some(PairedNav {
+            episodes: a.len(),
+            success_diff: stats::paired_difference(&succ(&a), &succ(&b), 4),
+            spl_diff: stats::paired_difference(&spl(&a), &spl(&b), 5),
+            spl_ratio: stats::ratio_interval(&spl(&a), &spl(&b), 6),
+        });
+        self
     }
 }

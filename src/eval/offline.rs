@@ -14,7 +14,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::nav::{GoalClass, NavConfig, goal_cells};
-use super::policy::{Coarse, GoalPolicy, LAMBDA, coarse_probabilities, long_term_goal};
+use super::policy::{Coarse, GoalPolicy, LAMBDA, coarse_probabilities, crop_window, long_term_goal};
+use super::stats::{self, Interval};
 use super::select_long_term_goal;
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
@@ -69,7 +70,9 @@ pub struct OfflineCase {
     pub split: String,
 }
 
-/// Mean metrics of one method on one split (`None` where a method has no such score).
+/// Mean metrics of one method on one split (`None` where a method has no such score), each with
+/// its 95 % bootstrap interval over cases; beside FBE, the paired difference of the hit rate on
+/// the same cases, and AP over chance AP.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct OfflineSummary {
     pub cases: usize,
@@ -79,6 +82,71 @@ pub struct OfflineSummary {
     #[serde(default)]
     pub chance_ap: Option<f64>,
     pub hit_rate: f64,
+    #[serde(default)]
+    pub hit_rate_ci: Interval,
+    #[serde(default)]
+    pub average_precision_ci: Option<Interval>,
+    #[serde(default)]
+    pub chance_ap_ci: Option<Interval>,
+    /// `mean AP / mean chance AP`, cases resampled together: "× chance".
+    #[serde(default)]
+    pub ap_over_chance: Option<Interval>,
+    #[serde(default)]
+    pub bce_ci: Option<Interval>,
+    /// Hit rate minus FBE's on the same cases.
+    #[serde(default)]
+    pub hit_rate_vs_fbe: Option<Interval>,
+}
+
+/// One scored case.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseScore {
+    pub split: String,
+    /// The Eq. 6 goal lies within 1 m of a goal instance.
+    pub hit: bool,
+    /// `[BCE, AP, chance AP]` when the method gives a probability map.
+    pub scored: Option<[f64; 3]>,
+}
+
+/// Summaries per split, in first-seen order, of `scores`; `fbe` (the FBE scores of the same
+/// cases, in the same order) adds the paired hit-rate difference.
+pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String, OfflineSummary)> {
+    let mut names: Vec<&str> = Vec::new();
+    for s in scores {
+        if !names.contains(&s.split.as_str()) {
+            names.push(&s.split);
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let idx: Vec<usize> = (0..scores.len()).filter(|&i| scores[i].split == name).collect();
+            let hits: Vec<f64> = idx.iter().map(|&i| scores[i].hit as u8 as f64).collect();
+            let hit_rate_ci = stats::mean_interval(&hits, 11);
+            let scored: Vec<[f64; 3]> = idx.iter().filter_map(|&i| scores[i].scored).collect();
+            let col = |k: usize| scored.iter().map(|v| v[k]).collect::<Vec<f64>>();
+            let some = |k: usize, seed: u64| (!scored.is_empty()).then(|| stats::mean_interval(&col(k), seed));
+            let (bce_ci, average_precision_ci, chance_ap_ci) = (some(0, 12), some(1, 13), some(2, 14));
+            let hit_rate_vs_fbe = fbe.filter(|f| f.len() == scores.len()).map(|f| {
+                let theirs: Vec<f64> = idx.iter().map(|&i| f[i].hit as u8 as f64).collect();
+                stats::paired_difference(&hits, &theirs, 15)
+            });
+            let summary = OfflineSummary {
+                cases: idx.len(),
+                bce: bce_ci.map(|c| c.mean),
+                average_precision: average_precision_ci.map(|c| c.mean),
+                chance_ap: chance_ap_ci.map(|c| c.mean),
+                hit_rate: hit_rate_ci.mean,
+                hit_rate_ci,
+                average_precision_ci,
+                chance_ap_ci,
+                ap_over_chance: (!scored.is_empty()).then(|| stats::ratio_interval(&col(1), &col(2), 16)),
+                bce_ci,
+                hit_rate_vs_fbe,
+            };
+            (name.to_string(), summary)
+        })
+        .collect()
 }
 
 /// The target of a case: ground-truth cells of the goal that the episode's final map observed
@@ -157,9 +225,12 @@ pub enum Method<'a> {
     GroundTruth,
 }
 
-/// Scores `cases` with `method`; one summary per split name, in first-seen order.
-pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64) -> Result<Vec<(String, OfflineSummary)>> {
-    let mut sums: Vec<(String, OfflineSummary, [f64; 3], usize)> = Vec::new();
+/// Scores every case of `cases` with `method` (in order; cases of unloadable scenes or
+/// without an agent cell are left out). AP is computed over the unexplored cells of the
+/// `crop × crop` window around the agent (a checkpoint's own crop), the same window for every
+/// method that gives a probability map.
+pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64, crop: usize) -> Result<Vec<CaseScore>> {
+    let mut out = Vec::with_capacity(cases.len());
     let mut cache = None;
     for (ci, case) in cases.iter().enumerate() {
         if !read_episode(ds, truth, case.sample.episode, &mut cache)? {
@@ -175,7 +246,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
         coarse.free(agent);
         let gt_cells: Vec<usize> = ep.goals.get(&case.goal).map(|v| v.iter().map(|&c| c as usize).collect()).unwrap_or_default();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ci as u64);
-        let (ltg, scores) = match method {
+        let (ltg, prob) = match method {
             Method::GroundTruth => {
                 let mut p = vec![0f32; m * m];
                 gt_cells.iter().for_each(|&c| p[c] = 1.0);
@@ -185,14 +256,10 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
             Method::Policy(policy) => {
                 let goal = match policy {
                     GoalPolicy::Model(p) => p.goal_embedding(&case.goal_name)?,
+                    GoalPolicy::Prior(p) => p.goal_weights(&case.goal_name)?,
                     _ => Vec::new(),
                 };
-                let (g, prob) = long_term_goal(policy, input, &coarse, agent, &goal, &mut rng);
-                let scores = match (policy, prob) {
-                    (GoalPolicy::Model(p), Some(prob)) => Some((prob, p.window(m, coarse.center(agent, m)), p.config.crop.min(m))),
-                    _ => None,
-                };
-                (g, scores)
+                long_term_goal(policy, input, &coarse, agent, &goal, &mut rng)
             }
         };
         let hit = ltg.is_some_and(|g| {
@@ -204,55 +271,38 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 tr * tr + tc * tc <= reach * reach
             })
         });
-        let mut scored = None;
-        if let Some((prob, (r0, c0), crop)) = scores {
-            let mut label = vec![0f32; m * m];
-            for c in target(ep, input, case.goal) {
-                label[c as usize] = 1.0;
+        let scored = prob.map(|prob| {
+            let crop = crop.min(m);
+            let (r0, c0) = crop_window(m, crop, coarse.center(agent, m));
+            score_window(&prob, &target(ep, input, case.goal), input, m, (r0, c0), crop)
+        });
+        out.push(CaseScore { split: case.split.clone(), hit, scored });
+    }
+    Ok(out)
+}
+
+/// `[BCE over the window, AP over its unexplored cells, chance AP]` of probabilities `prob`
+/// for target cells `target`.
+fn score_window(prob: &[f32], target: &[u32], input: &crate::mapping::CategoricalMap, m: usize, (r0, c0): (usize, usize), crop: usize) -> [f64; 3] {
+    let mut label = vec![false; m * m];
+    for &c in target {
+        label[c as usize] = true;
+    }
+    let (mut b, mut s, mut l) = (0.0f64, Vec::new(), Vec::new());
+    for r in r0..r0 + crop {
+        for c in c0..c0 + crop {
+            let i = r * m + c;
+            let p = (prob[i] as f64).clamp(1e-7, 1.0 - 1e-7);
+            let y = label[i] as u8 as f64;
+            b -= y * p.ln() + (1.0 - y) * (1.0 - p).ln();
+            if input.explored[i] == 0 {
+                s.push(prob[i]);
+                l.push(label[i]);
             }
-            let (mut b, mut s, mut l) = (0.0f64, Vec::new(), Vec::new());
-            for r in r0..r0 + crop {
-                for c in c0..c0 + crop {
-                    let i = r * m + c;
-                    let p = (prob[i] as f64).clamp(1e-7, 1.0 - 1e-7);
-                    let y = label[i] as f64;
-                    b -= y * p.ln() + (1.0 - y) * (1.0 - p).ln();
-                    if input.explored[i] == 0 {
-                        s.push(prob[i]);
-                        l.push(label[i] > 0.5);
-                    }
-                }
-            }
-            let chance = l.iter().filter(|&&y| y).count() as f64 / l.len().max(1) as f64;
-            scored = Some([b / (crop * crop) as f64, average_precision(&s, &l), chance]);
-        }
-        let slot = match sums.iter().position(|s| s.0 == case.split) {
-            Some(i) => i,
-            None => {
-                sums.push((case.split.clone(), OfflineSummary::default(), [0.0; 3], 0));
-                sums.len() - 1
-            }
-        };
-        let e = &mut sums[slot];
-        e.1.cases += 1;
-        e.1.hit_rate += hit as u8 as f64;
-        if let Some(v) = scored {
-            (0..3).for_each(|k| e.2[k] += v[k]);
-            e.3 += 1;
         }
     }
-    Ok(sums
-        .into_iter()
-        .map(|(name, mut s, v, n)| {
-            s.hit_rate /= s.cases.max(1) as f64;
-            if n > 0 {
-                s.bce = Some(v[0] / n as f64);
-                s.average_precision = Some(v[1] / n as f64);
-                s.chance_ap = Some(v[2] / n as f64);
-            }
-            (name, s)
-        })
-        .collect())
+    let chance = l.iter().filter(|&&y| y).count() as f64 / l.len().max(1) as f64;
+    [b / (crop * crop) as f64, average_precision(&s, &l), chance]
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
+use super::prior::CooccurrencePrior;
 use super::select_long_term_goal;
 use crate::embed::EmbeddingTable;
 use crate::embed::langmap::ClassWeights;
@@ -79,9 +80,7 @@ impl Predictor {
 
     /// The crop window `(row0, col0)` of side `config.crop` around map cell `center`.
     pub fn window(&self, size: usize, center: usize) -> (usize, usize) {
-        let (c, h) = (self.config.crop.min(size), self.config.crop.min(size) / 2);
-        let clamp = |v: usize| v.saturating_sub(h).min(size - c);
-        (clamp(center / size), clamp(center % size))
+        crop_window(size, self.config.crop, center)
     }
 
     /// Goal probabilities σ(P) over the whole map: the model sees the crop around `center`
@@ -110,6 +109,14 @@ impl Predictor {
         }
         out
     }
+}
+
+/// The window `(row0, col0)` of side `crop` (at most `size`) around map cell `center`, kept
+/// inside a `size × size` map.
+pub fn crop_window(size: usize, crop: usize, center: usize) -> (usize, usize) {
+    let (c, h) = (crop.min(size), crop.min(size) / 2);
+    let clamp = |v: usize| v.saturating_sub(h).min(size - c);
+    (clamp(center / size), clamp(center % size))
 }
 
 /// The agent's map on the planning grid.
@@ -307,6 +314,9 @@ pub enum GoalPolicy<'a> {
     Model(&'a Predictor),
     /// Frontier-based exploration: Eq. 6 with a flat prediction, i.e. the nearest frontier.
     Frontier,
+    /// The non-learned co-occurrence prior ([`super::prior`]): Eq. 6 on its probabilities; its
+    /// goal input is [`CooccurrencePrior::goal_weights`].
+    Prior(&'a CooccurrencePrior),
     /// A uniformly random reachable unexplored cell.
     Random,
 }
@@ -316,6 +326,7 @@ impl GoalPolicy<'_> {
         match self {
             GoalPolicy::Model(p) => p.path.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string(),
             GoalPolicy::Frontier => "fbe".into(),
+            GoalPolicy::Prior(_) => "cooccurrence".into(),
             GoalPolicy::Random => "random".into(),
         }
     }
@@ -344,6 +355,11 @@ pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, coarse: &Coarse
         GoalPolicy::Model(p) => {
             let center = coarse.center(agent, map.frame.size);
             let prob = p.probabilities(map, center, goal);
+            let cp = coarse_probabilities(&prob, map.frame.size, side);
+            (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), Some(prob))
+        }
+        GoalPolicy::Prior(prior) => {
+            let prob = prior.probabilities(map, goal, COARSE);
             let cp = coarse_probabilities(&prob, map.frame.size, side);
             (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), Some(prob))
         }

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::nav::{NavResult, NavSummary};
 use super::offline::OfflineSummary;
+use super::stats::Interval;
 use crate::Result;
 use crate::render::Canvas;
 
@@ -25,49 +26,78 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("–".into(), |v| format!("{v:.3}"))
 }
 
-/// The table printed by `ovexp-eval checkpoints`.
+fn fmt_ci(v: Option<Interval>) -> String {
+    v.map_or("–".into(), |v| v.show())
+}
+
+fn fmt_diff(v: Option<Interval>) -> String {
+    v.map_or("–".into(), |v| format!("{:+.3} [{:+.3}, {:+.3}]", v.mean, v.lo, v.hi))
+}
+
+/// The table printed by `ovexp-eval checkpoints`: every metric with its 95 % bootstrap interval;
+/// `ΔSPL` and `Δhit` are the paired differences to FBE on the same episodes / cases, `×AP0`
+/// the AP over the chance AP.
 pub fn table(rows: &[Row]) -> String {
-    let mut s = format!("{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}\n", "method", "split", "eps", "Success", "SPL", "DTG(m)", "hit", "AP", "AP0", "BCE");
+    let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "cases", "hit", "Δhit vs fbe", "AP", "AP0", "×AP0"];
+    let mut lines = vec![head.map(String::from).to_vec()];
     for r in rows {
         let n = r.nav.as_ref();
         let o = r.offline.as_ref();
-        s += &format!(
-            "{:<16} {:<7} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}\n",
-            r.method,
-            r.split,
-            n.map_or(0, |n| n.episodes),
-            fmt(n.map(|n| n.success)),
-            fmt(n.map(|n| n.spl)),
-            fmt(n.map(|n| n.distance_to_goal)),
-            fmt(o.map(|o| o.hit_rate)),
-            fmt(o.and_then(|o| o.average_precision)),
+        lines.push(vec![
+            r.method.clone(),
+            r.split.clone(),
+            n.map_or(0, |n| n.episodes).to_string(),
+            fmt_ci(n.map(|n| n.success_ci)),
+            fmt_ci(n.map(|n| n.spl_ci)),
+            fmt_diff(n.and_then(|n| n.vs_fbe.as_ref()).map(|d| d.spl_diff)),
+            o.map_or(0, |o| o.cases).to_string(),
+            fmt_ci(o.map(|o| o.hit_rate_ci)),
+            fmt_diff(o.and_then(|o| o.hit_rate_vs_fbe)),
+            fmt_ci(o.and_then(|o| o.average_precision_ci)),
             fmt(o.and_then(|o| o.chance_ap)),
-            fmt(o.and_then(|o| o.bce)),
-        );
+            o.and_then(|o| o.ap_over_chance).map_or("–".into(), |v| format!("{:.1} [{:.1}, {:.1}]", v.mean, v.lo, v.hi)),
+        ]);
     }
+    let widths: Vec<usize> = (0..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
+    let mut s = String::new();
+    for l in &lines {
+        let cells: Vec<String> = l.iter().zip(&widths).enumerate().map(|(i, (v, &w))| if i < 2 { format!("{v:<w$}") } else { format!("{v:>w$}") }).collect();
+        s += cells.join("  ").trim_end();
+        s.push('\n');
+    }
+    s += "intervals: 95 % bootstrap over episodes / cases; Δ: paired difference to fbe on the same episodes / cases\n";
     s
 }
 
-/// `eval.csv`: one line per row.
+/// `eval.csv`: one line per row; `_lo`/`_hi` columns are the 95 % bootstrap interval.
 pub fn csv(rows: &[Row]) -> String {
-    let mut s = String::from("method,epoch,split,episodes,success,spl,distance_to_goal,offline_cases,hit_rate,average_precision,chance_ap,bce\n");
+    let mut s = String::from(
+        "method,epoch,split,episodes,success,success_lo,success_hi,spl,spl_lo,spl_hi,spl_vs_fbe,spl_vs_fbe_lo,spl_vs_fbe_hi,spl_ratio_fbe,spl_ratio_fbe_lo,spl_ratio_fbe_hi,distance_to_goal,distance_to_goal_lo,distance_to_goal_hi,\
+         offline_cases,hit_rate,hit_rate_lo,hit_rate_hi,hit_vs_fbe,hit_vs_fbe_lo,hit_vs_fbe_hi,average_precision,average_precision_lo,average_precision_hi,chance_ap,ap_over_chance,ap_over_chance_lo,ap_over_chance_hi,bce\n",
+    );
+    let iv = |v: Option<Interval>| v.map_or(",,".to_string(), |v| format!("{:.6},{:.6},{:.6}", v.mean, v.lo, v.hi));
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
     for r in rows {
         let n = r.nav.as_ref();
         let o = r.offline.as_ref();
+        let d = n.and_then(|n| n.vs_fbe.as_ref());
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.method,
             r.epoch.map_or(String::new(), |e| e.to_string()),
             r.split,
             n.map_or(0, |n| n.episodes),
-            opt(n.map(|n| n.success)),
-            opt(n.map(|n| n.spl)),
-            opt(n.map(|n| n.distance_to_goal)),
+            iv(n.map(|n| n.success_ci)),
+            iv(n.map(|n| n.spl_ci)),
+            iv(d.map(|d| d.spl_diff)),
+            iv(d.map(|d| d.spl_ratio)),
+            iv(n.map(|n| n.distance_to_goal_ci)),
             o.map_or(0, |o| o.cases),
-            opt(o.map(|o| o.hit_rate)),
-            opt(o.and_then(|o| o.average_precision)),
+            iv(o.map(|o| o.hit_rate_ci)),
+            iv(o.and_then(|o| o.hit_rate_vs_fbe)),
+            iv(o.and_then(|o| o.average_precision_ci)),
             opt(o.and_then(|o| o.chance_ap)),
+            iv(o.and_then(|o| o.ap_over_chance)),
             opt(o.and_then(|o| o.bce)),
         );
     }

@@ -21,6 +21,10 @@ pub enum TargetKind {
     Final,
     /// The full-scene ground-truth map × (1 − explored at input time).
     FullScene,
+    /// Diagnosis (a copy task): the goal's cells **in the input map**, dilated by half a patch,
+    /// the goal drawn among the categories the input shows inside the crop. The target is a
+    /// deterministic function of the input, so any model/optimiser path that works learns it.
+    VisibleGoal,
 }
 
 /// Augmentation settings (paper Sec. 4.2: random crop 960 → 720, flips, rotations).
@@ -198,6 +202,31 @@ pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
     out
 }
 
+/// Half the patch of the paper's model (16 px), capped for tiny crops: the copy task's dilation.
+fn crop_patch_half(crop: usize) -> usize {
+    8.min(crop / 8)
+}
+
+/// Max filter of radius `r` (square window) over an `m × m` plane.
+fn dilate_max(plane: &[f32], m: usize, r: usize) -> Vec<f32> {
+    let pass = |src: &[f32], horizontal: bool| {
+        let mut dst = src.to_vec();
+        for (i, &v) in src.iter().enumerate() {
+            if v == 0.0 {
+                continue;
+            }
+            let (row, col) = (i / m, i % m);
+            let (lo, hi) = if horizontal { (col.saturating_sub(r), (col + r).min(m - 1)) } else { (row.saturating_sub(r), (row + r).min(m - 1)) };
+            for j in lo..=hi {
+                let t = if horizontal { row * m + j } else { j * m + col };
+                dst[t] = dst[t].max(v);
+            }
+        }
+        dst
+    };
+    pass(&pass(plane, true), false)
+}
+
 /// Removes `excluded` categories from a map (open-vocabulary setting): their cells become `other`.
 pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> CategoricalMap {
     let mut m = map.clone();
@@ -211,7 +240,9 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     let source = match target {
         TargetKind::Final => maps.snapshots.last().expect("a record has its final map"),
         TargetKind::FullScene => &maps.ground_truth,
+        TargetKind::VisibleGoal => input,
     };
+    let visible = target == TargetKind::VisibleGoal;
     let m = input.frame.size;
     let anchor = maps.agent_cell(s.snapshot).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
     let warp = Warp::sample(rng, m, crop, anchor, aug);
@@ -220,7 +251,7 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     let mut present: Vec<u16> = source
         .semantic
         .iter()
-        .filter(|&(&(c, k), &v)| v > 0 && input.explored[c as usize] == 0 && !excluded.get(k as usize).copied().unwrap_or(false))
+        .filter(|&(&(c, k), &v)| v > 0 && (visible || input.explored[c as usize] == 0) && !excluded.get(k as usize).copied().unwrap_or(false))
         .filter(|&(&(c, _), _)| warp.covers(c as usize / m, c as usize % m))
         .map(|(&(_, k), _)| k)
         .collect();
@@ -235,9 +266,12 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     };
     let mut plane = vec![0f32; m * m];
     for (&(c, k), &v) in &source.semantic {
-        if k == goal && input.explored[c as usize] == 0 {
+        if k == goal && (visible || input.explored[c as usize] == 0) {
             plane[c as usize] = v as f32 / 255.0;
         }
+    }
+    if visible {
+        plane = dilate_max(&plane, m, crop_patch_half(crop));
     }
     let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
     let (planes, entries) = warp_sparse(&weights, &warp);

@@ -3,6 +3,7 @@
 //! (paper Sec. 3.4, 4.2).
 
 pub mod data;
+pub mod export;
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::sync_channel;
@@ -40,11 +41,16 @@ pub struct OptimConfig {
     /// BCE `pos_weight` (none by default, as PEANUT).
     pub pos_weight: Option<f64>,
     pub seed: u64,
+    /// Diagnosis: train on the first `n` batches only, the same samples, goals and
+    /// augmentation draws every epoch (a model that cannot drive the loss of one batch far
+    /// below the base rate has a broken model/optimiser path). No validation is run. Off by
+    /// default.
+    pub overfit_batches: Option<usize>,
 }
 
 impl Default for OptimConfig {
     fn default() -> Self {
-        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0 }
+        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0, overfit_batches: None }
     }
 }
 
@@ -171,6 +177,15 @@ pub struct FitReport {
     pub first_loss: f64,
     pub last_loss: f64,
     pub best_val_loss: Option<f64>,
+    /// The loss of the best constant prediction (the base rate ȳ of the last epoch's targets:
+    /// `−ȳ ln ȳ − (1 − ȳ) ln(1 − ȳ)`). A loss near it means nothing beyond the rate was learnt.
+    pub base_rate_loss: f64,
+}
+
+/// BCE of the best constant prediction for targets of mean `y`.
+pub fn base_rate_loss(y: f64) -> f64 {
+    let y = y.clamp(1e-12, 1.0 - 1e-12);
+    -(y * y.ln() + (1.0 - y) * (1.0 - y).ln())
 }
 
 /// One epoch's metrics (a line of `metrics.jsonl`).
@@ -179,7 +194,17 @@ struct EpochMetrics {
     epoch: usize,
     step: usize,
     train_loss: f64,
+    /// [`base_rate_loss`] of the epoch's training targets.
+    #[serde(default)]
+    train_base_rate_loss: Option<f64>,
     val_loss: Option<f64>,
+    /// Mean average precision of the validation predictions over the cells unexplored at
+    /// input time (all cells for the `visible_goal` copy task), samples with a target only.
+    #[serde(default)]
+    val_ap: Option<f64>,
+    /// The AP a random ranking of the same cells expects (the fraction that are targets).
+    #[serde(default)]
+    val_chance_ap: Option<f64>,
     lr: f64,
     samples_per_s: f64,
     seconds: f64,
@@ -326,6 +351,41 @@ fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Resu
     Ok(())
 }
 
+/// The samples `fit` trains on: the dataset's `train` split (the first
+/// `optim.overfit_batches` batches of it when overfitting).
+pub fn training_samples(cfg: &TrainConfig, ds: &Dataset) -> Vec<SampleRef> {
+    let mut train = ds.samples(Some("train"));
+    if let Some(n) = cfg.optim.overfit_batches {
+        train.truncate(n.max(1) * cfg.optim.batch_size);
+    }
+    train
+}
+
+/// The batches of epoch `epoch` in the order `fit` trains on them, each sample with the seed of
+/// its augmentation and goal draw (shuffled per epoch; fixed when overfitting).
+pub fn epoch_batches(cfg: &TrainConfig, train: &[SampleRef], epoch: usize) -> Vec<Vec<(SampleRef, u64)>> {
+    let mut order: Vec<usize> = (0..train.len()).collect();
+    // overfitting a fixed set: the same batches and per-sample draws every epoch
+    let overfit = cfg.optim.overfit_batches.is_some();
+    let draw_epoch = if overfit { 0 } else { epoch as u64 };
+    if !overfit {
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.optim.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
+    }
+    order
+        .chunks(cfg.optim.batch_size)
+        .map(|ch| ch.iter().map(|&i| (train[i], cfg.optim.seed.wrapping_mul(1_000_003) ^ (draw_epoch << 32) ^ i as u64)).collect())
+        .collect()
+}
+
+/// The validation batches (`val` split, centre crops, fixed seeds) and the config they are
+/// prepared with (augmentation off).
+pub fn validation_batches(cfg: &TrainConfig, val: &[SampleRef]) -> (TrainConfig, Vec<Vec<(SampleRef, u64)>>) {
+    let mut vcfg = cfg.clone();
+    vcfg.data.augment = AugmentConfig { flip: false, rotate: false, random_crop: false };
+    let batches = val.chunks(cfg.optim.batch_size).map(|chunk| chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect()).collect();
+    (vcfg, batches)
+}
+
 /// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`.
 pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let cfg = &job.config;
@@ -333,7 +393,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let table = EmbeddingTable::load(&cfg.data.table)?;
     let excluded = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();
-    let train: Vec<SampleRef> = ds.samples(Some("train"));
+    let train = training_samples(cfg, &ds);
     let val: Vec<SampleRef> = ds.samples(Some("val"));
     if train.is_empty() {
         return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
@@ -412,16 +472,12 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     }
     'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();
-        let mut order: Vec<usize> = (0..train.len()).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.optim.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
-        let batches: Vec<Vec<(SampleRef, u64)>> = order
-            .chunks(cfg.optim.batch_size)
-            .map(|ch| ch.iter().map(|&i| (train[i], cfg.optim.seed.wrapping_mul(1_000_003) ^ ((epoch as u64) << 32) ^ i as u64)).collect())
-            .collect();
+        let batches = epoch_batches(cfg, &train, epoch);
         // Decode + augment on worker threads, a bounded queue ahead of the step.
         let (tx, rx) = sync_channel::<Result<Batch>>(2);
         let mut losses = Vec::new();
         let mut seen = 0usize;
+        let (mut target_sum, mut target_cells) = (0.0f64, 0usize);
         let mut slot = Some(model);
         std::thread::scope(|scope| -> Result<()> {
             let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
@@ -438,6 +494,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                     break;
                 }
                 let mut b = batch?;
+                target_sum += b.target.iter().map(|&v| v as f64).sum::<f64>();
+                target_cells += b.target.len();
                 // Reproducible dropout: burn's dropout layers draw from the backend's one
                 // process-wide RNG, so the step holds it from seeding to the last draw.
                 let _rng = (cfg.model.dropout > 0.0).then(|| crate::model::BACKEND_RNG.lock().unwrap_or_else(|p| p.into_inner()));
@@ -491,7 +549,10 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
         report.samples += seen;
         let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
-        let val_loss = if val.is_empty() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
+        let base = base_rate_loss(target_sum / target_cells.max(1) as f64);
+        report.base_rate_loss = base;
+        let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
+        let val_loss = val_scores.map(|v| v.loss);
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
         checkpoint::save(&model, &job.out.join("last.safetensors"))?;
         let score = val_loss.unwrap_or(train_loss);
@@ -503,7 +564,10 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             epoch,
             step,
             train_loss,
+            train_base_rate_loss: Some(base),
             val_loss,
+            val_ap: val_scores.and_then(|v| v.ap),
+            val_chance_ap: val_scores.and_then(|v| v.chance_ap),
             lr: learning_rate(&cfg.optim, step, total),
             samples_per_s: seen as f64 / te.elapsed().as_secs_f64(),
             seconds: t0.elapsed().as_secs_f64(),
@@ -556,7 +620,37 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     Ok(report)
 }
 
-/// Mean validation loss (no augmentation, centre crops, eval mode).
+/// Validation scores of one epoch.
+#[derive(Debug, Clone, Copy)]
+struct ValScores {
+    loss: f64,
+    ap: Option<f64>,
+    chance_ap: Option<f64>,
+}
+
+/// Mean average precision and chance AP over the samples of a batch that hold a target:
+/// `logits`, `target` `[n, c²]`, `explored` `[n, c²]` (cells with `explored > 0` are left out
+/// unless `all_cells`). Returns sums and the count of samples scored.
+fn batch_ap(logits: &[f32], target: &[f32], explored: &[f32], n: usize, all_cells: bool) -> (f64, f64, usize) {
+    let cells = logits.len() / n.max(1);
+    let (mut ap, mut chance, mut k) = (0.0, 0.0, 0);
+    for i in 0..n {
+        let r = i * cells..(i + 1) * cells;
+        let keep: Vec<usize> = r.clone().filter(|&j| all_cells || explored[j] == 0.0).collect();
+        let labels: Vec<bool> = keep.iter().map(|&j| target[j] > 0.5).collect();
+        let pos = labels.iter().filter(|&&l| l).count();
+        if pos == 0 {
+            continue;
+        }
+        let scores: Vec<f32> = keep.iter().map(|&j| logits[j]).collect();
+        ap += crate::eval::offline::average_precision(&scores, &labels);
+        chance += pos as f64 / labels.len() as f64;
+        k += 1;
+    }
+    (ap, chance, k)
+}
+
+/// Validation loss and AP (no augmentation, centre crops, eval mode).
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &GoalPredictor,
@@ -569,27 +663,32 @@ fn evaluate(
     names: &[String],
     classes: &[f32],
     device: &Device,
-) -> Result<f64> {
+) -> Result<ValScores> {
     use burn::module::Module;
     let m = model.valid();
     let device = device.clone();
-    let mut vcfg = cfg.clone();
-    vcfg.data.augment = AugmentConfig { flip: false, rotate: false, random_crop: false };
+    let (vcfg, batches) = validation_batches(cfg, val);
     let (k, c) = (names.len() + 1, cfg.model.crop);
     let table_t = Tensor::<2>::from_data(TensorData::new(classes.to_vec(), [k, cfg.model.embed_dim]), &device);
     let mut total = 0.0;
     let mut n = 0usize;
-    for chunk in val.chunks(cfg.optim.batch_size) {
-        let refs: Vec<(SampleRef, u64)> = chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect();
-        let mut b = load_batch(ds, &refs, &vcfg, excluded, table, names, kernel.is_some())?;
+    let (mut ap, mut chance, mut scored) = (0.0, 0.0, 0usize);
+    for refs in &batches {
+        let mut b = load_batch(ds, refs, &vcfg, excluded, table, names, kernel.is_some())?;
+        let explored: Vec<f32> = b.planes.chunks(c * c).skip(1).step_by(2).flatten().copied().collect();
+        let target = b.target.clone();
         let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
         let logits = match (kernel.as_deref_mut(), &b.plan) {
             (Some(k), Some(plan)) => crate::model::host::forward(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g),
             _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
         };
+        let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;
+        let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, cfg.data.target == TargetKind::VisibleGoal);
+        (ap, chance, scored) = (ap + a, chance + ch, scored + k);
         let l = bce_with_logits(logits, y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
         n += b.n;
     }
-    Ok(total / n.max(1) as f64)
+    let mean = |v: f64| (scored > 0).then(|| v / scored as f64);
+    Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance) })
 }

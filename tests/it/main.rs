@@ -15,3 +15,4 @@ mod nav;
 mod glb_reader;
 mod synth_roundtrip;
 mod train;
+mod learning;
