@@ -8,10 +8,11 @@ tests/reference/ovexp_model.py's GoalPredictor with the export's model config (P
 initialisation, not ovexp's), and trains it on the exported batches in their order with the
 export's optimiser settings: AdamW (betas 0.9/0.999, eps 1e-8, weight decay), linear warm-up and
 cosine decay over the schedule's total steps (ovexp's `learning_rate`), BCE with logits (mean over
-cells, optional pos_weight), the output-bias prior when `model.output_prior` is set. Writes
+cells, optional pos_weight), the output-bias prior and FiLM's γ bias when `model.output_prior` /
+`model.film_gamma_bias` are set. Writes
 `RUN/metrics.jsonl` with the same keys as ovexp's (`step`, `epoch`, `train_loss`, `val_loss`,
 `val_ap`, `val_chance_ap`, `train_base_rate_loss`): AP over the cells unexplored at input time
-(all cells for the `visible_goal` copy task), samples with a target only — the same definition
+(all cells for the `visible_*` copy tasks), samples with a target only — the same definition
 as `ovexp-train fit`'s, so the two learning curves can be laid over each other
 (scripts/plot_curves.py).
 
@@ -78,7 +79,7 @@ def base_rate_loss(y):
 @torch.no_grad()
 def validate(model, files, table, k, c, cfg):
     model.eval()
-    all_cells = cfg["data"].get("target") == "visible_goal"
+    all_cells = cfg["data"].get("target") in ("visible_goal", "visible_any")
     total, n, ap, chance, scored = 0.0, 0, 0.0, 0.0, 0
     for f in files:
         b = load_file(f)
@@ -116,10 +117,12 @@ def main():
     mc = cfg["model"]
     kwargs = {key: v for key, v in mc.items() if key in inspect.signature(GoalPredictor.__init__).parameters}
     model = GoalPredictor(**kwargs)
-    if mc.get("output_prior"):
-        p = mc["output_prior"]
-        with torch.no_grad():
+    with torch.no_grad():
+        if mc.get("output_prior"):
+            p = mc["output_prior"]
             model.decoder.up2.bias.fill_(math.log(p / (1 - p)))
+        if mc.get("film_gamma_bias") is not None:
+            model.film.gamma.bias.fill_(mc["film_gamma_bias"])
     o = cfg["optim"]
     opt = torch.optim.AdamW(model.parameters(), lr=o["lr"], betas=(0.9, 0.999), eps=1e-8, weight_decay=o.get("weight_decay", 0.0))
     train_files = sorted(os.listdir(os.path.join(a.export, "train")))

@@ -31,7 +31,7 @@ enum Command {
         /// Offline (map, goal) cases per goal split.
         #[arg(long, default_value_t = 500)]
         offline_cases: usize,
-        /// A quick look (the quick start's): 16 episodes and 100 offline cases per goal split
+        /// A quick look (the quick start's): 8 episodes and 100 offline cases per goal split
         /// unless --episodes / --offline-cases say otherwise. Its intervals are wide.
         #[arg(long)]
         quick: bool,
@@ -118,7 +118,7 @@ fn main() -> ExitCode {
             if quick {
                 let given = |flag: &str| std::env::args().any(|a| a == flag || a.starts_with(&format!("{flag}=")));
                 if !given("--episodes") {
-                    episodes = 16;
+                    episodes = 8;
                 }
                 if !given("--offline-cases") {
                     offline_cases = 100;

@@ -61,6 +61,11 @@ pub struct ModelConfig {
     /// learning that base rate; short runs (the demo) set it. `None` (the default) = the
     /// reference's initialisation; the paper does not say.
     pub output_prior: Option<f64>,
+    /// Initial bias of FiLM's γ (`film.gamma.bias`). The reference's default initialisation
+    /// (uniform ±1/√C) with unit-norm goal embeddings starts γ(g) at ~0.03, so the map features
+    /// reach the transformer damped ~30× and their gradients with them; FiLM (Perez et al.
+    /// 2018) starts γ near 1 instead. `None` = the reference's initialisation.
+    pub film_gamma_bias: Option<f64>,
 }
 
 impl Default for ModelConfig {
@@ -79,6 +84,7 @@ impl Default for ModelConfig {
             decoder_channels: [64, 32],
             up_strides: [4, 4],
             output_prior: None,
+            film_gamma_bias: None,
         }
     }
 }
@@ -151,14 +157,17 @@ impl ModelConfig {
         if let Some(prior) = self.output_prior {
             up2.bias = Param::from_tensor(Tensor::<1>::from_floats([(prior / (1.0 - prior)).ln() as f32], device));
         }
+        let patch_embed = PatchEmbed::init(self.patch_dim, cin, p, rng, device);
+        let pos_embed = Param::from_tensor(normal([n, self.patch_dim], 0.02, rng, device));
+        let h = Dense::init(self.patch_dim, self.hidden, rng, device);
+        let mut gamma = Dense::init(self.embed_dim, self.hidden, rng, device);
+        if let Some(b) = self.film_gamma_bias {
+            gamma.bias = Param::from_tensor(Tensor::<1>::full([self.hidden], b as f32, device));
+        }
         GoalPredictor {
-            patch_embed: PatchEmbed::init(self.patch_dim, cin, p, rng, device),
-            pos_embed: Param::from_tensor(normal([n, self.patch_dim], 0.02, rng, device)),
-            film: Film {
-                h: Dense::init(self.patch_dim, self.hidden, rng, device),
-                gamma: Dense::init(self.embed_dim, self.hidden, rng, device),
-                beta: Dense::init(self.embed_dim, self.hidden, rng, device),
-            },
+            patch_embed,
+            pos_embed,
+            film: Film { h, gamma, beta: Dense::init(self.embed_dim, self.hidden, rng, device) },
             encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, rng, device)).collect() },
             decoder: Decoder {
                 conv: Conv::init(c0, self.hidden, 3, rng, device),

@@ -23,8 +23,13 @@ pub enum TargetKind {
     FullScene,
     /// Diagnosis (a copy task): the goal's cells **in the input map**, dilated by half a patch,
     /// the goal drawn among the categories the input shows inside the crop. The target is a
-    /// deterministic function of the input, so any model/optimiser path that works learns it.
+    /// deterministic function of the input; learning it needs the goal-conditioning path
+    /// (FiLM) to match the goal embedding with the map's class embeddings.
     VisibleGoal,
+    /// Diagnosis (the goal-agnostic copy task): the cells of **every** category in the input
+    /// map, dilated like [`TargetKind::VisibleGoal`]. It exercises the spatial path (patch
+    /// embedding → transformer → decoder) without the goal.
+    VisibleAny,
 }
 
 /// Augmentation settings (paper Sec. 4.2: random crop 960 → 720, flips, rotations).
@@ -240,9 +245,9 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     let source = match target {
         TargetKind::Final => maps.snapshots.last().expect("a record has its final map"),
         TargetKind::FullScene => &maps.ground_truth,
-        TargetKind::VisibleGoal => input,
+        TargetKind::VisibleGoal | TargetKind::VisibleAny => input,
     };
-    let visible = target == TargetKind::VisibleGoal;
+    let visible = matches!(target, TargetKind::VisibleGoal | TargetKind::VisibleAny);
     let m = input.frame.size;
     let anchor = maps.agent_cell(s.snapshot).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
     let warp = Warp::sample(rng, m, crop, anchor, aug);
@@ -266,7 +271,8 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     };
     let mut plane = vec![0f32; m * m];
     for (&(c, k), &v) in &source.semantic {
-        if k == goal && (visible || input.explored[c as usize] == 0) {
+        let wanted = k == goal || (target == TargetKind::VisibleAny && !excluded.get(k as usize).copied().unwrap_or(false));
+        if wanted && (visible || input.explored[c as usize] == 0) {
             plane[c as usize] = v as f32 / 255.0;
         }
     }

@@ -180,6 +180,14 @@ pub struct FitReport {
     /// The loss of the best constant prediction (the base rate ȳ of the last epoch's targets:
     /// `−ȳ ln ȳ − (1 − ȳ) ln(1 − ȳ)`). A loss near it means nothing beyond the rate was learnt.
     pub base_rate_loss: f64,
+    /// The lowest loss any prediction reaches on the last epoch's targets: their mean entropy
+    /// (targets are soft confidences, so it is not 0). Learning is the gap below the base rate.
+    pub floor_loss: f64,
+}
+
+/// Binary entropy of a soft target `y`: the least BCE a prediction can reach on it.
+fn entropy(y: f64) -> f64 {
+    if y <= 0.0 || y >= 1.0 { 0.0 } else { -(y * y.ln() + (1.0 - y) * (1.0 - y).ln()) }
 }
 
 /// BCE of the best constant prediction for targets of mean `y`.
@@ -197,9 +205,12 @@ struct EpochMetrics {
     /// [`base_rate_loss`] of the epoch's training targets.
     #[serde(default)]
     train_base_rate_loss: Option<f64>,
+    /// The least loss reachable on them (their mean entropy).
+    #[serde(default)]
+    train_floor_loss: Option<f64>,
     val_loss: Option<f64>,
     /// Mean average precision of the validation predictions over the cells unexplored at
-    /// input time (all cells for the `visible_goal` copy task), samples with a target only.
+    /// input time (all cells for the `visible_*` copy tasks), samples with a target only.
     #[serde(default)]
     val_ap: Option<f64>,
     /// The AP a random ranking of the same cells expects (the fraction that are targets).
@@ -477,7 +488,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let (tx, rx) = sync_channel::<Result<Batch>>(2);
         let mut losses = Vec::new();
         let mut seen = 0usize;
-        let (mut target_sum, mut target_cells) = (0.0f64, 0usize);
+        let (mut target_sum, mut target_cells, mut entropy_sum) = (0.0f64, 0usize, 0.0f64);
         let mut slot = Some(model);
         std::thread::scope(|scope| -> Result<()> {
             let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
@@ -495,6 +506,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 }
                 let mut b = batch?;
                 target_sum += b.target.iter().map(|&v| v as f64).sum::<f64>();
+                entropy_sum += b.target.iter().filter(|&&v| v > 0.0 && v < 1.0).map(|&v| entropy(v as f64)).sum::<f64>();
                 target_cells += b.target.len();
                 // Reproducible dropout: burn's dropout layers draw from the backend's one
                 // process-wide RNG, so the step holds it from seeding to the last draw.
@@ -551,6 +563,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
         let base = base_rate_loss(target_sum / target_cells.max(1) as f64);
         report.base_rate_loss = base;
+        let floor = entropy_sum / target_cells.max(1) as f64;
+        report.floor_loss = floor;
         let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
         let val_loss = val_scores.map(|v| v.loss);
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
@@ -565,6 +579,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             step,
             train_loss,
             train_base_rate_loss: Some(base),
+            train_floor_loss: Some(floor),
             val_loss,
             val_ap: val_scores.and_then(|v| v.ap),
             val_chance_ap: val_scores.and_then(|v| v.chance_ap),
@@ -683,7 +698,7 @@ fn evaluate(
             _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
         };
         let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;
-        let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, cfg.data.target == TargetKind::VisibleGoal);
+        let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, matches!(cfg.data.target, TargetKind::VisibleGoal | TargetKind::VisibleAny));
         (ap, chance, scored) = (ap + a, chance + ch, scored + k);
         let l = bce_with_logits(logits, y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
