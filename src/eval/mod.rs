@@ -42,6 +42,8 @@ pub struct CheckpointsJob {
     pub offline_cases: usize,
     /// Scene split to evaluate on (`val`).
     pub split: String,
+    /// Score the baselines only (the first checkpoint still names the dataset and AP window).
+    pub baselines_only: bool,
     pub out: PathBuf,
     pub seed: u64,
     /// Episode renders to write for the last checkpoint.
@@ -304,7 +306,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     summarise(&mut rows, "ground_truth", None, &[], &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, crop)?);
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
-    for (ci, path) in checkpoints.iter().enumerate() {
+    for (ci, path) in checkpoints.iter().enumerate().filter(|_| !job.baselines_only) {
         let p = if ci == 0 { None } else { Some(Predictor::load(path)?) };
         let p = p.as_ref().unwrap_or(&first);
         let last = ci + 1 == checkpoints.len();

@@ -8,9 +8,11 @@
 //! holds `g`, with room types equally likely a priori:
 //! `A(g, k) = Σ_r p(k|r)·p(g|r) / Σ_r p(k|r)` (`A(g, g) = 1`: a partly seen goal continues into
 //! unexplored space). On the 20 cm planning grid the evidence `S(c) = max_k A(g, k)·M_k(c)` is
-//! spread by an (unnormalised) Gaussian of σ = [`PriorConfig::sigma`], summed and clamped, and the
-//! probability is `floor + (1 − floor)·min(1, blur(S))`: where nothing related is near, the prior
-//! is flat and Eq. 6 falls back to the nearest frontier (FBE).
+//! spread by a max-product Gaussian of σ = [`PriorConfig::sigma`] (each cell takes the strongest
+//! nearby evidence, discounted by distance: `max_e S(e)·exp(−d²/2σ²)`), and the probability is
+//! `floor + (1 − floor)·spread`: where nothing related is near, the prior is flat and Eq. 6 falls
+//! back to the nearest frontier (FBE). (A summed blur saturated near any furnished area, so the
+//! prior was flat where it mattered: measured, it chose FBE's goal in 500 of 500 seen cases.)
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -106,20 +108,21 @@ impl CooccurrencePrior {
             }
         }
         let sigma = (self.config.sigma / (map.frame.cell * coarse as f32)).max(1e-3);
-        let blurred = gaussian_blur(&evidence, side, sigma);
+        let spread = gaussian_max_filter(&evidence, side, sigma);
         let floor = self.config.floor;
         let mut out = vec![0f32; m * m];
         for (i, p) in out.iter_mut().enumerate() {
             let (r, c) = (i / m / coarse, (i % m) / coarse);
-            *p = floor + (1.0 - floor) * blurred[r * side + c].min(1.0);
+            *p = floor + (1.0 - floor) * spread[r * side + c];
         }
         out
     }
 }
 
-/// Separable Gaussian with peak 1 (not normalised: one fully confident cell gives 1 at itself),
-/// truncated at 3σ.
-fn gaussian_blur(v: &[f32], side: usize, sigma: f32) -> Vec<f32> {
+/// Max-product filter with a Gaussian of peak 1: `out(c) = max_e v(e)·exp(−|c − e|² / 2σ²)`,
+/// truncated at 3σ. Separable (the Gaussian factorises and max distributes over the product),
+/// and unlike a summed blur it does not saturate where many cells of one object lie together.
+fn gaussian_max_filter(v: &[f32], side: usize, sigma: f32) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as isize;
     let kernel: Vec<f32> = (-r..=r).map(|d| (-(d * d) as f32 / (2.0 * sigma * sigma)).exp()).collect();
     let pass = |src: &[f32], horizontal: bool| {
@@ -134,7 +137,8 @@ fn gaussian_blur(v: &[f32], side: usize, sigma: f32) -> Vec<f32> {
                     let d = j as isize - r;
                     let (nx, nz) = if horizontal { (x as isize + d, z as isize) } else { (x as isize, z as isize + d) };
                     if nx >= 0 && nz >= 0 && (nx as usize) < side && (nz as usize) < side {
-                        dst[nz as usize * side + nx as usize] += s * k;
+                        let t = &mut dst[nz as usize * side + nx as usize];
+                        *t = t.max(s * k);
                     }
                 }
             }

@@ -125,8 +125,8 @@ pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
         let y_of = |v: f64| y0 + ph - (v.clamp(0.0, 1.0) * ph as f64) as i64;
         for (ci, (color, _)) in colors.iter().enumerate() {
             let value = |r: &Row| r.nav.as_ref().map(|n| if ci == 0 { n.spl } else { n.success }).unwrap_or(0.0);
-            // baselines: dashed lines, FBE long dashes, random short dashes
-            for (b, dash) in [("fbe", 12i64), ("random", 4)] {
+            // baselines: dashed lines, FBE long dashes, random short dashes, the prior dotted
+            for (b, dash) in [("fbe", 12i64), ("random", 4), ("cooccurrence", 1)] {
                 if let Some(r) = rows.iter().find(|r| r.split == *split && r.method == b) {
                     let y = y_of(value(r));
                     let mut x = x0;
@@ -157,7 +157,7 @@ pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
         cv.fill(x, ph + 2 * pad + 10, 12, 12, color);
         x = cv.text(x + 16, ph + 2 * pad + 12, name, 1, [0, 0, 0]) + 20;
     }
-    cv.text(x, ph + 2 * pad + 12, "dashed: fbe (long), random (short)", 1, [0, 0, 0]);
+    cv.text(x, ph + 2 * pad + 12, "dashed: fbe (long), random (short), cooccurrence (dotted)", 1, [0, 0, 0]);
     cv.save_png(path)
 }
 

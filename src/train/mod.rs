@@ -46,11 +46,14 @@ pub struct OptimConfig {
     /// below the base rate has a broken model/optimiser path). No validation is run. Off by
     /// default.
     pub overfit_batches: Option<usize>,
+    /// Also validate every this many steps (a line of `metrics.jsonl` each), for learning
+    /// curves finer than an epoch. Off by default (validation at every epoch's end).
+    pub eval_every: Option<usize>,
 }
 
 impl Default for OptimConfig {
     fn default() -> Self {
-        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0, overfit_batches: None }
+        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0, overfit_batches: None, eval_every: None }
     }
 }
 
@@ -490,6 +493,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let mut seen = 0usize;
         let (mut target_sum, mut target_cells, mut entropy_sum) = (0.0f64, 0usize, 0.0f64);
         let mut slot = Some(model);
+        let mut mid: Vec<EpochMetrics> = Vec::new();
         std::thread::scope(|scope| -> Result<()> {
             let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
             // `tx` moves into the producer, so the queue closes when the epoch's batches are sent.
@@ -550,6 +554,26 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 if job.progress && (step % 10 == 0 || step == stop) {
                     eprintln!("fit: epoch {epoch} step {step}/{total} loss {lv:.5} lr {:.2e} {:.2} samples/s", learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64());
                 }
+                let end_of_epoch = step % steps_per_epoch == 0 || step == stop;
+                if cfg.optim.eval_every.is_some_and(|e| e > 0 && step % e == 0) && !end_of_epoch && !val.is_empty() && cfg.optim.overfit_batches.is_none() {
+                    let v = evaluate(slot.as_ref().expect("the model is in its slot"), kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?;
+                    mid.push(EpochMetrics {
+                        epoch,
+                        step,
+                        train_loss: losses.iter().sum::<f64>() / losses.len().max(1) as f64,
+                        train_base_rate_loss: Some(base_rate_loss(target_sum / target_cells.max(1) as f64)),
+                        train_floor_loss: Some(entropy_sum / target_cells.max(1) as f64),
+                        val_loss: Some(v.loss),
+                        val_ap: v.ap,
+                        val_chance_ap: v.chance_ap,
+                        lr: learning_rate(&cfg.optim, step, total),
+                        samples_per_s: seen as f64 / te.elapsed().as_secs_f64(),
+                        seconds: t0.elapsed().as_secs_f64(),
+                    });
+                    if job.progress {
+                        eprintln!("fit: step {step} val loss {:.5} AP {} (chance {})", v.loss, v.ap.map_or("–".into(), |a| format!("{a:.4}")), v.chance_ap.map_or("–".into(), |a| format!("{a:.4}")));
+                    }
+                }
             }
             drop(rx);
             let _ = producer.join();
@@ -560,6 +584,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             model = model.with_patch_weight(k.weight.clone());
         }
         report.samples += seen;
+        metrics.append(&mut mid);
         let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
         let base = base_rate_loss(target_sum / target_cells.max(1) as f64);
         report.base_rate_loss = base;
