@@ -1,4 +1,5 @@
-"""Learning curves of runs side by side: validation loss and AP (with chance AP) per step.
+"""Learning curves of runs side by side: validation loss, and validation AP as a multiple of
+chance AP (1 = nothing learnt), per step.
 
     python scripts/plot_curves.py --out curves.png ovexp=RUN_A/metrics.jsonl torch=RUN_B/metrics.jsonl
 
@@ -25,20 +26,17 @@ def main():
         label, path = spec.split("=", 1)
         rows = [json.loads(line) for line in open(path) if line.strip()]
         steps = [r["step"] for r in rows]
-        (line,) = ax_l.plot(steps, [r.get("val_loss") for r in rows], marker="o", label=f"{label} val")
-        ax_l.plot(steps, [r.get("train_loss") for r in rows], ls=":", color=line.get_color(), label=f"{label} train")
-        ax_ap.plot(steps, [r.get("val_ap") for r in rows], marker="o", color=line.get_color(), label=f"{label} AP")
-        ax_ap.plot(steps, [r.get("val_chance_ap") for r in rows], ls="--", color=line.get_color(), alpha=0.6, label=f"{label} chance AP")
-    base = [r.get("train_base_rate_loss") for r in rows]
-    if any(b is not None for b in base):
-        ax_l.plot(steps, base, ls="--", color="grey", label="base-rate loss")
+        (line,) = ax_l.plot(steps, [r.get("val_loss") for r in rows], marker="o", label=f"{label} validation")
+        ratio = [r["val_ap"] / r["val_chance_ap"] if r.get("val_ap") and r.get("val_chance_ap") else None for r in rows]
+        ax_ap.plot(steps, ratio, marker="o", color=line.get_color(), label=label)
+    ax_ap.axhline(1.0, ls="--", color="grey", label="chance")
     ax_l.set_xlabel("step")
-    ax_l.set_ylabel("BCE")
-    ax_l.set_yscale("log")
-    ax_l.legend(fontsize=7)
+    ax_l.set_ylabel("validation BCE")
+    ax_l.legend(fontsize=8)
     ax_ap.set_xlabel("step")
-    ax_ap.set_ylabel("validation AP")
-    ax_ap.legend(fontsize=7)
+    ax_ap.set_ylabel("validation AP / chance AP")
+    ax_ap.set_ylim(bottom=0)
+    ax_ap.legend(fontsize=8)
     if a.title:
         fig.suptitle(a.title)
     fig.tight_layout()

@@ -153,7 +153,8 @@ def main():
             log.write(json.dumps(rec) + "\n")
             log.flush()
             print(json.dumps(rec), flush=True)
-            losses, ysum, ycells = [], 0.0, 0
+            if done % per_epoch == 0:  # like ovexp: train loss and base rate are epoch means so far
+                losses, ysum, ycells = [], 0.0, 0
     torch.save(model.state_dict(), os.path.join(a.out, "model.pt"))
 
 

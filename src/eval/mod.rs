@@ -114,6 +114,18 @@ pub struct EvalReport {
     pub threads: usize,
 }
 
+/// The row name of checkpoint `i`: its file stem (`epoch-003`), or `run/epoch-003` when
+/// checkpoints of several runs share a stem.
+fn method_name(checkpoints: &[PathBuf], i: usize) -> String {
+    let stem = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string();
+    let mine = stem(&checkpoints[i]);
+    if checkpoints.iter().filter(|p| stem(p) == mine).count() < 2 {
+        return mine;
+    }
+    let run = checkpoints[i].parent().and_then(|d| d.file_name()).and_then(|s| s.to_str()).unwrap_or("run");
+    format!("{run}/{mine}")
+}
+
 /// Checkpoint files of a run folder (`epoch-*.safetensors` by epoch), or the file itself.
 pub fn find_checkpoints(path: &Path) -> Result<Vec<PathBuf>> {
     if path.is_file() {
@@ -315,7 +327,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
         let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, crop)?;
-        let name = policy.name();
+        let name = method_name(&checkpoints, ci);
         summarise(&mut rows, &name, p.epoch, &res, &off);
         if last {
             // results come in episode order
