@@ -39,6 +39,10 @@ enum Command {
         /// checkpoints (which still name the dataset and the AP window).
         #[arg(long)]
         baselines_only: bool,
+        /// Offline cases only where the goal is not on the input map yet (in closed loop the
+        /// detector would already have it); unseen-split goals never are.
+        #[arg(long)]
+        goals_not_in_view: bool,
         /// Scene split to evaluate on.
         #[arg(long, default_value = "val")]
         split: String,
@@ -115,7 +119,7 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
+        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
             if let Some(t) = threads {
                 let _ = rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global();
             }
@@ -130,7 +134,7 @@ fn main() -> ExitCode {
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
-            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
+            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
             match ovexp::eval::run_checkpoints(&job, ovexp::vocab::Vocabulary::embedded()) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));

@@ -44,6 +44,8 @@ pub struct CheckpointsJob {
     pub split: String,
     /// Score the baselines only (the first checkpoint still names the dataset and AP window).
     pub baselines_only: bool,
+    /// Offline cases only where the goal is not yet on the input map ([`offline::cases`]).
+    pub goals_not_in_view: bool,
     pub out: PathBuf,
     pub seed: u64,
     /// Episode renders to write for the last checkpoint.
@@ -265,7 +267,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         }
     }
     let truth = offline::Truth::new(&scenes, &job.nav);
-    let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed)?;
+    let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
     let crop = first.config.crop;
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();

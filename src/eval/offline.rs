@@ -160,7 +160,11 @@ fn target(ep: &Episode, input: &crate::mapping::CategoricalMap, goal: GoalClass)
 /// a goal of each goal split whose target (see [`target`]) is not empty. The cases are spread
 /// over episodes: a pass takes one (shuffled) snapshot from each episode, in shuffled order, so
 /// a small `limit` still covers every scene rather than the first episode's snapshots.
-pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64) -> Result<Vec<OfflineCase>> {
+///
+/// With `not_in_view`, a goal already on the input map (a category channel with a cell of it) is
+/// not a case: in closed loop the detector has found it, so such cases say nothing about
+/// choosing where to explore (unseen-split goals are never on a map).
+pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64, not_in_view: bool) -> Result<Vec<OfflineCase>> {
     let mut out = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut by_episode: Vec<Vec<SampleRef>> = Vec::new();
@@ -188,7 +192,11 @@ pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass,
             if per_split[i] >= limit {
                 continue;
             }
-            let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty()).collect();
+            let in_view = |k: GoalClass| match k {
+                GoalClass::Category(c) => input.semantic.iter().any(|(&(_, kk), &v)| kk == c && v > 0),
+                _ => false,
+            };
+            let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty() && !(not_in_view && in_view(*k))).collect();
             if !present.is_empty() {
                 let (goal, goal_name) = present[rng.random_range(0..present.len())].clone();
                 out.push(OfflineCase { sample: s, goal, goal_name, split: name.clone() });

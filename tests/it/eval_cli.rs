@@ -63,6 +63,22 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
         let (ap, chance) = (row["offline"]["average_precision"].as_f64().unwrap(), row["offline"]["chance_ap"].as_f64().unwrap());
         assert!((0.0..=1.0).contains(&ap) && chance > 0.0 && chance <= 1.0, "{row}");
     }
+    // --goals-not-in-view keeps only cases whose goal is not on the input map yet: never more
+    // seen-goal cases than without it; --baselines-only scores no checkpoint
+    let seen_cases = |extra: &[&str]| {
+        let o = dir.path().join(format!("eval-niv-{}", extra.len()));
+        let a = [&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "50", "--renders", "0", "--baselines-only", "--out", o.to_str().unwrap()][..], extra].concat();
+        let t = eval(&a);
+        assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+        let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("eval.json")).unwrap()).unwrap();
+        let rows = rep["rows"].as_array().unwrap();
+        assert!(rows.iter().all(|r| r["method"] != "epoch-000"), "baselines only");
+        let prior = rows.iter().find(|r| r["method"] == "cooccurrence" && r["split"] == "seen").expect("co-occurrence row");
+        let ci = &prior["offline"]["hit_rate_ci"];
+        assert!(ci["lo"].as_f64().unwrap() <= ci["mean"].as_f64().unwrap() && ci["mean"].as_f64().unwrap() <= ci["hi"].as_f64().unwrap(), "{prior}");
+        prior["offline"]["cases"].as_u64().unwrap()
+    };
+    assert!(seen_cases(&["--goals-not-in-view"]) <= seen_cases(&[]));
 
     // one episode, step by step, with a checkpoint and a goal vector from a file
     let scene = std::fs::read_dir(data.join("houses/val")).unwrap().next().unwrap().unwrap().path();
