@@ -45,6 +45,22 @@ def densify(b, k, c):
     return s.reshape(n, k + 2, c, c)
 
 
+def with_goal_similarity(s, g, table):
+    """Appends the per-pixel goal similarity sum_k S_k (E_k . g) as one more input channel."""
+    sim = torch.einsum("bkhw,bk->bhw", s[:, 2:], g @ table.T)
+    return torch.cat([s, sim[:, None]], 1)
+
+
+def forward_goal_similarity(model, s, g, table):
+    """forward_folded with the extra similarity channel (patch_embed has C + 3 inputs)."""
+    w = model.patch_embed.weight
+    c = table.shape[1]
+    wf = torch.einsum("kc,ocij->okij", table, w[:, 2:2 + c])
+    w2 = torch.cat([w[:, :2], wf, w[:, 2 + c:]], 1)
+    x = with_goal_similarity(s, g, table)
+    return model.from_tokens(F.conv2d(x, w2, model.patch_embed.bias, stride=model.patch), g)
+
+
 def learning_rate(o, step, total):
     """ovexp::train::learning_rate: linear warm-up, then cosine decay to min_lr."""
     warm = o.get("warmup_steps", 0)
@@ -76,15 +92,19 @@ def base_rate_loss(y):
     return -(y * math.log(y) + (1 - y) * math.log(1 - y))
 
 
+def forward_plain(model, s, g, table):
+    return model.forward_folded(s, g, table)
+
+
 @torch.no_grad()
-def validate(model, files, table, k, c, cfg):
+def validate(model, forward, files, table, k, c, cfg):
     model.eval()
     all_cells = cfg["data"].get("target") in ("visible_goal", "visible_any")
     total, n, ap, chance, scored = 0.0, 0, 0.0, 0.0, 0
     for f in files:
         b = load_file(f)
         s, y = densify(b, k, c), b["target"][:, None]
-        logits = model.forward_folded(s, table[b["goal"]], table)
+        logits = forward(model, s, table[b["goal"]], table)
         total += float(bce(logits, y, cfg["optim"].get("pos_weight"))) * len(y)
         n += len(y)
         for i in range(len(y)):
@@ -106,7 +126,10 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--eval-every", type=int, default=0, help="validate every N steps too (default: per epoch)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--goal-similarity", action="store_true",
+                    help="experiment, not ovexp's model: add the per-pixel goal similarity sum_k S_k (E_k . g) as an input channel")
     a = ap.parse_args()
+    forward = forward_goal_similarity if a.goal_similarity else forward_plain
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     meta = json.load(open(os.path.join(a.export, "export.json")))
@@ -117,6 +140,9 @@ def main():
     mc = cfg["model"]
     kwargs = {key: v for key, v in mc.items() if key in inspect.signature(GoalPredictor.__init__).parameters}
     model = GoalPredictor(**kwargs)
+    if a.goal_similarity:
+        p = model.patch
+        model.patch_embed = torch.nn.Conv2d(mc["embed_dim"] + 3, model.patch_embed.out_channels, p, p)
     with torch.no_grad():
         if mc.get("output_prior"):
             p = mc["output_prior"]
@@ -137,16 +163,16 @@ def main():
         ysum, ycells = ysum + float(y.sum()), ycells + y.numel()
         for g in opt.param_groups:
             g["lr"] = learning_rate(o, step, total)
-        loss = bce(model.forward_folded(s, table[b["goal"]], table), y, o.get("pos_weight"))
+        loss = bce(forward(model, s, table[b["goal"]], table), y, o.get("pos_weight"))
         opt.zero_grad()
         loss.backward()
         if o.get("grad_clip"):
             torch.nn.utils.clip_grad_norm_(model.parameters(), o["grad_clip"])
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         done = step + 1
         if done % per_epoch == 0 or done == len(train_files) or (a.eval_every and done % a.eval_every == 0):
-            vl, vap, vch = validate(model, val_files, table, k, c, cfg) if val_files else (None, None, None)
+            vl, vap, vch = validate(model, forward, val_files, table, k, c, cfg) if val_files else (None, None, None)
             rec = {"epoch": (done - 1) // per_epoch, "step": done, "train_loss": sum(losses) / len(losses),
                    "train_base_rate_loss": base_rate_loss(ysum / max(ycells, 1)), "val_loss": vl, "val_ap": vap,
                    "val_chance_ap": vch, "lr": learning_rate(o, done, total), "seconds": time.time() - t0}
