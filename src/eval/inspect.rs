@@ -72,14 +72,17 @@ pub fn read_vector(path: &Path) -> Result<Vec<f32>> {
 /// Runs the episode and writes its outputs; returns the result as JSON.
 pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_json::Value> {
     let predictor = job.checkpoint.as_deref().map(Predictor::load).transpose()?;
-    let categories: Vec<String> = vocab.categories().iter().map(|c| c.name.clone()).collect();
-    let prior = CooccurrencePrior::from_room_stats(vocab, &categories, Default::default());
-    let policy = match (&predictor, job.baseline.as_str()) {
-        (Some(p), _) => GoalPolicy::Model(p),
-        (None, "fbe") => GoalPolicy::Frontier,
-        (None, "random") => GoalPolicy::Random,
-        (None, "cooccurrence") => GoalPolicy::Prior(&prior),
-        (None, other) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence"))),
+    // the prior only when it drives the agent (it clones the vocabulary)
+    let prior = (predictor.is_none() && job.baseline == "cooccurrence").then(|| {
+        let categories: Vec<String> = vocab.categories().iter().map(|c| c.name.clone()).collect();
+        CooccurrencePrior::from_room_stats(vocab, &categories, Default::default())
+    });
+    let policy = match (&predictor, job.baseline.as_str(), &prior) {
+        (Some(p), _, _) => GoalPolicy::Model(p),
+        (None, _, Some(prior)) => GoalPolicy::Prior(prior),
+        (None, "fbe", _) => GoalPolicy::Frontier,
+        (None, "random", _) => GoalPolicy::Random,
+        (None, other, _) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence"))),
     };
     let (class, split) = match vocab.find(&job.goal).map(|(l, _)| l) {
         Some(Label::Category(k)) => (GoalClass::Category(k), "seen"),
@@ -92,8 +95,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         }
     };
     let goal = match (&predictor, &job.embedding) {
-        (None, _) if matches!(policy, GoalPolicy::Prior(_)) => prior.goal_weights(&job.goal)?,
-        (None, _) => Vec::new(),
+        (None, _) => prior.as_ref().map(|p| p.goal_weights(&job.goal)).transpose()?.unwrap_or_default(),
         (Some(p), GoalEmbedding::Name) => p.goal_embedding(&job.goal)?,
         (Some(_), GoalEmbedding::Text { text, encoder, weights }) => {
             let table = crate::embed::build_table(*encoder, weights, std::slice::from_ref(text), "{}", "ovexp-eval episode --goal-text")?;

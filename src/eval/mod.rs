@@ -166,6 +166,9 @@ pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<
     Ok(out)
 }
 
+/// A policy's goal input for a goal name (an embedding, the prior's weights, or nothing).
+type GoalOf<'a> = &'a (dyn Fn(&str) -> Result<Vec<f32>> + Sync);
+
 /// Runs the evaluation and writes its outputs into `job.out`.
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
     let mut checkpoints = Vec::new();
@@ -272,7 +275,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
-    let run_nav = |policy: &GoalPolicy, goal_of: &(dyn Fn(&str) -> Result<Vec<f32>> + Sync), keep: usize| -> Result<Vec<NavResult>> {
+    let run_nav = |policy: &GoalPolicy, goal_of: GoalOf, keep: usize| -> Result<Vec<NavResult>> {
         episodes
             .par_iter()
             .enumerate()
@@ -305,7 +308,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     n_episodes += fbe_nav.len();
     summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
     let prior_goal = |name: &str| prior.goal_weights(name);
-    let baselines: [(&str, GoalPolicy, &(dyn Fn(&str) -> Result<Vec<f32>> + Sync)); 2] =
+    let baselines: [(&str, GoalPolicy, GoalOf); 2] =
         [("random", GoalPolicy::Random, &|_: &str| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
     for (method, policy, goal_of) in baselines {
         let res = run_nav(&policy, goal_of, 0)?;

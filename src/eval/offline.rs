@@ -196,7 +196,7 @@ pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass,
                 GoalClass::Category(c) => input.semantic.iter().any(|(&(_, kk), &v)| kk == c && v > 0),
                 _ => false,
             };
-            let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty() && !(not_in_view && in_view(*k))).collect();
+            let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty() && (!not_in_view || !in_view(*k))).collect();
             if !present.is_empty() {
                 let (goal, goal_name) = present[rng.random_range(0..present.len())].clone();
                 out.push(OfflineCase { sample: s, goal, goal_name, split: name.clone() });

@@ -330,6 +330,16 @@ impl GoalPolicy<'_> {
             GoalPolicy::Random => "random".into(),
         }
     }
+
+    /// Goal probabilities over the whole map for the policies that predict them (a checkpoint
+    /// sees the crop around map cell `center`; the prior's `goal` is its goal weights).
+    pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Option<Vec<f32>> {
+        match self {
+            GoalPolicy::Model(p) => Some(p.probabilities(map, center, goal)),
+            GoalPolicy::Prior(prior) => Some(prior.probabilities(map, goal, COARSE)),
+            GoalPolicy::Frontier | GoalPolicy::Random => None,
+        }
+    }
 }
 
 /// PEANUT's distance scale λ (m).
@@ -352,14 +362,8 @@ pub fn coarse_probabilities(prob: &[f32], map_size: usize, side: usize) -> Vec<f
 pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, coarse: &Coarse, agent: usize, goal: &[f32], rng: &mut ChaCha8Rng) -> (Option<usize>, Option<Vec<f32>>) {
     let side = coarse.side;
     match policy {
-        GoalPolicy::Model(p) => {
-            let center = coarse.center(agent, map.frame.size);
-            let prob = p.probabilities(map, center, goal);
-            let cp = coarse_probabilities(&prob, map.frame.size, side);
-            (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), Some(prob))
-        }
-        GoalPolicy::Prior(prior) => {
-            let prob = prior.probabilities(map, goal, COARSE);
+        GoalPolicy::Model(_) | GoalPolicy::Prior(_) => {
+            let prob = policy.probabilities(map, coarse.center(agent, map.frame.size), goal).expect("a predicting policy");
             let cp = coarse_probabilities(&prob, map.frame.size, side);
             (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, side, side, agent, coarse.cell, LAMBDA), Some(prob))
         }

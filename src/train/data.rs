@@ -32,6 +32,13 @@ pub enum TargetKind {
     VisibleAny,
 }
 
+impl TargetKind {
+    /// The copy tasks: targets taken from the input map itself (dilated), explored cells included.
+    pub fn is_visible(self) -> bool {
+        matches!(self, TargetKind::VisibleGoal | TargetKind::VisibleAny)
+    }
+}
+
 /// Augmentation settings (paper Sec. 4.2: random crop 960 → 720, flips, rotations).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -247,7 +254,7 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
         TargetKind::FullScene => &maps.ground_truth,
         TargetKind::VisibleGoal | TargetKind::VisibleAny => input,
     };
-    let visible = matches!(target, TargetKind::VisibleGoal | TargetKind::VisibleAny);
+    let visible = target.is_visible();
     let m = input.frame.size;
     let anchor = maps.agent_cell(s.snapshot).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
     let warp = Warp::sample(rng, m, crop, anchor, aug);

@@ -63,10 +63,7 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
     let excluded = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();
     let classes = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
-    let train = training_samples(cfg, &ds);
-    if train.is_empty() {
-        return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
-    }
+    let train = training_samples(cfg, &ds)?;
     let val = ds.samples(Some("val"));
     let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
     let total = steps_per_epoch * cfg.optim.epochs;

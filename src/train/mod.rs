@@ -193,10 +193,9 @@ fn entropy(y: f64) -> f64 {
     if y <= 0.0 || y >= 1.0 { 0.0 } else { -(y * y.ln() + (1.0 - y) * (1.0 - y).ln()) }
 }
 
-/// BCE of the best constant prediction for targets of mean `y`.
+/// BCE of the best constant prediction for targets of mean `y`: the entropy of the base rate.
 pub fn base_rate_loss(y: f64) -> f64 {
-    let y = y.clamp(1e-12, 1.0 - 1e-12);
-    -(y * y.ln() + (1.0 - y) * (1.0 - y).ln())
+    entropy(y)
 }
 
 /// One epoch's metrics (a line of `metrics.jsonl`).
@@ -222,6 +221,30 @@ struct EpochMetrics {
     lr: f64,
     samples_per_s: f64,
     seconds: f64,
+}
+
+/// Running sums of an epoch's training targets: their base-rate and floor losses.
+#[derive(Debug, Clone, Copy, Default)]
+struct TargetStats {
+    sum: f64,
+    entropy: f64,
+    cells: usize,
+}
+
+impl TargetStats {
+    fn add(&mut self, target: &[f32]) {
+        self.sum += target.iter().map(|&v| v as f64).sum::<f64>();
+        self.entropy += target.iter().filter(|&&v| v > 0.0 && v < 1.0).map(|&v| entropy(v as f64)).sum::<f64>();
+        self.cells += target.len();
+    }
+
+    fn base_rate_loss(&self) -> f64 {
+        base_rate_loss(self.sum / self.cells.max(1) as f64)
+    }
+
+    fn floor_loss(&self) -> f64 {
+        self.entropy / self.cells.max(1) as f64
+    }
 }
 
 /// Cosine decay with linear warm-up.
@@ -366,13 +389,16 @@ fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Resu
 }
 
 /// The samples `fit` trains on: the dataset's `train` split (the first
-/// `optim.overfit_batches` batches of it when overfitting).
-pub fn training_samples(cfg: &TrainConfig, ds: &Dataset) -> Vec<SampleRef> {
+/// `optim.overfit_batches` batches of it when overfitting); an error when there are none.
+pub fn training_samples(cfg: &TrainConfig, ds: &Dataset) -> Result<Vec<SampleRef>> {
     let mut train = ds.samples(Some("train"));
+    if train.is_empty() {
+        return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
+    }
     if let Some(n) = cfg.optim.overfit_batches {
         train.truncate(n.max(1) * cfg.optim.batch_size);
     }
-    train
+    Ok(train)
 }
 
 /// The batches of epoch `epoch` in the order `fit` trains on them, each sample with the seed of
@@ -407,11 +433,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let table = EmbeddingTable::load(&cfg.data.table)?;
     let excluded = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();
-    let train = training_samples(cfg, &ds);
+    let train = training_samples(cfg, &ds)?;
     let val: Vec<SampleRef> = ds.samples(Some("val"));
-    if train.is_empty() {
-        return Err(Error::format(ds.root.join("manifest.json"), "no training samples (no train scene has stored input maps)"));
-    }
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let _lock = crate::io::DirLock::acquire(&job.out)?;
     crate::io::remove_stale_temporaries(&job.out);
@@ -491,7 +514,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let (tx, rx) = sync_channel::<Result<Batch>>(2);
         let mut losses = Vec::new();
         let mut seen = 0usize;
-        let (mut target_sum, mut target_cells, mut entropy_sum) = (0.0f64, 0usize, 0.0f64);
+        let mut targets = TargetStats::default();
         let mut slot = Some(model);
         let mut mid: Vec<EpochMetrics> = Vec::new();
         std::thread::scope(|scope| -> Result<()> {
@@ -509,9 +532,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                     break;
                 }
                 let mut b = batch?;
-                target_sum += b.target.iter().map(|&v| v as f64).sum::<f64>();
-                entropy_sum += b.target.iter().filter(|&&v| v > 0.0 && v < 1.0).map(|&v| entropy(v as f64)).sum::<f64>();
-                target_cells += b.target.len();
+                targets.add(&b.target);
                 // Reproducible dropout: burn's dropout layers draw from the backend's one
                 // process-wide RNG, so the step holds it from seeding to the last draw.
                 let _rng = (cfg.model.dropout > 0.0).then(|| crate::model::BACKEND_RNG.lock().unwrap_or_else(|p| p.into_inner()));
@@ -557,19 +578,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 let end_of_epoch = step % steps_per_epoch == 0 || step == stop;
                 if cfg.optim.eval_every.is_some_and(|e| e > 0 && step % e == 0) && !end_of_epoch && !val.is_empty() && cfg.optim.overfit_batches.is_none() {
                     let v = evaluate(slot.as_ref().expect("the model is in its slot"), kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?;
-                    mid.push(EpochMetrics {
-                        epoch,
-                        step,
-                        train_loss: losses.iter().sum::<f64>() / losses.len().max(1) as f64,
-                        train_base_rate_loss: Some(base_rate_loss(target_sum / target_cells.max(1) as f64)),
-                        train_floor_loss: Some(entropy_sum / target_cells.max(1) as f64),
-                        val_loss: Some(v.loss),
-                        val_ap: v.ap,
-                        val_chance_ap: v.chance_ap,
-                        lr: learning_rate(&cfg.optim, step, total),
-                        samples_per_s: seen as f64 / te.elapsed().as_secs_f64(),
-                        seconds: t0.elapsed().as_secs_f64(),
-                    });
+                    mid.push(EpochMetrics::new(epoch, step, &losses, targets, Some(v), learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64()));
                     if job.progress {
                         eprintln!("fit: step {step} val loss {:.5} AP {} (chance {})", v.loss, v.ap.map_or("–".into(), |a| format!("{a:.4}")), v.chance_ap.map_or("–".into(), |a| format!("{a:.4}")));
                     }
@@ -585,33 +594,19 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
         report.samples += seen;
         metrics.append(&mut mid);
-        let train_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
-        let base = base_rate_loss(target_sum / target_cells.max(1) as f64);
-        report.base_rate_loss = base;
-        let floor = entropy_sum / target_cells.max(1) as f64;
-        report.floor_loss = floor;
+        report.base_rate_loss = targets.base_rate_loss();
+        report.floor_loss = targets.floor_loss();
         let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
         let val_loss = val_scores.map(|v| v.loss);
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
         checkpoint::save(&model, &job.out.join("last.safetensors"))?;
-        let score = val_loss.unwrap_or(train_loss);
+        let score = val_loss.unwrap_or_else(|| losses.iter().sum::<f64>() / losses.len().max(1) as f64);
         if score < best {
             best = score;
             checkpoint::save(&model, &job.out.join("best.safetensors"))?;
         }
-        metrics.push(EpochMetrics {
-            epoch,
-            step,
-            train_loss,
-            train_base_rate_loss: Some(base),
-            train_floor_loss: Some(floor),
-            val_loss,
-            val_ap: val_scores.and_then(|v| v.ap),
-            val_chance_ap: val_scores.and_then(|v| v.chance_ap),
-            lr: learning_rate(&cfg.optim, step, total),
-            samples_per_s: seen as f64 / te.elapsed().as_secs_f64(),
-            seconds: t0.elapsed().as_secs_f64(),
-        });
+        let record = EpochMetrics::new(epoch, step, &losses, targets, val_scores, learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64());
+        metrics.push(record);
         let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
         crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
         report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
@@ -658,6 +653,27 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     report.steps = step;
     report.seconds = t0.elapsed().as_secs_f64();
     Ok(report)
+}
+
+impl EpochMetrics {
+    /// The record after `step`: mean train loss of the epoch so far, its targets' reference
+    /// losses, and the validation scores when validation ran.
+    #[allow(clippy::too_many_arguments)]
+    fn new(epoch: usize, step: usize, losses: &[f64], targets: TargetStats, val: Option<ValScores>, lr: f64, samples_per_s: f64, seconds: f64) -> Self {
+        EpochMetrics {
+            epoch,
+            step,
+            train_loss: losses.iter().sum::<f64>() / losses.len().max(1) as f64,
+            train_base_rate_loss: Some(targets.base_rate_loss()),
+            train_floor_loss: Some(targets.floor_loss()),
+            val_loss: val.map(|v| v.loss),
+            val_ap: val.and_then(|v| v.ap),
+            val_chance_ap: val.and_then(|v| v.chance_ap),
+            lr,
+            samples_per_s,
+            seconds,
+        }
+    }
 }
 
 /// Validation scores of one epoch.
@@ -723,7 +739,7 @@ fn evaluate(
             _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
         };
         let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;
-        let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, matches!(cfg.data.target, TargetKind::VisibleGoal | TargetKind::VisibleAny));
+        let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, cfg.data.target.is_visible());
         (ap, chance, scored) = (ap + a, chance + ch, scored + k);
         let l = bce_with_logits(logits, y, cfg.optim.pos_weight);
         total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;

@@ -105,7 +105,7 @@ fn export_reads_back_as_the_batches_fit_trains_on() {
     let ds = ovexp::store::Dataset::open(data.path()).unwrap();
     let table = ovexp::embed::EmbeddingTable::load(&cfg.data.table).unwrap();
     let excluded = ovexp::train::validate(&cfg, &ds, &table, Vocabulary::embedded()).unwrap();
-    let train = ovexp::train::training_samples(&cfg, &ds);
+    let train = ovexp::train::training_samples(&cfg, &ds).unwrap();
     let per_epoch = train.len().div_ceil(cfg.optim.batch_size);
     let schedule: Vec<_> = (0..2).flat_map(|e| ovexp::train::epoch_batches(&cfg, &train, e)).collect();
     assert_eq!(meta["steps_per_epoch"], per_epoch);
