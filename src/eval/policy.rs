@@ -39,6 +39,8 @@ pub struct Predictor {
     /// The class embeddings (`[K, C]`: categories, then `other`) folded into the patch weights,
     /// `[K, P², D]`, once per checkpoint (a query then costs the token sums, not the fold).
     folded: Vec<f32>,
+    /// The class embeddings `[K, C]` themselves (the goal-affinity channels score them).
+    classes: Vec<f32>,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
     /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
@@ -70,7 +72,7 @@ impl Predictor {
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
         let folded = kernel.fold_all(&classes);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, table, categories, data_dir, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, classes, table, categories, data_dir, device })
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).
@@ -102,7 +104,12 @@ impl Predictor {
         let g = crop / self.config.patch;
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, g * g, self.config.patch_dim]), &self.device);
         let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
-        let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal)).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let affinity = self.model.affinity.is_some().then(|| {
+            let planes = Tensor::<4>::from_data(TensorData::new(planes, [1, 2, crop, crop]), &self.device);
+            let table = Tensor::<2>::from_data(TensorData::new(self.classes.clone(), [self.classes.len() / self.config.embed_dim, self.config.embed_dim]), &self.device);
+            self.model.affinity_tokens(planes, &sparse, goal.clone(), table)
+        });
+        let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().unwrap_or_default();
         let mut out = vec![0f32; m * m];
         for r in 0..crop {
             out[(r0 + r) * m + c0..(r0 + r) * m + c0 + crop].copy_from_slice(&p[r * crop..(r + 1) * crop]);

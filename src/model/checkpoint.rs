@@ -50,6 +50,15 @@ pub fn state_dict(m: &GoalPredictor) -> Vec<(String, Vec<usize>, Vec<f32>)> {
             p!(format!("{pre}.{n}.bias"), d.bias);
         }
     }
+    if let Some(a) = &m.affinity {
+        p!("affinity.u.weight", a.u);
+        p!("affinity.v.weight", a.v.weight);
+        p!("affinity.v.bias", a.v.bias);
+        p!("affinity.alpha", a.alpha);
+        p!("affinity.c", a.c);
+        p!("affinity.embed.weight", a.embed.weight);
+        p!("affinity.embed.bias", a.embed.bias);
+    }
     p!("decoder.conv.weight", m.decoder.conv.weight);
     p!("decoder.conv.bias", m.decoder.conv.bias);
     for (n, d) in [("up1", &m.decoder.up1), ("up2", &m.decoder.up2)] {
@@ -138,6 +147,13 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
         dense(&mut layer.linear2, &format!("{pre}.linear2"))?;
         norm(&mut layer.norm1, &format!("{pre}.norm1"))?;
         norm(&mut layer.norm2, &format!("{pre}.norm2"))?;
+    }
+    if let Some(a) = m.affinity.as_mut() {
+        l!(a.u, "affinity.u.weight".to_string());
+        dense(&mut a.v, "affinity.v")?;
+        l!(a.alpha, "affinity.alpha".to_string());
+        l!(a.c, "affinity.c".to_string());
+        conv(&mut a.embed, "affinity.embed")?;
     }
     conv(&mut m.decoder.conv, "decoder.conv")?;
     convt(&mut m.decoder.up1, "decoder.up1")?;

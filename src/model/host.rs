@@ -48,16 +48,18 @@ fn shape(model: &GoalPredictor, layer: usize, b: usize, n: usize, width: usize, 
 
 /// Forward + backward on an autodiff device.
 ///
-/// `tokens [B, n, D]` are the patch embeddings without bias; `loss` maps the logits
+/// `tokens [B, n, D]` are the patch embeddings without bias, `affinity [B, n, d']` the
+/// model's goal-affinity tokens when it has them ([`GoalPredictor::affinity_tokens`], built on
+/// the same autodiff device so their gradients flow); `loss` maps the logits
 /// `[B, 1, M, M]` to a scalar. `seed` drives the attention dropout (burn's own dropout layers
 /// use the device's seed).
-pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, loss: impl FnOnce(Tensor<4>) -> Tensor<1>, seed: u64) -> StepGrads {
+pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>, loss: impl FnOnce(Tensor<4>) -> Tensor<1>, seed: u64) -> StepGrads {
     let [b, n, _] = tokens.dims();
     let g = (n as f64).sqrt().round() as usize;
     let tokens = tokens.require_grad();
     let mut acc = GradientsAccumulator::<GoalPredictor>::new();
     // Forward, segment by segment; keep each segment's outputs (graph) and cut inputs (leaves).
-    let z0 = model.condition(tokens.clone() + model.patch_embed.bias.val().unsqueeze::<3>(), goal);
+    let z0 = model.condition(tokens.clone() + model.patch_embed.bias.val().unsqueeze::<3>(), goal, affinity);
     let width = z0.dims()[2];
     let mut outs: Vec<(Tensor<3>, Tensor<2>)> = Vec::new(); // (z_s, qkv_s) per layer
     let mut saved = Vec::new();
@@ -101,11 +103,11 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
 /// Inference with the host attention (no dropout), on any CPU device.
 ///
 /// # Shapes
-/// tokens `[B, n, D]` (no bias), goal `[B, C]` → logits `[B, 1, M, M]`.
-pub fn forward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<4> {
+/// tokens `[B, n, D]` (no bias), goal `[B, C]`, affinity `[B, n, d']` → logits `[B, 1, M, M]`.
+pub fn forward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<4> {
     let [b, n, _] = tokens.dims();
     let g = (n as f64).sqrt().round() as usize;
-    let mut z = model.condition(tokens + model.patch_embed.bias.val().unsqueeze::<3>(), goal);
+    let mut z = model.condition(tokens + model.patch_embed.bias.val().unsqueeze::<3>(), goal, affinity);
     let width = z.dims()[2];
     for (i, layer) in model.encoder.layers.iter().enumerate() {
         let qkv = layer.qkv(z.clone());

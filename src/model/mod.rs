@@ -66,6 +66,14 @@ pub struct ModelConfig {
     /// reach the transformer damped ~30× and their gradients with them; FiLM (Perez et al.
     /// 2018) starts γ near 1 instead. `None` = the reference's initialisation.
     pub film_gamma_bias: Option<f64>,
+    /// Goal-affinity channels R ([`GoalAffinity`]; ours, not the paper's): 0 (the default) is
+    /// the paper's model, where the goal meets the map only through FiLM after the 16×16 patch
+    /// embedding has pooled each patch. That path did not learn which visible cells are the goal
+    /// within a CPU budget (README "Does it learn?"); R > 0 scores every cell against the goal
+    /// before pooling and adds the patch-embedded scores to FiLM's output.
+    pub affinity_channels: usize,
+    /// Rank q of each affinity channel's learned bilinear form.
+    pub affinity_rank: usize,
 }
 
 impl Default for ModelConfig {
@@ -85,6 +93,8 @@ impl Default for ModelConfig {
             up_strides: [4, 4],
             output_prior: None,
             film_gamma_bias: None,
+            affinity_channels: 0,
+            affinity_rank: 8,
         }
     }
 }
@@ -131,6 +141,9 @@ impl ModelConfig {
                 return bad(format!("model.output_prior {p} must lie strictly between 0 and 1 (a probability, e.g. 0.003)"));
             }
         }
+        if self.affinity_channels > 0 && self.affinity_rank == 0 {
+            return bad("model.affinity_rank must be ≥ 1 when model.affinity_channels > 0".into());
+        }
         if self.embed_dim == 0 || self.patch_dim == 0 || self.layers == 0 || self.feed_forward == 0 {
             return bad("model dimensions must be positive".into());
         }
@@ -174,6 +187,7 @@ impl ModelConfig {
                 up1: ConvT::init(c0, c1, self.up_strides[0], rng, device),
                 up2,
             },
+            affinity: (self.affinity_channels > 0).then(|| GoalAffinity::init(self, rng, device)),
             patch: p,
             up_strides: self.up_strides,
             gelu: self.activation == "gelu",
@@ -324,6 +338,126 @@ pub struct Film {
     pub beta: Dense,
 }
 
+/// Goal-affinity channels (ours; `model.affinity_channels` = R, `model.affinity_rank` = q).
+///
+/// For every cell, R scores of its language feature `f` against the goal `g`:
+/// `a_r = relu(Σ_{j<q} (U f)_{rq+j} (V g + v)_{rq+j} + α_r f·ĝ + c_r) · explored`, ĝ = g/|g|.
+/// Both terms are linear in `f`, so on class weights `S` (f = Σ_k S_k E_k) they are computed
+/// per class and mixed per cell — the same numbers as on the language map. The sharpened
+/// similarity `α_r f·ĝ + c_r` (α = 10, c_r = −10·θ_r with θ_r from 0.3 to 0.95) fires where the
+/// goal, or something its name is close to, is in view; the bilinear part learns which other
+/// classes go with the goal. The R channels are patch-embedded (`embed`, P × P, stride P) and
+/// added to FiLM's output, so the goal meets each cell's class before the patch is pooled.
+#[derive(Module, Debug)]
+pub struct GoalAffinity {
+    /// `[R·q, C]`, no bias.
+    pub u: Param<Tensor<2>>,
+    /// `[R·q, C]` + `[R·q]`.
+    pub v: Dense,
+    /// `[R]`.
+    pub alpha: Param<Tensor<1>>,
+    /// `[R]`.
+    pub c: Param<Tensor<1>>,
+    /// PyTorch `Conv2d(R, hidden, P, P)`: `weight [hidden, R, P, P]`, `bias [hidden]`.
+    pub embed: Conv,
+    pub rank: usize,
+}
+
+impl GoalAffinity {
+    fn init(cfg: &ModelConfig, rng: &mut ChaCha8Rng, device: &Device) -> Self {
+        let (r, q, c) = (cfg.affinity_channels, cfg.affinity_rank, cfg.embed_dim);
+        let theta: Vec<f32> = (0..r).map(|i| 0.3 + 0.65 * i as f32 / (r.max(2) - 1) as f32).collect();
+        GoalAffinity {
+            u: uniform([r * q, c], c, rng, device),
+            v: Dense::init(c, r * q, rng, device),
+            alpha: Param::from_tensor(Tensor::<1>::full([r], 10.0, device)),
+            c: Param::from_tensor(Tensor::<1>::from_floats(theta.iter().map(|t| -10.0 * t).collect::<Vec<_>>().as_slice(), device)),
+            embed: Conv::init(cfg.hidden, r, cfg.patch, rng, device),
+            rank: q,
+        }
+    }
+
+    fn channels(&self) -> usize {
+        self.alpha.val().dims()[0]
+    }
+
+    /// The goal side: `V g + v` `[B, 1, R·q]` and `ĝ` `[B, C, 1]`.
+    fn goal_side(&self, goal: Tensor<2>) -> (Tensor<3>, Tensor<3>) {
+        let norm = goal.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12); // [B, 1]
+        (self.v.forward2(goal.clone()).unsqueeze_dim::<3>(1), (goal / norm).unsqueeze_dim::<3>(2))
+    }
+
+    /// Linear scores of features `x [B, L, C]` (L classes or cells) → `[B, L, R]`.
+    fn scores(&self, x: Tensor<3>, goal: Tensor<2>) -> Tensor<3> {
+        let [b, l, c] = x.dims();
+        let (r, q) = (self.channels(), self.rank);
+        let (vg, unit) = self.goal_side(goal);
+        let ux = x.clone().reshape([b * l, c]).matmul(self.u.val().transpose()).reshape([b, l, r * q]);
+        let bilinear = (ux * vg).reshape([b, l, r, q]).sum_dim(3).reshape([b, l, r]);
+        bilinear + x.matmul(unit) * self.alpha.val().unsqueeze::<3>()
+    }
+
+    /// Per-class scores `[B, K, R]` of a class table `[K, C]`.
+    pub fn class_scores(&self, table: Tensor<2>, goal: Tensor<2>) -> Tensor<3> {
+        let [k, c] = table.dims();
+        let b = goal.dims()[0];
+        self.scores(table.unsqueeze::<3>().expand([b, k, c]), goal)
+    }
+
+    /// Tokens `[B, n, hidden]` from per-cell linear scores `[B, M, M, R]` (row-major cells) and
+    /// the explored plane `[B, M, M]`.
+    pub fn embed(&self, scores: Tensor<4>, explored: Tensor<3>, p: usize) -> Tensor<3> {
+        let [b, m, _, r] = scores.dims();
+        let g = m / p;
+        let a = relu(scores + self.c.val().unsqueeze::<4>()) * explored.unsqueeze_dim::<4>(3);
+        let patches = a.reshape([b, g, p, g, p, r]).permute([0, 1, 3, 2, 4, 5]).reshape([b * g * g, p * p * r]);
+        let hidden = self.embed.weight.val().dims()[0];
+        let w = self.embed.weight.val().permute([2, 3, 1, 0]).reshape([p * p * r, hidden]);
+        (patches.matmul(w) + self.embed.bias.val().unsqueeze::<2>()).reshape([b, g * g, hidden])
+    }
+
+    /// Tokens from a language map `[B, C + 2, M, M]` (obstacle, explored, C features).
+    pub fn from_map(&self, map: Tensor<4>, goal: Tensor<2>, p: usize) -> Tensor<3> {
+        let [b, cin, m, _] = map.dims();
+        let f = map.clone().narrow(1, 2, cin - 2).reshape([b, cin - 2, m * m]).swap_dims(1, 2); // [B, M², C]
+        let r = self.channels();
+        let explored = map.narrow(1, 1, 1).reshape([b, m, m]);
+        self.embed(self.scores(f, goal).reshape([b, m, m, r]), explored, p)
+    }
+
+    /// Tokens from dense class weights `[B, K + 2, M, M]` and the class table `[K, C]`.
+    pub fn from_weights(&self, weights: Tensor<4>, goal: Tensor<2>, table: Tensor<2>, p: usize) -> Tensor<3> {
+        let [b, kin, m, _] = weights.dims();
+        let s = weights.clone().narrow(1, 2, kin - 2).reshape([b, kin - 2, m * m]).swap_dims(1, 2); // [B, M², K]
+        let r = self.channels();
+        let explored = weights.narrow(1, 1, 1).reshape([b, m, m]);
+        self.embed(s.matmul(self.class_scores(table, goal)).reshape([b, m, m, r]), explored, p)
+    }
+
+    /// Tokens from planes `[B, 2, M, M]` and sparse class weights, the class table `[K, C]`.
+    pub fn from_sparse(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>, p: usize) -> Tensor<3> {
+        use burn::tensor::{Int, TensorData};
+        let [b, _, m, _] = planes.dims();
+        let k = table.dims()[0];
+        let r = self.channels();
+        let device = planes.device();
+        let explored = planes.narrow(1, 1, 1).reshape([b, m, m]);
+        let lin = Tensor::<2>::zeros([b * m * m, r], &device);
+        let lin = if sparse.is_empty() {
+            lin
+        } else {
+            let (cell, row) = sparse.cells_and_rows(m, p, k);
+            let n = sparse.len();
+            let cell = Tensor::<1, Int>::from_data(TensorData::new(cell, [n]), &device);
+            let row = Tensor::<1, Int>::from_data(TensorData::new(row, [n]), &device);
+            let value = Tensor::<2>::from_data(TensorData::new(sparse.value.clone(), [n, 1]), &device);
+            let scores = self.class_scores(table, goal).reshape([b * k, r]);
+            lin.select_assign(0, cell, scores.select(0, row) * value, burn::tensor::IndexingUpdateOp::Add)
+        };
+        self.embed(lin.reshape([b, m, m, r]), explored, p)
+    }
+}
+
 /// Multi-head self-attention with PyTorch's fused input projection.
 #[derive(Module, Debug)]
 pub struct SelfAttention {
@@ -459,6 +593,23 @@ impl SparseClasses {
         self.value.len()
     }
 
+    /// Per entry: its cell in a row-major `[B, M, M]` batch (crop `m`, patch `p`) and its row
+    /// `b·K + class` in a `[B·K, ·]` per-sample class array.
+    pub fn cells_and_rows(&self, m: usize, p: usize, k: usize) -> (Vec<i64>, Vec<i64>) {
+        let g = m / p;
+        let n = g * g;
+        self.token
+            .iter()
+            .zip(&self.offset)
+            .zip(&self.class)
+            .map(|((&t, &o), &c)| {
+                let (b, patch) = (t as usize / n, t as usize % n);
+                let (row, col) = ((patch / g) * p + o as usize / p, (patch % g) * p + o as usize % p);
+                (((b * m + row) * m + col) as i64, (b * k + c as usize) as i64)
+            })
+            .unzip()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.value.is_empty()
     }
@@ -492,6 +643,8 @@ pub struct GoalPredictor {
     pub film: Film,
     pub encoder: Encoder,
     pub decoder: Decoder,
+    /// `model.affinity_channels > 0` only.
+    pub affinity: Option<GoalAffinity>,
     pub patch: usize,
     pub up_strides: [usize; 2],
     pub gelu: bool,
@@ -503,8 +656,9 @@ impl GoalPredictor {
     /// # Shapes
     /// map `[B, C + 2, M, M]`, goal `[B, C]` → logits `[B, 1, M, M]`.
     pub fn forward(&self, map: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
+        let affinity = self.affinity.as_ref().map(|a| a.from_map(map.clone(), goal.clone(), self.patch));
         let tokens = conv2d(map, self.patch_embed.torch_weight(), Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
-        self.from_patches(tokens, goal)
+        self.from_patches(tokens, goal, affinity)
     }
 
     /// The training fast path: logits from class weights `S` (obstacle, explored, K class
@@ -518,10 +672,11 @@ impl GoalPredictor {
         let [cin, pp, d] = w.dims();
         let c = cin - 2;
         let k = table.dims()[0];
-        let folded = table.matmul(w.clone().narrow(0, 2, c).reshape([c, pp * d])).reshape([k, pp, d]); // [K, P², D]
+        let folded = table.clone().matmul(w.clone().narrow(0, 2, c).reshape([c, pp * d])).reshape([k, pp, d]); // [K, P², D]
         let w2 = to_torch_layout(Tensor::cat(vec![w.narrow(0, 0, 2), folded], 0)); // [D, K + 2, P, P]
+        let affinity = self.affinity.as_ref().map(|a| a.from_weights(weights.clone(), goal.clone(), table, self.patch));
         let tokens = conv2d(weights, w2, Some(self.patch_embed.bias.val()), ConvOptions::new([self.patch; 2], [0, 0], [1, 1], 1));
-        self.from_patches(tokens, goal)
+        self.from_patches(tokens, goal, affinity)
     }
 
     /// The sparse fast path: most cells hold one class, so the patch embedding of the class
@@ -539,6 +694,7 @@ impl GoalPredictor {
         let c = cin - 2;
         let [b, _, m, _] = planes.dims();
         let g = m / p;
+        let affinity = self.affinity_tokens(planes.clone(), sparse, goal.clone(), table.clone());
         let dense = conv2d(planes, to_torch_layout(w.clone().narrow(0, 0, 2)), Some(self.patch_embed.bias.val()), ConvOptions::new([p, p], [0, 0], [1, 1], 1)); // [B, D, g, g]
         let device = dense.device();
         let tokens = if sparse.is_empty() {
@@ -553,7 +709,16 @@ impl GoalPredictor {
             Tensor::<2>::zeros([b * g * g, d], &device).select_assign(0, tok, gathered, burn::tensor::IndexingUpdateOp::Add)
         };
         let tokens = tokens.reshape([b, g * g, d]).swap_dims(1, 2).reshape([b, d, g, g]) + dense;
-        self.from_patches(tokens, goal)
+        self.from_patches(tokens, goal, affinity)
+    }
+
+    /// The goal-affinity tokens `[B, n, hidden]` of a sparse batch (`None` without
+    /// `model.affinity_channels`), for [`Self::forward_tokens`] and the host kernels.
+    ///
+    /// # Shapes
+    /// planes `[B, 2, M, M]`, goal `[B, C]`, table `[K, C]` → `[B, n, hidden]`.
+    pub fn affinity_tokens(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> Option<Tensor<3>> {
+        self.affinity.as_ref().map(|a| a.from_sparse(planes, sparse, goal, table, self.patch))
     }
 
     /// Logits from patch embeddings computed outside the model (the training kernel,
@@ -561,12 +726,12 @@ impl GoalPredictor {
     /// [`Self::forward`].
     ///
     /// # Shapes
-    /// tokens `[B, n, D]` (n = (M/P)², row-major patches, no bias), goal `[B, C]` →
-    /// logits `[B, 1, M, M]`.
-    pub fn forward_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<4> {
+    /// tokens `[B, n, D]` (n = (M/P)², row-major patches, no bias), goal `[B, C]`, the
+    /// [`Self::affinity_tokens`] `[B, n, hidden]` when the model has them → logits `[B, 1, M, M]`.
+    pub fn forward_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<4> {
         let [b, n, _] = tokens.dims();
         let g = (n as f64).sqrt().round() as usize;
-        self.from_tokens(tokens + self.patch_embed.bias.val().unsqueeze::<3>(), goal, [b, g, g])
+        self.from_tokens(tokens + self.patch_embed.bias.val().unsqueeze::<3>(), goal, affinity, [b, g, g])
     }
 
     /// The patch-embedding weight `[C + 2, P², D]` as a host vector (for the training kernel).
@@ -585,31 +750,34 @@ impl GoalPredictor {
 
     /// # Shapes
     /// tokens `[B, D, h, h]`, goal `[B, C]` → `[B, 1, h·P, h·P]`.
-    fn from_patches(&self, tokens: Tensor<4>, goal: Tensor<2>) -> Tensor<4> {
+    fn from_patches(&self, tokens: Tensor<4>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<4> {
         let [b, d, gh, gw] = tokens.dims();
-        self.from_tokens(tokens.reshape([b, d, gh * gw]).swap_dims(1, 2), goal, [b, gh, gw])
+        self.from_tokens(tokens.reshape([b, d, gh * gw]).swap_dims(1, 2), goal, affinity, [b, gh, gw])
     }
 
     /// # Shapes
     /// tokens `[B, n, D]` (with bias), goal `[B, C]` → `[B, 1, h·P, w·P]`.
-    fn from_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
-        let mut z = self.condition(tokens, goal);
+    fn from_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
+        let mut z = self.condition(tokens, goal, affinity);
         for layer in &self.encoder.layers {
             z = layer.forward(z, self.gelu);
         }
         self.decode(z, [b, gh, gw])
     }
 
-    /// Positional embedding and FiLM (Eq. 4).
+    /// Positional embedding and FiLM (Eq. 4), plus the goal-affinity tokens when given.
     ///
     /// # Shapes
-    /// tokens `[B, n, D]` (with bias), goal `[B, C]` → `[B, n, d']`.
-    pub fn condition(&self, tokens: Tensor<3>, goal: Tensor<2>) -> Tensor<3> {
+    /// tokens `[B, n, D]` (with bias), goal `[B, C]`, affinity `[B, n, d']` → `[B, n, d']`.
+    pub fn condition(&self, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<3> {
         let t = tokens + self.pos_embed.val().unsqueeze::<3>(); // [B, n, D]
         let h = self.film.h.forward3(t); // [B, n, d']
         let gamma = self.film.gamma.forward2(goal.clone()).unsqueeze_dim::<3>(1); // [B, 1, d']
         let beta = self.film.beta.forward2(goal).unsqueeze_dim::<3>(1);
-        gamma * h + beta
+        match affinity {
+            Some(a) => gamma * h + beta + a,
+            None => gamma * h + beta,
+        }
     }
 
     /// The decoder.

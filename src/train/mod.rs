@@ -345,7 +345,9 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
     }
     if kernel {
         b.plan = Some(PatchPlan::new(&b.planes, &b.sparse, b.n, c, patch));
-        b.sparse = Default::default();
+        if cfg.model.affinity_channels == 0 {
+            b.sparse = Default::default(); // the plan holds it; the affinity tokens need the entries
+        }
     }
     Ok(b)
 }
@@ -545,7 +547,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 let (lv, grads) = match (kernel.as_mut(), &b.plan) {
                     (Some(k), Some(plan)) => {
                         let tokens = kernel_tokens(k, plan, &classes, b.n, &cfg.model, &device);
-                        let out = crate::model::host::forward_backward(&current, tokens, g, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
+                        let affinity = current.affinity_tokens(x, &b.sparse, g.clone(), table_t());
+                        let out = crate::model::host::forward_backward(&current, tokens, g, affinity, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
                         if out.loss.is_finite() {
                             k.backward(plan, &out.dtokens);
                             k.step(lr, &kernel_opt);
@@ -735,7 +738,10 @@ fn evaluate(
         let target = b.target.clone();
         let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
         let logits = match (kernel.as_deref_mut(), &b.plan) {
-            (Some(k), Some(plan)) => crate::model::host::forward(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g),
+            (Some(k), Some(plan)) => {
+                let affinity = m.affinity_tokens(x, &b.sparse, g.clone(), table_t.clone());
+                crate::model::host::forward(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g, affinity)
+            }
             _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
         };
         let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;

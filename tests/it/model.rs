@@ -8,11 +8,22 @@ use burn::tensor::{Device, Tensor, TensorData};
 use ovexp::model::{ModelConfig, checkpoint};
 
 fn golden() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/golden")
+    fixture("golden")
 }
 
+/// `golden` (the paper's model) or `golden_affinity` (with `model.affinity_channels`).
+fn fixture(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+}
+
+const FIXTURES: [&str; 2] = ["golden", "golden_affinity"];
+
 fn io_tensor<const D: usize>(name: &str, device: &Device) -> (Tensor<D>, Vec<f32>) {
-    let bytes = std::fs::read(golden().join("io.safetensors")).unwrap();
+    fixture_tensor("golden", name, device)
+}
+
+fn fixture_tensor<const D: usize>(dir: &str, name: &str, device: &Device) -> (Tensor<D>, Vec<f32>) {
+    let bytes = std::fs::read(fixture(dir).join("io.safetensors")).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     let t = st.tensor(name).unwrap();
     let v: Vec<f32> = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
@@ -26,21 +37,58 @@ fn max_diff(a: Tensor<4>, b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
+fn load_fixture(dir: &str, device: &Device) -> (ModelConfig, ovexp::model::GoalPredictor) {
+    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(fixture(dir).join("config.json")).unwrap()).unwrap();
+    let model = checkpoint::load(&fixture(dir).join("model.safetensors"), &cfg, device).unwrap();
+    (cfg, model)
+}
+
 #[test]
 fn burn_model_matches_the_pytorch_reference() {
     let device = Device::flex();
-    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
-    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
-    let (x, _) = io_tensor::<4>("x", &device);
-    let (g, _) = io_tensor::<2>("g", &device);
-    let (_, expected) = io_tensor::<4>("logits", &device);
-    let d = max_diff(model.forward(x, g.clone()), &expected);
-    assert!(d < 1e-4, "max |Δ| = {d}");
-    let (s, _) = io_tensor::<4>("s", &device);
-    let (table, _) = io_tensor::<2>("table", &device);
-    let (_, expected) = io_tensor::<4>("logits_folded", &device);
-    let d = max_diff(model.forward_folded(s, g, table), &expected);
-    assert!(d < 1e-4, "folded: max |Δ| = {d}");
+    for dir in FIXTURES {
+        let (_, model) = load_fixture(dir, &device);
+        assert_eq!(model.affinity.is_some(), dir == "golden_affinity");
+        let (x, _) = fixture_tensor::<4>(dir, "x", &device);
+        let (g, _) = fixture_tensor::<2>(dir, "g", &device);
+        let (_, expected) = fixture_tensor::<4>(dir, "logits", &device);
+        let d = max_diff(model.forward(x, g.clone()), &expected);
+        assert!(d < 1e-4, "{dir}: max |Δ| = {d}");
+        let (s, _) = fixture_tensor::<4>(dir, "s", &device);
+        let (table, _) = fixture_tensor::<2>(dir, "table", &device);
+        let (_, expected) = fixture_tensor::<4>(dir, "logits_folded", &device);
+        let d = max_diff(model.forward_folded(s, g, table), &expected);
+        assert!(d < 1e-4, "{dir} folded: max |Δ| = {d}");
+    }
+}
+
+#[test]
+fn goal_affinity_on_class_weights_equals_it_on_the_language_map() {
+    // The affinity scores are linear in the cell feature, so the per-class path (class weights
+    // S and the table E) gives what the dense path gives on the language map S·E.
+    let device = Device::flex();
+    let (_, model) = load_fixture("golden_affinity", &device);
+    let (s, sv) = fixture_tensor::<4>("golden_affinity", "s", &device); // [2, 7, 32, 32]
+    let (g, _) = fixture_tensor::<2>("golden_affinity", "g", &device);
+    let (table, tv) = fixture_tensor::<2>("golden_affinity", "table", &device); // [5, 8]
+    let plane = 32 * 32;
+    let mut lang = vec![0f32; 2 * 10 * plane];
+    for b in 0..2 {
+        lang[b * 10 * plane..(b * 10 + 2) * plane].copy_from_slice(&sv[b * 7 * plane..(b * 7 + 2) * plane]);
+        for k in 0..5 {
+            for c in 0..8 {
+                for px in 0..plane {
+                    lang[(b * 10 + 2 + c) * plane + px] += sv[(b * 7 + 2 + k) * plane + px] * tv[k * 8 + c];
+                }
+            }
+        }
+    }
+    let a = model.affinity.as_ref().unwrap();
+    let via_classes = a.from_weights(s, g.clone(), table, 8).into_data().try_to_vec::<f32>().unwrap();
+    let via_map = a.from_map(Tensor::<4>::from_data(TensorData::new(lang, [2, 10, 32, 32]), &device), g, 8).into_data().try_to_vec::<f32>().unwrap();
+    let d = via_classes.iter().zip(&via_map).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d < 1e-3, "max |Δ| = {d}");
+    assert!(via_classes.iter().any(|&v| v.abs() > 0.1), "the affinity tokens are not all ~0");
 }
 
 #[test]
@@ -87,13 +135,18 @@ fn output_shapes_for_patch_16_24_36() {
 
 #[test]
 fn sparse_fast_path_equals_the_folded_dense_path() {
+    for dir in FIXTURES {
+        sparse_equals_folded(dir);
+    }
+}
+
+fn sparse_equals_folded(dir: &str) {
     use ovexp::model::SparseClasses;
     let device = Device::flex();
-    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
-    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
-    let (s, sv) = io_tensor::<4>("s", &device); // [2, 7, 32, 32]
-    let (g, _) = io_tensor::<2>("g", &device);
-    let (table, _) = io_tensor::<2>("table", &device);
+    let (_, model) = load_fixture(dir, &device);
+    let (s, sv) = fixture_tensor::<4>(dir, "s", &device); // [2, 7, 32, 32]
+    let (g, _) = fixture_tensor::<2>(dir, "g", &device);
+    let (table, _) = fixture_tensor::<2>(dir, "table", &device);
     let dense = model.forward_folded(s, g.clone(), table.clone());
     // the same class weights, sparsified (keep every value, most are non-zero here)
     let (m, p) = (32usize, 8usize);
@@ -116,7 +169,7 @@ fn sparse_fast_path_equals_the_folded_dense_path() {
     let fast = model.forward_sparse(planes, &sparse, g, table);
     let a: Vec<f32> = dense.into_data().try_to_vec::<f32>().unwrap();
     let d = max_diff(fast, &a);
-    assert!(d < 1e-4, "max |Δ| = {d}");
+    assert!(d < 1e-4, "{dir}: max |Δ| = {d}");
 }
 
 /// A batch of 2 with uniform patches (whole patches of one class or explored, weight 1) and
@@ -153,12 +206,17 @@ fn kernel_batch(seed: u64, classes: usize) -> (Vec<f32>, ovexp::model::SparseCla
 
 #[test]
 fn patch_kernel_forward_equals_the_sparse_path_and_the_prefolded_inference_path() {
+    for dir in FIXTURES {
+        kernel_equals_sparse(dir);
+    }
+}
+
+fn kernel_equals_sparse(dir: &str) {
     use ovexp::model::patch_kernel::{PatchKernel, PatchPlan};
     let device = Device::flex();
-    let cfg: ModelConfig = serde_json::from_str(&std::fs::read_to_string(golden().join("config.json")).unwrap()).unwrap();
-    let model = checkpoint::load(&golden().join("model.safetensors"), &cfg, &device).unwrap();
-    let (_, gv) = io_tensor::<2>("g", &device);
-    let (_, tv) = io_tensor::<2>("table", &device); // [5, 8]
+    let (cfg, model) = load_fixture(dir, &device);
+    let (_, gv) = fixture_tensor::<2>(dir, "g", &device);
+    let (_, tv) = fixture_tensor::<2>(dir, "table", &device); // [5, 8]
     let (planes, sparse) = kernel_batch(3, 5);
     let plan = PatchPlan::new(&planes, &sparse, 2, 32, 8);
     let (rows, uniform) = plan.counts();
@@ -173,20 +231,31 @@ fn patch_kernel_forward_equals_the_sparse_path_and_the_prefolded_inference_path(
     assert!(prefolded.len() == tokens.len() && fold_diff < 1e-5, "prefolded tokens differ by {fold_diff}");
     let g = Tensor::<2>::from_data(TensorData::new(gv.clone(), [2, 8]), &device);
     let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, cfg.patch_dim]), &device);
-    let fast = model.forward_tokens(t, g.clone());
     let table = Tensor::<2>::from_data(TensorData::new(tv, [5, 8]), &device);
-    let reference = model.forward_sparse(Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device), &sparse, g, table);
+    let planes = Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device);
+    let affinity = model.affinity_tokens(planes.clone(), &sparse, g.clone(), table.clone());
+    let fast = model.forward_tokens(t, g.clone(), affinity);
+    let reference = model.forward_sparse(planes, &sparse, g, table);
     let d = max_diff(fast, &reference.into_data().try_to_vec::<f32>().unwrap());
-    assert!(d < 1e-4, "max |Δ| = {d}");
+    assert!(d < 1e-4, "{dir}: max |Δ| = {d}");
 }
 
 #[test]
 fn host_training_steps_equal_burn_autodiff_and_adamw() {
+    host_steps_equal_autodiff(0);
+}
+
+#[test]
+fn host_training_steps_with_goal_affinity_equal_burn_autodiff_and_adamw() {
+    host_steps_equal_autodiff(3);
+}
+
+fn host_steps_equal_autodiff(affinity_channels: usize) {
     use burn::optim::{AdamWConfig, GradientsParams};
     use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
     use ovexp::train::bce_with_logits;
     let device = Device::flex().autodiff();
-    let cfg = ModelConfig { embed_dim: 8, patch: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, dropout: 0.0, crop: 32, ..ModelConfig::default() }.with_patch(8);
+    let cfg = ModelConfig { embed_dim: 8, patch: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, dropout: 0.0, crop: 32, affinity_channels, affinity_rank: 2, ..ModelConfig::default() }.with_patch(8);
     let init = cfg.init_seeded(11, &device);
     let table_v: Vec<f32> = (0..5 * 8).map(|i| ((i * 37 % 11) as f32 - 5.0) / 10.0).collect();
     let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [5, 8]), &device);
@@ -212,7 +281,8 @@ fn host_training_steps_equal_burn_autodiff_and_adamw() {
         let mut tokens = Vec::new();
         kernel.forward(&plan, &table_v, &mut tokens);
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, 16]), &device);
-        let out = ovexp::model::host::forward_backward(&b, t, goal.clone(), |logits| bce_with_logits(logits, y, None), step);
+        let affinity = b.affinity_tokens(Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device), &sparse, goal.clone(), table.clone());
+        let out = ovexp::model::host::forward_backward(&b, t, goal.clone(), affinity, |logits| bce_with_logits(logits, y, None), step);
         kernel.backward(&plan, &out.dtokens);
         kernel.step(lr, &kopt);
         b = opt_b.step(lr, b, out.grads);
@@ -241,7 +311,7 @@ fn host_attention_inference_equals_the_burn_model() {
     // deterministic tokens: burn's backend RNG is shared with the fits running beside this test
     let values: Vec<f32> = (0..2 * 16 * cfg.patch_dim).map(|i| ((i * 7919 % 1013) as f32 / 1013.0 - 0.5) * 3.0).collect();
     let t = Tensor::<3>::from_data(TensorData::new(values, [2, 16, cfg.patch_dim]), &device);
-    let reference = model.forward_tokens(t.clone(), g.clone()).into_data().try_to_vec::<f32>().unwrap();
-    let d = max_diff(ovexp::model::host::forward(&model, t, g), &reference);
+    let reference = model.forward_tokens(t.clone(), g.clone(), None).into_data().try_to_vec::<f32>().unwrap();
+    let d = max_diff(ovexp::model::host::forward(&model, t, g, None), &reference);
     assert!(d < 1e-4, "max |Δ| = {d}");
 }
