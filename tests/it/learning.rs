@@ -66,8 +66,8 @@ fn one_batch_is_overfit_far_below_its_start_and_the_base_rate_loss() {
 
 /// The goal-agnostic copy task (every category's visible cells): the spatial path — patch
 /// embedding, transformer, decoder, their kernels and the optimiser — learns it to a high AP on
-/// a held-out house in a few hundred steps. (The goal-conditioned copy, `visible_goal`, does not
-/// at this scale, in ovexp or in the PyTorch reference: see the README, "Does it learn?".)
+/// a held-out house in a few hundred steps. (The goal-conditioned copy, `visible_goal`, needs
+/// the goal-affinity channels at this scale: the next test.)
 #[test]
 fn the_goal_agnostic_copy_task_is_learnt_to_a_high_ap_on_a_held_out_house() {
     let data = tempfile::tempdir().unwrap();
@@ -121,4 +121,32 @@ fn export_reads_back_as_the_batches_fit_trains_on() {
     std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
     let e = ovexp::train::export::read_batch(&f).unwrap_err().to_string();
     assert!(e.contains("step-000000.safetensors"), "{e}");
+}
+
+/// The goal-conditioned copy task (the goal's own visible cells, `visible_goal`): the paper's
+/// model, whose goal meets the map only through FiLM after the patch embedding has pooled
+/// each patch, stays near chance at this scale; with the goal-affinity channels
+/// (`model.affinity_channels`) the same run learns it.
+#[test]
+fn the_goal_conditioned_copy_task_is_learnt_with_the_goal_affinity_channels() {
+    let data = tempfile::tempdir().unwrap();
+    crate::util::tiny_dataset(data.path(), 5); // house 4 is held out
+    let run = |affinity_channels: usize| {
+        let out = tempfile::tempdir().unwrap();
+        let mut cfg = config(data.path());
+        cfg.data.target = TargetKind::VisibleGoal;
+        cfg.model.affinity_channels = affinity_channels;
+        cfg.model.affinity_rank = 4;
+        cfg.optim.epochs = 50;
+        let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(240), progress: false, resume: false, device: "flex".into() };
+        ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
+        let m = metrics(out.path());
+        let last = m.last().unwrap();
+        (last["val_ap"].as_f64().unwrap(), last["val_chance_ap"].as_f64().unwrap())
+    };
+    let (paper, chance) = run(0);
+    let (affinity, chance_a) = run(4);
+    eprintln!("goal-conditioned copy, 240 steps: AP {paper:.3} (paper's model) vs {affinity:.3} (affinity channels), chance {chance:.3}");
+    assert_eq!(chance, chance_a, "both runs score the same held-out cases");
+    assert!(affinity >= 0.5 && affinity >= 4.0 * chance && affinity >= 2.0 * paper, "affinity AP {affinity:.3}, paper's model {paper:.3}, chance {chance:.3}");
 }
