@@ -588,7 +588,12 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 }
             }
             drop(rx);
-            let _ = producer.join();
+            // A loader panic closes the queue early: the epoch would look finished. Fail instead,
+            // before this epoch's checkpoints and metrics are written.
+            producer.join().map_err(|panic| {
+                let why = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_else(|| "unknown panic".into());
+                Error::Config(format!("the data loader thread panicked in epoch {epoch} ({why}); no checkpoint was written for this epoch — report it with the dataset and config"))
+            })?;
             Ok(())
         })?;
         model = slot.take().expect("the model is back in its slot");
