@@ -93,11 +93,22 @@ pub fn heading_from_quaternion(q: [f64; 4]) -> f32 {
     wrap_angle((2.0 * q[1].atan2(q[3])) as f32)
 }
 
+/// The most an episode file may decompress to (HM3D v2's largest split file is ~60 MB of JSON):
+/// a crafted or corrupt gzip cannot make us allocate more.
+pub const MAX_EPISODE_JSON_BYTES: u64 = 1 << 30;
+
 fn read_json_gz(path: &Path) -> Result<RawFile> {
+    read_json_gz_capped(path, MAX_EPISODE_JSON_BYTES)
+}
+
+fn read_json_gz_capped(path: &Path, cap: u64) -> Result<RawFile> {
     let bytes = crate::io::read(path)?;
     let mut text = String::new();
     if bytes.starts_with(&[0x1f, 0x8b]) {
-        flate2::read::GzDecoder::new(&bytes[..]).read_to_string(&mut text).map_err(|e| Error::format(path, format!("not gzip JSON: {e}")))?;
+        flate2::read::GzDecoder::new(&bytes[..]).take(cap + 1).read_to_string(&mut text).map_err(|e| Error::format(path, format!("not gzip JSON: {e}")))?;
+        if text.len() as u64 > cap {
+            return Err(Error::format(path, format!("decompresses to more than {cap} bytes; not an ObjectNav episode file (or a corrupt one)")));
+        }
     } else {
         text = String::from_utf8(bytes).map_err(|e| Error::format(path, format!("not UTF-8: {e}")))?;
     }
@@ -201,6 +212,21 @@ impl EpisodeSet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_gzip_that_expands_past_the_cap_is_an_error_naming_the_file() {
+        use std::io::Write;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bomb.json.gz");
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        gz.write_all(&vec![b' '; 1 << 20]).unwrap(); // 1 MiB of whitespace compresses to ~1 KB
+        std::fs::write(&path, gz.finish().unwrap()).unwrap();
+        let e = read_json_gz_capped(&path, 1 << 16).unwrap_err().to_string();
+        assert!(e.contains("bomb.json.gz") && e.contains("more than 65536 bytes"), "{e}");
+        // under the cap it is read (and then fails as JSON, not as a size)
+        let e = read_json_gz_capped(&path, 2 << 20).unwrap_err().to_string();
+        assert!(!e.contains("more than"), "{e}");
+    }
 
     #[test]
     fn yaw_quaternions_become_headings() {

@@ -121,6 +121,12 @@ pub struct Dataset {
     pub manifest: Manifest,
 }
 
+/// A file name with no directory part: what a manifest may name under `shards/` (so a crafted
+/// manifest cannot make `merge` or a reader touch files outside the dataset folder).
+pub fn is_plain_file_name(name: &str) -> bool {
+    !name.is_empty() && name != "." && name != ".." && !name.contains(['/', '\\', '\0']) && Path::new(name).file_name().is_some_and(|f| f == name)
+}
+
 impl Dataset {
     /// Opens `root/manifest.json`.
     pub fn open(root: &Path) -> Result<Self> {
@@ -134,8 +140,13 @@ impl Dataset {
             ));
         }
         for (i, e) in manifest.episodes.iter().enumerate() {
-            if e.shard.contains('/') || e.shard.contains("..") || e.steps.is_empty() {
-                return Err(Error::format(&path, format!("episode record {i} ({} #{}) is malformed", e.scene, e.episode)));
+            if !is_plain_file_name(&e.shard) || e.steps.is_empty() {
+                return Err(Error::format(&path, format!("episode record {i} ({} #{}) is malformed (shard {:?} must be a plain file name under shards/)", e.scene, e.episode, e.shard)));
+            }
+        }
+        for s in &manifest.scenes {
+            if let Some(sh) = s.shard.as_deref().filter(|sh| !is_plain_file_name(sh)) {
+                return Err(Error::format(&path, format!("scene {}: shard {sh:?} is not a plain file name under shards/", s.id)));
             }
         }
         Ok(Dataset { root: root.to_path_buf(), manifest })

@@ -159,6 +159,26 @@ fn part_jobs_merge_into_the_full_dataset() {
 }
 
 #[test]
+fn merge_refuses_a_part_manifest_whose_shard_names_a_path_outside_the_dataset() {
+    let part = tempfile::tempdir().unwrap();
+    generate(&job(part.path(), 1), Vocabulary::embedded()).unwrap();
+    let manifest = part.path().join("manifest.json");
+    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    let scene = m["scenes"].as_array_mut().unwrap().iter_mut().find(|s| s["shard"].is_string()).expect("an ok scene");
+    scene["shard"] = serde_json::json!("../../escaped.bin");
+    std::fs::write(&manifest, serde_json::to_vec(&m).unwrap()).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("a/merged");
+    let e = merge(&[part.path().to_path_buf()], &out).unwrap_err().to_string();
+    assert!(e.contains("manifest.json") && e.contains("../../escaped.bin") && e.contains("plain file name"), "{e}");
+    assert!(!root.path().join("a/escaped.bin").exists() && !out.join("manifest.json").exists());
+    for bad in ["", ".", "..", "a/b", "..\\x", "x\0"] {
+        assert!(!ovexp::store::dataset::is_plain_file_name(bad), "{bad:?}");
+    }
+    assert!(ovexp::store::dataset::is_plain_file_name("scene-0001.bin"));
+}
+
+#[test]
 fn a_second_writer_is_refused_with_the_holders_pid() {
     let dir = tempfile::tempdir().unwrap();
     let _lock = ovexp::factory::DirLock::acquire(dir.path()).unwrap();
