@@ -115,6 +115,9 @@ impl ClipTextEncoder {
         let bytes = crate::io::read(path)?;
         let sha = crate::io::hex(&Sha256::digest(&bytes));
         let (h, i) = (config.hidden_size, config.intermediate_size);
+        if !matches!(config.hidden_act.as_str(), "quick_gelu" | "gelu") {
+            return Err(Error::format(path, format!("hidden_act {:?} is not supported by the CLIP text encoder (quick_gelu or gelu)", config.hidden_act)));
+        }
         if config.num_attention_heads == 0 || h % config.num_attention_heads != 0 {
             return Err(Error::format(path, "hidden_size must be a multiple of num_attention_heads"));
         }
@@ -181,7 +184,7 @@ impl ClipTextEncoder {
             let y = b.fc1.forward(b.ln2.forward(x.clone()));
             let y = match self.config.hidden_act.as_str() {
                 "gelu" => gelu(y),
-                _ => y.clone() * sigmoid(y * 1.702), // quick_gelu
+                _ => y.clone() * sigmoid(y * 1.702), // quick_gelu (the only other value `from_safetensors` accepts)
             };
             x = x + b.fc2.forward(y);
         }
@@ -199,7 +202,7 @@ impl ClipTextEncoder {
     /// Embeds a text with the CLIP tokenizer (truncated to 77 tokens).
     pub fn embed(&self, text: &str, normalize: bool) -> Result<Vec<f32>> {
         let tok = self.tokenizer.as_ref().ok_or_else(|| Error::Config("this CLIP encoder was loaded without a tokenizer".into()))?;
-        self.embed_ids(&tok.encode(text), normalize)
+        self.embed_ids(&tok.encode(text)?, normalize)
     }
 }
 
@@ -348,7 +351,10 @@ impl ClipTokenizer {
 
     /// Body ids of a text (no start/end tokens). Cleaning as HF's CLIPTokenizer: NFC, white
     /// space collapsed, lower case (no ftfy, no HTML unescaping).
-    pub fn encode_body(&self, text: &str) -> Vec<u32> {
+    ///
+    /// A BPE piece the vocabulary lacks is an error (it would otherwise become the end-of-text
+    /// id, and pooling at the first end-of-text would embed a truncated text without a word).
+    pub fn encode_body(&self, text: &str) -> Result<Vec<u32>> {
         let clean: String = text.nfc().collect::<String>().split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase();
         let mut ids = Vec::new();
         for piece in pre_tokenize(&clean) {
@@ -358,22 +364,25 @@ impl ClipTokenizer {
             }
             let mapped: String = piece.bytes().map(|b| self.byte_map[b as usize]).collect();
             for t in self.bpe(&mapped) {
-                ids.push(self.encoder.get(&t).copied().unwrap_or(self.eot));
+                let id = self.encoder.get(&t).copied().ok_or_else(|| {
+                    Error::Config(format!("CLIP tokenizer: the vocabulary has no id for the BPE piece {t:?} of {text:?}; the tokenizer file is incomplete or not CLIP's"))
+                })?;
+                ids.push(id);
             }
         }
-        ids
+        Ok(ids)
     }
 
     /// `[SOT] body [EOT]`, truncated to 77 with the EOT kept last (`clip.tokenize(truncate=True)`).
-    pub fn encode(&self, text: &str) -> Vec<u32> {
+    pub fn encode(&self, text: &str) -> Result<Vec<u32>> {
         let mut ids = vec![self.sot];
-        ids.extend(self.encode_body(text));
+        ids.extend(self.encode_body(text)?);
         ids.push(self.eot);
         if ids.len() > CONTEXT {
             ids.truncate(CONTEXT);
             ids[CONTEXT - 1] = self.eot;
         }
-        ids
+        Ok(ids)
     }
 }
 

@@ -95,6 +95,9 @@ impl SentenceEncoder {
 
     /// Loads weights only (token ids are then given directly; used by the parity fixture).
     pub fn from_safetensors(path: &Path, config: BertConfig, tokenizer: Option<WordPiece>, device: &Device) -> Result<Self> {
+        if config.hidden_act != "gelu" {
+            return Err(Error::format(path, format!("hidden_act {:?} is not supported by the MiniLM/BERT encoder (it implements gelu, the exact erf form)", config.hidden_act)));
+        }
         let bytes = crate::io::read(path)?;
         let sha = crate::io::hex(&Sha256::digest(&bytes));
         let h = config.hidden_size;

@@ -60,7 +60,7 @@ fn clip_tokenizer_matches_openai_and_hf_on_the_committed_cases() {
     for case in cases {
         let text = case["text"].as_str().unwrap();
         let ids: Vec<u32> = case["ids"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
-        assert_eq!(tok.encode(text), ids, "{text:?}");
+        assert_eq!(tok.encode(text).unwrap(), ids, "{text:?}");
     }
 }
 
@@ -79,6 +79,27 @@ fn tiny_random_clip_text_model_matches_transformers() {
         assert!(d < 1e-4, "{} ids: max |Δ| = {d}", ids.len());
     }
     assert!(enc.unused.iter().all(|n| !n.starts_with("text_model.encoder")), "{:?}", enc.unused);
+}
+
+#[test]
+fn an_unknown_bpe_piece_and_an_unsupported_activation_are_errors() {
+    use ovexp::embed::clip::{ClipTextConfig, ClipTextEncoder, ClipTokenizer};
+    // a tokenizer.json whose vocabulary has "b</w>" but lacks "a</w>"
+    let v = serde_json::json!({"model": {"vocab": {"<|startoftext|>": 0, "<|endoftext|>": 1, "b</w>": 2, "a": 3, "b": 4}, "merges": []}});
+    let tok = ClipTokenizer::from_tokenizer_json(&v).unwrap();
+    assert_eq!(tok.encode("b").unwrap(), vec![0, 2, 1]);
+    let e = tok.encode("a b").unwrap_err().to_string();
+    assert!(e.contains("a</w>") && e.contains("\"a b\""), "{e}");
+    // activations the encoders do not implement
+    let dir = fixtures().join("clip_tiny");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    let mut cfg = ClipTextConfig::from_json(&v).unwrap();
+    cfg.hidden_act = "silu".into();
+    let e = ClipTextEncoder::from_safetensors(&dir.join("model.safetensors"), cfg, "x", None, &Device::flex()).err().unwrap().to_string();
+    assert!(e.contains("silu") && e.contains("model.safetensors"), "{e}");
+    let bert = ovexp::embed::minilm::BertConfig { hidden_act: "relu".into(), ..Default::default() };
+    let e = ovexp::embed::minilm::SentenceEncoder::from_safetensors(&fixtures().join("bert_tiny/model.safetensors"), bert, None, &Device::flex()).err().unwrap().to_string();
+    assert!(e.contains("relu"), "{e}");
 }
 
 /// Needs real weights: `OVEXP_CLIP_DIR=<folder with openai/clip-vit-base-patch32 model.safetensors,
