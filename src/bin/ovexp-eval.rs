@@ -121,7 +121,14 @@ fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
             if let Some(t) = threads {
-                let _ = rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global();
+                if t == 0 {
+                    eprintln!("error: --threads must be at least 1");
+                    return ExitCode::from(2);
+                }
+                if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(t).build_global() {
+                    eprintln!("error: setting up the thread pool: {e}");
+                    return ExitCode::FAILURE;
+                }
             }
             if quick {
                 let given = |flag: &str| std::env::args().any(|a| a == flag || a.starts_with(&format!("{flag}=")));

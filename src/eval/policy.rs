@@ -109,7 +109,7 @@ impl Predictor {
             let table = Tensor::<2>::from_data(TensorData::new(self.classes.clone(), [self.classes.len() / self.config.embed_dim, self.config.embed_dim]), &self.device);
             self.model.affinity_tokens(planes, &sparse, goal.clone(), table)
         });
-        let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32");
         let mut out = vec![0f32; m * m];
         for r in 0..crop {
             out[(r0 + r) * m + c0..(r0 + r) * m + c0 + crop].copy_from_slice(&p[r * crop..(r + 1) * crop]);

@@ -12,7 +12,7 @@ use super::{Conv, ConvT, Dense, GoalPredictor, ModelConfig, Norm};
 use crate::{Error, Result};
 
 fn read<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
-    t.to_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default()
+    t.to_data().convert::<f32>().try_to_vec::<f32>().expect("converted to f32 just above")
 }
 
 /// `(name, shape, values)` of every parameter, PyTorch names.

@@ -506,8 +506,20 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         start_epoch = st.epochs_done;
         report.first_loss = st.first_loss;
         report.samples = st.samples;
-        let text = std::fs::read_to_string(job.out.join("metrics.jsonl")).unwrap_or_default();
-        metrics = text.lines().filter_map(|l| serde_json::from_str::<EpochMetrics>(l).ok()).filter(|m| m.epoch < start_epoch).collect();
+        // The finished epochs' records are kept; an unreadable file or line is an error, not a
+        // silently shorter history.
+        let path = job.out.join("metrics.jsonl");
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && start_epoch == 0 => String::new(),
+            Err(e) => return Err(Error::io(&path, e)),
+        };
+        for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let m: EpochMetrics = serde_json::from_str(l).map_err(|e| Error::format(&path, format!("line {}: not a metrics record ({e}); fix or remove the line to resume", i + 1)))?;
+            if m.epoch < start_epoch {
+                metrics.push(m);
+            }
+        }
     }
     'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();

@@ -35,6 +35,7 @@ fn every_binary_answers_bad_input_with_the_documented_exit_code_and_a_named_caus
         case(train, &["fit"], 2, &["CONFIG"]),
         case(eval, &[], 2, &["Usage"]),
         case(eval, &["checkpoints"], 2, &["RUNS"]),
+        case(eval, &["checkpoints", &p("empty"), "--threads", "0"], 2, &["--threads must be at least 1"]),
         case(eval, &["episode", "--scene", "x", "--goal", "chair", "--out", "o", "--start", "1,2"], 2, &["X,Z,HEADING_DEG"]),
         case(eval, &["episode", "--scene", "x", "--goal", "chair", "--out", "o", "--policy", "greedy"], 2, &["greedy"]),
         // runtime errors: 1, naming the cause

@@ -123,6 +123,15 @@ fn resume_equals_an_uninterrupted_run() {
     let lines = |p: &Path| std::fs::read_to_string(p.join("metrics.jsonl")).unwrap().lines().count();
     assert_eq!(lines(full.path()), 3);
     assert_eq!(lines(part.path()), 3);
+    // a resume whose metrics.jsonl holds a damaged record is refused, naming the file and line
+    let damaged = tempfile::tempdir().unwrap();
+    fit(damaged.path(), &["--max-steps", &per_epoch]);
+    let m = damaged.path().join("metrics.jsonl");
+    let text = std::fs::read_to_string(&m).unwrap();
+    std::fs::write(&m, text.replacen("\"epoch\"", "\"ep0ch", 1)).unwrap();
+    let c2 = cfg.clone();
+    let e = ovexp::train::fit(&FitJob { config: c2, out: damaged.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains("metrics.jsonl") && e.contains("line 1"), "{e}");
     // a different config is refused
     let mut other = cfg.clone();
     other.optim.lr = 1e-2;
