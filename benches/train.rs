@@ -75,7 +75,9 @@ fn loader(ds: &Dataset, samples: &[SampleRef], quick: bool) {
 }
 
 fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &str, backend: &str, quick: bool) {
-    let cfg = ModelConfig { embed_dim: c_dim, crop, ..ModelConfig::default() };
+    // "kernel+affinity": the CPU kernels with the goal-affinity channels (demo.toml's R = 8)
+    let affinity_channels = if path.ends_with("+affinity") { 8 } else { 0 };
+    let cfg = ModelConfig { embed_dim: c_dim, crop, affinity_channels, ..ModelConfig::default() };
     let k = ds.manifest.vocab.categories.len() + 1;
     let device = match backend {
         // burn 0.22 deprecates burn-ndarray, a backend the project is asked to support
@@ -94,17 +96,19 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
     let reps = if quick { 2 } else { 3 };
     let mut times = Vec::new();
     match path {
-        "kernel" => {
+        "kernel" | "kernel+affinity" => {
             let mut kernel = PatchKernel::new(model.patch_weight_host(), c_dim + 2, cfg.patch * cfg.patch, cfg.patch_dim);
             let opt = AdamW::new(1e-4, 1e-8, None);
             let plan = PatchPlan::new(&x.planes, &x.sparse, BATCH, crop, cfg.patch);
+            let planes = Tensor::<4>::from_data(TensorData::new(x.planes.clone(), [BATCH, 2, crop, crop]), &device);
             let g = cfg.grid();
             for r in 0..reps + 1 {
                 let t = Instant::now();
                 let mut tokens = Vec::new();
                 kernel.forward(&plan, &table_v, &mut tokens);
                 let tok = Tensor::<3>::from_data(TensorData::new(tokens, [BATCH, g * g, cfg.patch_dim]), &device);
-                let out = host::forward_backward(&model, tok, goal.clone(), |l| bce_with_logits(l, y.clone(), None), r as u64);
+                let affinity = model.affinity_tokens(planes.clone(), &x.sparse, goal.clone(), table.clone());
+                let out = host::forward_backward(&model, tok, goal.clone(), affinity, |l| bce_with_logits(l, y.clone(), None), r as u64);
                 kernel.backward(&plan, &out.dtokens);
                 kernel.step(1e-4, &opt);
                 model = optim.step(1e-4, model, out.grads);
@@ -172,6 +176,9 @@ fn main() {
                 }
                 if !quick && crop == 240 && c == 384 && path != "dense" {
                     runs.push((crop, c, path, "ndarray"));
+                }
+                if crop == 240 && c == 384 && path == "kernel" {
+                    runs.push((crop, c, "kernel+affinity", "flex"));
                 }
             }
         }
