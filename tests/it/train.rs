@@ -69,7 +69,7 @@ fn bad_configs_fail_before_training() {
     std::fs::write(&f, "[model]\ncrop = \"big\"\n").unwrap();
     assert!(TrainConfig::load(&f).unwrap_err().to_string().contains("bad.toml"));
     // the shipped configs parse
-    for name in ["paper.toml", "demo.toml"] {
+    for name in ["paper.toml", "demo.toml", "cpu.toml"] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("train_configs").join(name);
         let c = TrainConfig::load(&p).unwrap();
         c.model.validate().unwrap();
