@@ -428,6 +428,11 @@ pub fn validation_batches(cfg: &TrainConfig, val: &[SampleRef]) -> (TrainConfig,
     (vcfg, batches)
 }
 
+/// `path` made absolute (symlinks resolved where it exists).
+fn absolute(path: &Path) -> Result<PathBuf> {
+    std::fs::canonicalize(path).or_else(|_| std::path::absolute(path)).map_err(|e| Error::io(path, e))
+}
+
 /// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`.
 pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let cfg = &job.config;
@@ -485,8 +490,12 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
     }
     let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
+    // The run records absolute paths, so `ovexp-eval` finds the dataset and table from any folder.
+    let mut recorded = cfg.clone();
+    recorded.data.dir = absolute(&cfg.data.dir)?;
+    recorded.data.table = absolute(&cfg.data.table)?;
     let meta = serde_json::json!({
-        "model": cfg.model, "train": cfg, "vocab": ds.manifest.vocab, "encoder": table.encoder,
+        "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
         "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
     });
     crate::io::write_atomic(&job.out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))?;

@@ -213,3 +213,27 @@ fn a_second_fit_into_the_same_folder_is_refused_with_the_holders_pid() {
     let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
     assert!(e.contains(&std::process::id().to_string()) && e.contains("in use"), "{e}");
 }
+
+/// A run trained with paths relative to its working folder records them absolute, so its
+/// checkpoints load (dataset and table found) from any other folder.
+#[test]
+fn a_run_trained_with_relative_paths_is_found_from_another_folder() {
+    let root = tempfile::tempdir().unwrap();
+    tiny_dataset(&root.path().join("data"));
+    std::fs::copy(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors"), root.path().join("table.safetensors")).unwrap();
+    let mut cfg = tiny_config(Path::new("data"));
+    cfg.data.table = PathBuf::from("table.safetensors");
+    std::fs::write(root.path().join("tiny.toml"), toml::to_string(&cfg).unwrap()).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
+        .args(["fit", "tiny.toml", "--out", "run", "--max-steps", "1"])
+        .current_dir(root.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.path().join("run/config.json")).unwrap()).unwrap();
+    let dir = PathBuf::from(meta["train"]["data"]["dir"].as_str().unwrap());
+    assert!(dir.is_absolute() && dir == root.path().join("data").canonicalize().unwrap(), "{dir:?}");
+    // this test's working folder is the crate root, not `root`
+    let p = ovexp::eval::policy::Predictor::load(&root.path().join("run/last.safetensors")).unwrap();
+    assert_eq!(p.data_dir.as_deref(), Some(dir.as_path()));
+}
