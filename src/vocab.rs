@@ -132,13 +132,7 @@ impl Vocabulary {
                 }
             }
         }
-        let mut h = Sha256::new();
-        for c in &file.categories {
-            h.update(c.name.as_bytes());
-            h.update([0u8]);
-        }
-        h.update(file.other.as_bytes());
-        let hash = crate::io::hex(&h.finalize());
+        let hash = category_hash(file.categories.iter().map(|c| c.name.as_str()), &file.other);
         Ok(Vocabulary {
             name: file.name,
             other: file.other,
@@ -247,6 +241,19 @@ impl Vocabulary {
     pub fn split_names(&self) -> impl Iterator<Item = &str> {
         self.splits.keys().map(|s| s.as_str())
     }
+}
+
+/// The vocabulary hash ([`Vocabulary::hash`]): SHA-256 of the category names in channel order,
+/// each followed by a NUL, then the `other` name. A dataset's manifest records it beside the
+/// names, so `ovexp-data verify` can recompute it.
+pub fn category_hash<'a>(names: impl IntoIterator<Item = &'a str>, other: &str) -> String {
+    let mut h = Sha256::new();
+    for n in names {
+        h.update(n.as_bytes());
+        h.update([0u8]);
+    }
+    h.update(other.as_bytes());
+    crate::io::hex(&h.finalize())
 }
 
 #[cfg(test)]

@@ -225,6 +225,19 @@ impl Dataset {
 
     /// Checks every record's checksum and decodes it; returns the number of records checked.
     pub fn verify(&self) -> Result<usize> {
+        let path = self.root.join("manifest.json");
+        let v = &self.manifest.vocab;
+        if crate::vocab::category_hash(v.categories.iter().map(String::as_str), &v.other) != v.hash {
+            return Err(Error::format(&path, "the vocabulary's category names do not match the hash recorded beside them (a name was changed or corrupted); regenerate the dataset"));
+        }
+        // config.json (absent in merged folders) must describe the same generation as the manifest
+        let cfg_path = self.root.join("config.json");
+        if cfg_path.exists() {
+            let c: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, format!("not JSON: {e}")))?;
+            if c.get("config") != Some(&self.manifest.config) || c.get("vocab").and_then(|h| h.as_str()) != Some(v.hash.as_str()) {
+                return Err(Error::format(&cfg_path, "does not match manifest.json (generator config or vocabulary hash differ): the file is corrupt or from another dataset"));
+            }
+        }
         for i in 0..self.manifest.episodes.len() {
             self.read_episode(i)?;
         }

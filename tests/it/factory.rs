@@ -179,6 +179,29 @@ fn merge_refuses_a_part_manifest_whose_shard_names_a_path_outside_the_dataset() 
 }
 
 #[test]
+fn verify_detects_a_changed_category_name_and_a_changed_config_json() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    assert!(Dataset::open(dir.path()).unwrap().verify().is_ok());
+    let edit = |file: &str, from: &str, to: &str| {
+        let p = dir.path().join(file);
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.contains(from), "{file} holds {from}");
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        text
+    };
+    // a category name of the manifest's vocabulary: "nightstand" -> "nightst`nd"
+    let original = edit("manifest.json", "\"nightstand\"", "\"nightst`nd\"");
+    let e = Dataset::open(dir.path()).unwrap().verify().unwrap_err().to_string();
+    assert!(e.contains("manifest.json") && e.contains("vocabulary"), "{e}");
+    std::fs::write(dir.path().join("manifest.json"), original).unwrap();
+    // a value of the generator config in config.json
+    edit("config.json", "\"forward_step\": 0.25", "\"forward_step\": 0.35");
+    let e = Dataset::open(dir.path()).unwrap().verify().unwrap_err().to_string();
+    assert!(e.contains("config.json"), "{e}");
+}
+
+#[test]
 fn a_second_writer_is_refused_with_the_holders_pid() {
     let dir = tempfile::tempdir().unwrap();
     let _lock = ovexp::factory::DirLock::acquire(dir.path()).unwrap();
