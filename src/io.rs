@@ -31,54 +31,47 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// Exclusive lock on an output folder: `.lock` holding the owner's pid.
+/// Exclusive lock on an output folder: an OS file lock (`flock` on Unix, `LockFileEx` on
+/// Windows, via `std::fs::File::try_lock`) on `DIR/.lock`, which also holds the owner's pid for
+/// the message. The OS drops the lock when its process ends, however it ends (SIGKILL included),
+/// so there are no stale locks to guess about; the file itself stays.
 pub struct DirLock {
-    path: PathBuf,
+    file: fs::File,
 }
 
 impl DirLock {
-    /// Takes the lock or explains who holds it. A lock left by a dead process is taken over.
+    /// Takes the lock or explains who holds it.
     pub fn acquire(dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         let path = dir.join(".lock");
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    let _ = writeln!(f, "{}", std::process::id());
-                    return Ok(DirLock { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let pid: Option<u32> = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse().ok());
-                    let alive = pid.is_some_and(pid_alive);
-                    if alive {
-                        return Err(Error::format(
-                            &path,
-                            format!("output folder is in use by process {} (another ovexp run writing here); wait for it or use another --out", pid.unwrap_or(0)),
-                        ));
-                    }
-                    let _ = std::fs::remove_file(&path); // stale
-                }
-                Err(e) => return Err(Error::io(&path, e)),
+        let mut file = fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => {
+                use std::io::{Seek, Write};
+                let pid = std::process::id();
+                file.set_len(0).and_then(|_| file.seek(std::io::SeekFrom::Start(0))).and_then(|_| writeln!(file, "{pid}")).map_err(|e| Error::io(&path, e))?;
+                Ok(DirLock { file })
             }
+            Err(fs::TryLockError::WouldBlock) => {
+                let holder = fs::read_to_string(&path).ok().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).unwrap_or_else(|| "unknown".into());
+                Err(Error::format(&path, format!("output folder is in use by process {holder} (another ovexp run writing here); wait for it or use another --out")))
+            }
+            Err(fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
         }
-        Err(Error::format(&path, "could not take the lock"))
     }
 }
 
 impl Drop for DirLock {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        // closing the file releases the lock; unlock explicitly in case a clone of it lives on
+        let _ = self.file.unlock();
     }
 }
 
-/// Whether process `pid` is running (Linux `/proc`).
-fn pid_alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
-}
-
 /// Removes temporary files of [`write_atomic`] (`.NAME.tmp.PID`) left under `dir` (recursively)
-/// by processes that died before renaming them; returns how many. Call with the folder locked.
+/// by processes that died before renaming them; returns how many. Call with the folder locked:
+/// then no other process can be writing there, so every temporary that is not this process's is
+/// stale (no liveness check, which would need `/proc`).
 pub fn remove_stale_temporaries(dir: &Path) -> usize {
     let mut removed = 0;
     let Ok(rd) = fs::read_dir(dir) else { return 0 };
@@ -88,8 +81,8 @@ pub fn remove_stale_temporaries(dir: &Path) -> usize {
         if p.is_dir() {
             removed += remove_stale_temporaries(&p);
         } else if let Some((_, pid)) = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp.")) {
-            let alive = pid.parse::<u32>().is_ok_and(|pid| pid == std::process::id() || pid_alive(pid));
-            if !alive && fs::remove_file(&p).is_ok() {
+            let ours = pid.parse::<u32>().is_ok_and(|pid| pid == std::process::id());
+            if !ours && fs::remove_file(&p).is_ok() {
                 removed += 1;
             }
         }

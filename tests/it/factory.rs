@@ -202,6 +202,19 @@ fn verify_detects_a_changed_category_name_and_a_changed_config_json() {
 }
 
 #[test]
+fn the_folder_lock_is_an_os_lock_not_a_pid_file() {
+    // A leftover `.lock` naming a live process (pid 1) but not locked does not block: what
+    // counts is the OS lock, which ends with its process (no /proc, so it works on macOS too).
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join(".lock"), "1\n").unwrap();
+    let lock = ovexp::io::DirLock::acquire(dir.path()).unwrap();
+    assert_eq!(std::fs::read_to_string(dir.path().join(".lock")).unwrap().trim(), std::process::id().to_string());
+    assert!(ovexp::io::DirLock::acquire(dir.path()).is_err(), "held while the first lock lives");
+    drop(lock);
+    ovexp::io::DirLock::acquire(dir.path()).unwrap();
+}
+
+#[test]
 fn a_second_writer_is_refused_with_the_holders_pid() {
     let dir = tempfile::tempdir().unwrap();
     let _lock = ovexp::factory::DirLock::acquire(dir.path()).unwrap();
