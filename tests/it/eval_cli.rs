@@ -27,6 +27,25 @@ fn eval(args: &[&str]) -> std::process::Output {
 }
 
 #[test]
+fn a_checkpoint_trained_on_other_categories_is_refused_before_any_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, run) = tiny_run(dir.path());
+    // a second run whose config records another vocabulary (one category renamed)
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::copy(run.join("epoch-000.safetensors"), other.join("epoch-000.safetensors")).unwrap();
+    let mut meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    meta["vocab"]["categories"][0] = serde_json::json!("armchair");
+    std::fs::write(other.join("config.json"), serde_json::to_vec(&meta).unwrap()).unwrap();
+    let out = dir.path().join("eval");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), other.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("other/config.json") && err.contains("manifest.json") && err.contains("vocabulary"), "{err}");
+    assert!(!out.join("eval.json").exists());
+}
+
+#[test]
 fn checkpoints_and_episode_commands_write_their_outputs() {
     let dir = tempfile::tempdir().unwrap();
     let (data, run) = tiny_run(dir.path());
