@@ -187,10 +187,8 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     // Every checkpoint must have been trained on this dataset's categories (channel order), checked
     // before any episode runs.
     for path in &checkpoints {
-        let cfg_path = path.with_file_name("config.json");
-        let meta: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, format!("not a checkpoint config: {e}")))?;
-        let categories: Option<Vec<String>> = meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok());
-        if categories.as_ref() != Some(&ds.manifest.vocab.categories) {
+        let (cfg_path, categories) = policy::checkpoint_categories(path)?;
+        if categories != ds.manifest.vocab.categories {
             return Err(Error::format(
                 &cfg_path,
                 format!("its vocabulary differs from the dataset's ({}): the checkpoint was trained on other categories; evaluate it on its own dataset or pass the matching --data", ds.root.join("manifest.json").display()),

@@ -40,7 +40,7 @@ pub struct Predictor {
     /// `[K, P², D]`, once per checkpoint (a query then costs the token sums, not the fold).
     folded: Vec<f32>,
     /// The class embeddings `[K, C]` themselves (the goal-affinity channels score them).
-    classes: Vec<f32>,
+    class_table: Tensor<2>,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
     /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
@@ -48,19 +48,35 @@ pub struct Predictor {
     device: Device,
 }
 
+/// The `config.json` beside checkpoint `path` (written by `ovexp-train fit`) and its path.
+fn checkpoint_meta(path: &Path) -> Result<(PathBuf, serde_json::Value)> {
+    let cfg_path = path.with_file_name("config.json");
+    let meta = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, format!("not a checkpoint config: {e}")))?;
+    Ok((cfg_path, meta))
+}
+
+fn categories_of(cfg_path: &Path, meta: &serde_json::Value) -> Result<Vec<String>> {
+    meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok()).ok_or_else(|| Error::format(cfg_path, "no vocab.categories"))
+}
+
+/// The category names (channel order) checkpoint `path` was trained on, from its `config.json`,
+/// without loading the model; with that file's path for messages.
+pub fn checkpoint_categories(path: &Path) -> Result<(PathBuf, Vec<String>)> {
+    let (cfg_path, meta) = checkpoint_meta(path)?;
+    let categories = categories_of(&cfg_path, &meta)?;
+    Ok((cfg_path, categories))
+}
+
 impl Predictor {
     /// Loads `path` with the `config.json` beside it (written by `ovexp-train fit`).
     pub fn load(path: &Path) -> Result<Self> {
-        let cfg_path = path.with_file_name("config.json");
-        let meta: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?)
-            .map_err(|e| Error::format(&cfg_path, format!("not a checkpoint config: {e}")))?;
+        let (cfg_path, meta) = checkpoint_meta(path)?;
         let config: ModelConfig = serde_json::from_value(meta.get("model").cloned().unwrap_or_default())
             .map_err(|e| Error::format(&cfg_path, format!("`model` is not a model config: {e}")))?;
         let table_path = meta.pointer("/train/data/table").and_then(|v| v.as_str()).map(PathBuf::from)
             .ok_or_else(|| Error::format(&cfg_path, "no train.data.table: which embedding table was the model trained with?"))?;
         let table = EmbeddingTable::load(&table_path)?;
-        let categories: Vec<String> = meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok())
-            .ok_or_else(|| Error::format(&cfg_path, "no vocab.categories"))?;
+        let categories = categories_of(&cfg_path, &meta)?;
         let data_dir = meta.pointer("/train/data/dir").and_then(|v| v.as_str()).map(PathBuf::from);
         let other = meta.pointer("/vocab/other").and_then(|v| v.as_str()).unwrap_or("other").to_string();
         if table.dim != config.embed_dim {
@@ -71,8 +87,9 @@ impl Predictor {
         let model = checkpoint::load(path, &config, &device)?;
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
         let folded = kernel.fold_all(&classes);
+        let class_table = Tensor::<2>::from_data(TensorData::new(classes, [categories.len() + 1, config.embed_dim]), &device);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, classes, table, categories, data_dir, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, data_dir, device })
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).
@@ -106,8 +123,7 @@ impl Predictor {
         let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
         let affinity = self.model.affinity.is_some().then(|| {
             let planes = Tensor::<4>::from_data(TensorData::new(planes, [1, 2, crop, crop]), &self.device);
-            let table = Tensor::<2>::from_data(TensorData::new(self.classes.clone(), [self.classes.len() / self.config.embed_dim, self.config.embed_dim]), &self.device);
-            self.model.affinity_tokens(planes, &sparse, goal.clone(), table)
+            self.model.affinity_tokens(planes, &sparse, goal.clone(), self.class_table.clone())
         });
         let p: Vec<f32> = burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32");
         let mut out = vec![0f32; m * m];

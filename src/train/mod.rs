@@ -489,7 +489,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             load_kernel_moments(k, &resume_dir.join(&st.dir).join("patch_adam.safetensors"), time)?;
         }
     }
-    let table_t = || Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
+    let table_t = Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
     // The run records absolute paths, so `ovexp-eval` finds the dataset and table from any folder.
     let mut recorded = cfg.clone();
     recorded.data.dir = absolute(&cfg.data.dir)?;
@@ -568,7 +568,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 let (lv, grads) = match (kernel.as_mut(), &b.plan) {
                     (Some(k), Some(plan)) => {
                         let tokens = kernel_tokens(k, plan, &classes, b.n, &cfg.model, &device);
-                        let affinity = current.affinity_tokens(x, &b.sparse, g.clone(), table_t());
+                        let affinity = current.affinity_tokens(x, &b.sparse, g.clone(), table_t.clone());
                         let out = crate::model::host::forward_backward(&current, tokens, g, affinity, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
                         if out.loss.is_finite() {
                             k.backward(plan, &out.dtokens);
@@ -577,7 +577,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                         (out.loss, out.grads)
                     }
                     _ => {
-                        let loss = bce_with_logits(current.forward_sparse(x, &b.sparse, g, table_t()), y, pos_weight);
+                        let loss = bce_with_logits(current.forward_sparse(x, &b.sparse, g, table_t.clone()), y, pos_weight);
                         let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
                         (lv, GradientsParams::from_grads(loss.backward(), &current))
                     }
