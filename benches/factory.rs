@@ -118,4 +118,32 @@ fn main() {
     line("store.bytes_per_standalone_final_map", &config, &alone, "bytes", 1);
     line("store.peanut_savez_bytes_per_map", &config, &peanut, "bytes", 1);
     line("store.dense_mb_per_map", &config, &dense_mb, "MB", 1);
+    coverage(vocab, &cfg, quick);
+}
+
+/// Floor coverage (explored ∩ navigable floor ÷ floor, [`ovexp::plan::floor_coverage`]) of the
+/// factory's episodes over a fixed set of procedural houses (seed 7, the first 12; 4 episodes
+/// each): the distribution's minimum, p10 and median.
+fn coverage(vocab: &Vocabulary, cfg: &GenerateConfig, quick: bool) {
+    let (houses, episodes) = if quick { (2, 2) } else { (12, 4) };
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let mut values: Vec<f64> = (0..houses)
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let house = ovexp::synth::generate(7, i, vocab);
+            let path = house.write(dir.path()).expect("write house");
+            let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
+            let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
+            let nav = NavGrid::build(&sc, &cfg.agent);
+            let spans = SpanScene::from_scene(&sc);
+            let labels = sc.label_table();
+            let world = EpisodeWorld { scene: &sc, nav: &nav, spans: &spans, labels: &labels, categories: vocab.len() };
+            (0..episodes).map(|e| run_episode(&world, cfg, &house.id, e).unwrap().entry.floor_coverage as f64).collect::<Vec<_>>()
+        })
+        .collect();
+    values.sort_by(f64::total_cmp);
+    let config = format!("{{\"houses\":{houses},\"house_seed\":7,\"episodes_per_house\":{episodes},\"steps\":{}}}", cfg.steps);
+    line("factory.floor_coverage", &config, &values, "fraction", rayon::current_num_threads());
+    let p10 = values[((values.len() as f64 * 0.1).floor() as usize).min(values.len() - 1)];
+    line("factory.floor_coverage_p10", &config, &[p10], "fraction", rayon::current_num_threads());
 }

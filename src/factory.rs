@@ -235,6 +235,7 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
         steps: stored,
         skipped_snapshots: skipped,
         explored_cells_final: map.explored_cells() as u64,
+        floor_coverage: crate::plan::floor_coverage(&map, world.nav),
     };
     Ok(EpisodeOutput { entry, record, steps: cfg.steps })
 }

@@ -35,6 +35,7 @@ pub mod inspect;
 pub mod io;
 pub mod mapping;
 pub mod model;
+pub mod plan;
 pub mod render;
 pub mod scene;
 pub mod sim;

@@ -61,6 +61,10 @@ pub struct EpisodeEntry {
     /// Input snapshots dropped for too little explored area.
     pub skipped_snapshots: u32,
     pub explored_cells_final: u64,
+    /// Fraction of the scene's navigable floor explored by the end of the episode
+    /// ([`crate::plan::floor_coverage`]; 0 in datasets written before it was recorded).
+    #[serde(default)]
+    pub floor_coverage: f32,
 }
 
 /// Totals of a dataset.
