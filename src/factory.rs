@@ -22,10 +22,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
+use crate::plan::{ExploreConfig, Explorer, frontier_goal};
 use crate::scene::{self, LoadOptions, Scene, SceneSource};
-use crate::sim::explore::{ExploreConfig, Explorer};
 use crate::sim::sensor::{self, CameraConfig, SpanScene};
-use crate::sim::{AgentConfig, NavGrid, Pose};
+use crate::sim::{Action, AgentConfig, NavGrid, Pose};
 use crate::store::{DatasetSummary, EpisodeEntry, MANIFEST_FORMAT, MANIFEST_VERSION, Manifest, RecordEncoder, SceneEntry, VocabInfo};
 use crate::vocab::Vocabulary;
 use crate::{Error, Result};
@@ -90,9 +90,10 @@ impl GenerateConfig {
         if !(self.map.size >= 16 && self.map.size <= 4096) || !(self.map.cell > 0.0) {
             return bad(format!("map size {} / cell {} m are not usable", self.map.size, self.map.cell));
         }
-        if self.map.size % self.explore.coarse.max(1) != 0 {
-            return bad(format!("map size {} must be a multiple of explore.coarse {}", self.map.size, self.explore.coarse));
+        if self.map.size % crate::plan::CELLS != 0 {
+            return bad(format!("map size {} must be a multiple of the planning grid's {} cells", self.map.size, crate::plan::CELLS));
         }
+        self.explore.validate().map_err(Error::Config)?;
         if self.camera.width == 0 || self.camera.height == 0 || !(self.camera.hfov_degrees > 1.0 && self.camera.hfov_degrees < 179.0) {
             return bad("camera width/height must be positive and hfov_degrees in (1, 179)".into());
         }
@@ -174,7 +175,14 @@ pub struct EpisodeOutput {
     pub steps: usize,
 }
 
-/// Runs one exploration episode and encodes its record.
+/// The seed of an episode's explorer (its random turns) from the episode's seed: the
+/// evaluation's FBE agent, seeded the same, walks the same path ([`crate::eval::nav`]).
+pub fn explorer_seed(episode_seed: u64) -> u64 {
+    crate::io::hash_seed(&[b"explorer", &episode_seed.to_le_bytes()])
+}
+
+/// Runs one exploration episode with the frontier explorer ([`crate::plan`]: the same agent as
+/// the evaluation's FBE baseline) and encodes its record.
 pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, episode: u32) -> Result<EpisodeOutput> {
     let seed = crate::io::hash_seed(&[&cfg.seed.to_le_bytes(), scene_id.as_bytes(), &episode.to_le_bytes()]);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -188,7 +196,7 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
     let start = pose;
     let frame = MapFrame { center_x: x, center_z: z, size: cfg.map.size, cell: cfg.map.cell };
     let mut map = CategoricalMap::new(frame, world.categories);
-    let mut explorer = Explorer::new(cfg.explore, ChaCha8Rng::seed_from_u64(rng.random()));
+    let mut explorer = Explorer::new(cfg.explore, explorer_seed(seed));
     let mut hits = Vec::with_capacity(cfg.camera.width * cfg.camera.height);
     let mut scratch = FrameCounts::default();
     let floor = world.nav.floor;
@@ -203,12 +211,20 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
     let wanted = cfg.snapshot_steps();
     let mut stored = Vec::new();
     let mut skipped = 0u32;
-    let mut collided = false;
     for step in 1..=cfg.steps {
-        let action = explorer.act(&map, pose, collided);
-        let (p, c) = world.nav.step(pose, action, &cfg.agent);
+        let mut plan = explorer.begin(&map, pose);
+        let action = match &mut plan {
+            Some(plan) => {
+                let (action, _) = explorer.explore(plan, &map, pose, &mut |grid, agent, _| frontier_goal(grid, agent));
+                explorer.finish(action)
+            }
+            None => Action::TurnLeft,
+        };
+        let (p, collided) = world.nav.step(pose, action, &cfg.agent);
+        if let Some(plan) = &plan {
+            explorer.outcome(plan, &map, pose, collided);
+        }
         pose = p;
-        collided = c;
         observe(&mut map, pose, &mut hits);
         trajectory.push(pose);
         if wanted.contains(&(step as u32)) {
@@ -259,9 +275,19 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     // The folder's config must match (a different config means a different dataset).
     let cfg_path = job.out.join("config.json");
     let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?;
-    let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses});
+    let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses, "explorer_version": crate::plan::EXPLORER_VERSION});
     if cfg_path.exists() {
         let old: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, e.to_string()))?;
+        let old_explorer = old.get("explorer_version").and_then(|v| v.as_u64()).unwrap_or(1);
+        if old_explorer != crate::plan::EXPLORER_VERSION as u64 {
+            return Err(Error::format(
+                &cfg_path,
+                format!(
+                    "this folder was generated by explorer version {old_explorer}, this build explores with version {}: its episodes walk other paths, so new ones cannot be added to it; use a new --out",
+                    crate::plan::EXPLORER_VERSION
+                ),
+            ));
+        }
         if old != identity {
             return Err(Error::format(&cfg_path, "this folder was generated with different settings (config, vocabulary or scenes); use a new --out or the same options"));
         }
@@ -448,9 +474,7 @@ impl Progress {
         let tty = std::io::stderr().is_terminal();
         let bar = (enabled && tty).then(|| {
             let b = indicatif::ProgressBar::new(total);
-            b.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  ETA {eta}").expect("valid template"),
-            );
+            b.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  ETA {eta}").expect("valid template"));
             b
         });
         Progress { bar, plain: enabled && !tty, total, count: AtomicUsize::new(0), maps: AtomicUsize::new(0), start: Instant::now() }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode_with};
+use super::nav::{GoalClass, NavConfig, NavEpisode, NavResult, NavWorld, Recording, run_episode_with};
 use super::policy::{GoalPolicy, Predictor};
 use super::prior::CooccurrencePrior;
 use super::report;
@@ -82,7 +82,9 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         (None, _, Some(prior)) => GoalPolicy::Prior(prior),
         (None, "fbe", _) => GoalPolicy::Frontier,
         (None, "random", _) => GoalPolicy::Random,
-        (None, other, _) => return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence"))),
+        (None, other, _) => {
+            return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence")));
+        }
     };
     let (class, split) = match vocab.find(&job.goal).map(|(l, _)| l) {
         Some(Label::Category(k)) => (GoalClass::Category(k), "seen"),
@@ -90,7 +92,8 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         _ => {
             return Err(Error::Config(format!(
                 "goal {:?} is not a category of vocabulary {}: the simulator's detector and success need a labelled class; use a category name and give free text with --goal-text",
-                job.goal, vocab.name()
+                job.goal,
+                vocab.name()
             )));
         }
     };
@@ -123,7 +126,15 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
             let cell = world.nav.cell_of(x, z);
             let dist = world.distance_to_success(class, &job.nav);
             let shortest = cell.map_or(f32::INFINITY, |c| dist[c]);
-            NavEpisode { scene: id.clone(), id: 0, start: Pose { x, z, heading: crate::sim::wrap_angle(deg.to_radians()) }, goal: class, goal_name: job.goal.clone(), split: split.into(), shortest }
+            NavEpisode {
+                scene: id.clone(),
+                id: 0,
+                start: Pose { x, z, heading: crate::sim::wrap_angle(deg.to_radians()) },
+                goal: class,
+                goal_name: job.goal.clone(),
+                split: split.into(),
+                shortest,
+            }
         }
         None => world
             .episodes(&[(class, job.goal.clone(), split.to_string())], 1, job.seed, &job.nav)
@@ -134,11 +145,12 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
     let goal_points = world.goal_points(class);
     let mut frame_error = None;
     let every = job.every.max(1);
-    let r = run_episode_with(&world, &ep, &policy, &goal, &job.nav, job.seed, true, every, &mut |r| {
+    let mut on_frame = |r: &NavResult| {
         if frame_error.is_none() {
             frame_error = report::render_episode(r, &goal_points, &job.out.join(format!("frame-{:04}.png", r.steps))).err();
         }
-    });
+    };
+    let r = run_episode_with(&world, &ep, &policy, &goal, &job.nav, job.seed, Recording { keep: true, every, on_frame: &mut on_frame });
     if let Some(e) = frame_error {
         return Err(e);
     }

@@ -21,7 +21,6 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::scene::{self, LoadOptions};
-use crate::sim::geodesic_distance;
 use crate::store::Dataset;
 use crate::vocab::Vocabulary;
 use crate::{Error, Result};
@@ -89,7 +88,9 @@ fn convert_episode(world: &mut NavWorld, e: &episodes::ObjectNavEpisode, id: u32
             (GoalClass::Category(k), if seen { "seen" } else { "unseen" })
         }
         Some(crate::vocab::Label::Unseen(u)) => (GoalClass::Unseen(u), "unseen"),
-        _ => return Err(format!("category {:?} is not in vocabulary {}", e.category, vocab.name())),
+        _ => {
+            return Err(format!("category {:?} is not in vocabulary {}", e.category, vocab.name()));
+        }
     };
     let Some(cell) = world.nav.cell_of(e.start.x, e.start.z).filter(|&c| world.nav.navigable[c]) else {
         return Err(format!("start ({:.2}, {:.2}, {:.2}) is not navigable on our grid", e.start.x, e.start_height, e.start.z));
@@ -181,7 +182,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let first = Predictor::load(&checkpoints[0])?;
     let data = match (&job.data, &first.data_dir) {
         (Some(d), _) | (None, Some(d)) => d.clone(),
-        (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
+        (None, None) => {
+            return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data"));
+        }
     };
     let ds = Dataset::open(&data)?;
     // Every checkpoint must have been trained on this dataset's categories (channel order), checked
@@ -191,7 +194,10 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         if categories != ds.manifest.vocab.categories {
             return Err(Error::format(
                 &cfg_path,
-                format!("its vocabulary differs from the dataset's ({}): the checkpoint was trained on other categories; evaluate it on its own dataset or pass the matching --data", ds.root.join("manifest.json").display()),
+                format!(
+                    "its vocabulary differs from the dataset's ({}): the checkpoint was trained on other categories; evaluate it on its own dataset or pass the matching --data",
+                    ds.root.join("manifest.json").display()
+                ),
             ));
         }
     }
@@ -240,7 +246,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         // one world per (scene, floor)
         let mut keys: Vec<(usize, usize)> = Vec::new();
         for (i, e) in set.episodes.iter().enumerate() {
-            let Some(si) = scenes.iter().position(|(id, _)| id == &e.scene) else { continue };
+            let Some(si) = scenes.iter().position(|(id, _)| id == &e.scene) else {
+                continue;
+            };
             let sc = &scenes[si].1;
             let floor = (0..sc.floors.len()).min_by(|&a, &b| (sc.floors[a] - e.start_height).abs().total_cmp(&(sc.floors[b] - e.start_height).abs())).unwrap_or(0);
             let wi = match keys.iter().position(|&k| k == (si, floor)) {
@@ -284,11 +292,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
     let run_nav = |policy: &GoalPolicy, goal_of: GoalOf, keep: usize| -> Result<Vec<NavResult>> {
-        episodes
-            .par_iter()
-            .enumerate()
-            .map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(&e.goal_name)?, &job.nav, job.seed, i < keep)))
-            .collect()
+        episodes.par_iter().enumerate().map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(&e.goal_name)?, &job.nav, job.seed, i < keep))).collect()
     };
     let mut rows = Vec::new();
     let mut results: Vec<NavResult> = Vec::new();
@@ -316,8 +320,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     n_episodes += fbe_nav.len();
     summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
     let prior_goal = |name: &str| prior.goal_weights(name);
-    let baselines: [(&str, GoalPolicy, GoalOf); 2] =
-        [("random", GoalPolicy::Random, &|_: &str| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
+    let baselines: [(&str, GoalPolicy, GoalOf); 2] = [("random", GoalPolicy::Random, &|_: &str| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
     for (method, policy, goal_of) in baselines {
         let res = run_nav(&policy, goal_of, 0)?;
         n_episodes += res.len();
@@ -376,49 +379,4 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     Ok(report)
 }
 
-/// Long-term goal (paper Eq. 6, PEANUT `update_global_goal`): `argmax σ(P) · exp(−d / λ)` over
-/// unexplored cells reachable from the agent, `d` the geodesic distance on the agent's own
-/// passable grid. `prob` are probabilities (already sigmoid), `cell` the cell size and
-/// `lambda` λ in metres (PEANUT: 5 m). Ties go to the lower cell index. `None` if no unexplored
-/// cell is reachable.
-pub fn select_long_term_goal(prob: &[f32], passable: &[bool], explored: &[bool], width: usize, depth: usize, agent: usize, cell: f32, lambda: f32) -> Option<usize> {
-    let dist = geodesic_distance(passable, width, depth, &[agent]);
-    let mut best: Option<(f32, usize)> = None;
-    for c in 0..prob.len().min(dist.len()) {
-        if explored[c] || !dist[c].is_finite() {
-            continue;
-        }
-        let v = prob[c] * (-(dist[c] * cell) / lambda).exp();
-        if best.map(|(b, _)| v > b).unwrap_or(true) {
-            best = Some((v, c));
-        }
-    }
-    best.map(|(_, c)| c)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn flat_probability_prefers_the_nearest_cell_and_large_lambda_the_likeliest() {
-        let (w, d) = (30, 1);
-        let passable = vec![true; w * d];
-        let mut explored = vec![false; w * d];
-        explored[..5].iter_mut().for_each(|e| *e = true); // agent region explored
-        let agent = 2;
-        let flat = vec![0.5f32; w];
-        assert_eq!(select_long_term_goal(&flat, &passable, &explored, w, d, agent, 0.05, 5.0), Some(5), "nearest unexplored cell");
-        let mut peaked = vec![0.1f32; w];
-        peaked[25] = 0.9;
-        assert_eq!(select_long_term_goal(&peaked, &passable, &explored, w, d, agent, 0.05, 1e6), Some(25), "λ → ∞: most likely cell");
-        assert_eq!(select_long_term_goal(&peaked, &passable, &explored, w, d, agent, 0.05, 0.05), Some(5), "λ small: nearest");
-        // an unreachable high-probability cell is never chosen
-        let mut walls = passable.clone();
-        walls[20] = false;
-        // reachable unexplored cells are 5..20, all at 0.1: the nearest wins
-        assert_eq!(select_long_term_goal(&peaked, &walls, &explored, w, d, agent, 0.05, 1e6), Some(5));
-        let all_explored = vec![true; w];
-        assert_eq!(select_long_term_goal(&flat, &passable, &all_explored, w, d, agent, 0.05, 5.0), None);
-    }
-}
+pub use crate::plan::select_long_term_goal;

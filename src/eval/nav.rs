@@ -1,22 +1,24 @@
 //! Closed-loop ObjectNav in our simulator: episodes (seeded start and goal, exact geodesic
 //! shortest path to the nearest success cell), the agent loop (map with the factory's sensor and
-//! mapping; a long-term goal every 10 steps or on arrival; once the goal category is in the
-//! agent's map, walk to it and stop), and the metrics Success, SPL and distance to goal.
+//! mapping; the factory's explorer ([`crate::plan::Explorer`]) with the policy's long-term
+//! goals; once the goal is detected, walk to it and stop), and the metrics Success, SPL and
+//! distance to goal.
 //!
 //! Success (Habitat ObjectNav): stop within 1 m of an instance of the goal category with a line
 //! of sight to it. Success cells are precomputed per goal on the navigation grid from the
 //! ground-truth map: navigable cells within 1 m of a goal cell whose straight line to it crosses
 //! no obstacle other than the goal object itself.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeSet, HashMap, HashSet};
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::policy::{COARSE, Coarse, GoalPolicy, Navigator, Visited, long_term_goal};
+use super::policy::{GoalPolicy, long_term_goal};
 use super::stats::{self, Interval};
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
+use crate::plan::{ExploreConfig, Explorer, Step};
 use crate::scene::Scene;
 use crate::sim::sensor::{self, CameraConfig, SpanScene};
 use crate::sim::{Action, AgentConfig, NavGrid, Pose, geodesic_distance};
@@ -29,17 +31,12 @@ pub struct NavConfig {
     pub max_steps: usize,
     /// Stop within this distance of the goal with line of sight = success (m).
     pub success_distance: f32,
-    /// A new long-term goal every this many steps …
-    pub goal_every: usize,
-    /// … or when within this distance of the current one (m).
-    pub goal_reached: f32,
     /// The agent calls stop when its map shows the goal category this close (m).
     pub stop_distance: f32,
     /// Episodes start at least this far (geodesic) from success (m).
     pub min_start_distance: f32,
-    /// Cells this close to a past position count as explored for goal selection (m; see
-    /// [`Visited`]).
-    pub visited_radius: f32,
+    /// The explorer (the map factory's: long-term goal interval, arrival distance, …).
+    pub explore: ExploreConfig,
     pub agent: AgentConfig,
     pub camera: CameraConfig,
     pub map: MapConfig,
@@ -50,11 +47,9 @@ impl Default for NavConfig {
         NavConfig {
             max_steps: 500,
             success_distance: 1.0,
-            goal_every: 10,
-            goal_reached: 0.75,
             stop_distance: 0.8,
             min_start_distance: 1.5,
-            visited_radius: 1.0,
+            explore: ExploreConfig::default(),
             agent: AgentConfig::default(),
             camera: CameraConfig::default(),
             map: MapConfig::default(),
@@ -94,7 +89,9 @@ pub fn goal_cells(scene: &Scene, frame: MapFrame, cfg: &MapConfig, floor: f32) -
     for z in 0..g.dims[2] {
         for x in 0..g.dims[0] {
             let (wx, wz) = (g.origin[0] + (x as f32 + 0.5) * g.size, g.origin[2] + (z as f32 + 0.5) * g.size);
-            let Some(cell) = frame.cell_of(wx, wz) else { continue };
+            let Some(cell) = frame.cell_of(wx, wz) else {
+                continue;
+            };
             for &v in &g.column(x, z)[lo..hi] {
                 if let Some(k) = labels.get(v as usize).and_then(GoalClass::of) {
                     sets.entry(k).or_default().insert(cell);
@@ -184,14 +181,18 @@ impl<'a> NavWorld<'a> {
             .copied()
             .filter(|&c| {
                 let (r, col) = (c as usize / m, c as usize % m);
-                [(r.wrapping_sub(1), col), (r + 1, col), (r, col.wrapping_sub(1)), (r, col + 1)].iter().any(|&(rr, cc)| rr >= m || cc >= m || !goal.contains(&((rr * m + cc) as u32)))
+                [(r.wrapping_sub(1), col), (r + 1, col), (r, col.wrapping_sub(1)), (r, col + 1)]
+                    .iter()
+                    .any(|&(rr, cc)| rr >= m || cc >= m || !goal.contains(&((rr * m + cc) as u32)))
             })
             .collect();
         let reach = (cfg.success_distance / self.nav.cell).ceil() as isize;
         let mut ok = vec![false; self.nav.navigable.len()];
         for &g in &boundary {
             let (gx, gz) = gt.frame.center(g);
-            let Some(gc) = self.nav.cell_of(gx, gz) else { continue };
+            let Some(gc) = self.nav.cell_of(gx, gz) else {
+                continue;
+            };
             let (gi, gj) = ((gc % self.nav.width) as isize, (gc / self.nav.width) as isize);
             for dj in -reach..=reach {
                 for di in -reach..=reach {
@@ -296,14 +297,29 @@ pub struct NavResult {
 /// Runs one episode with `policy`. `goal` is the goal embedding given to a model policy.
 /// `keep` keeps the final map, probabilities and trajectory for rendering.
 pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> NavResult {
-    run_episode_with(world, ep, policy, goal, cfg, seed, keep, 0, &mut |_| {})
+    run_episode_with(world, ep, policy, goal, cfg, seed, Recording { keep, every: 0, on_frame: &mut |_| {} })
 }
 
-/// [`run_episode`], calling `on_frame` with the episode so far (map, trajectory, actions,
-/// probabilities, goals: as with `keep`) after every `every` steps (never when 0) — what
-/// `ovexp-eval episode` renders step by step.
-#[allow(clippy::too_many_arguments)]
-pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool, every: usize, on_frame: &mut dyn FnMut(&NavResult)) -> NavResult {
+/// What [`run_episode_with`] keeps of an episode for rendering.
+pub struct Recording<'f> {
+    /// Keep the map, trajectory, actions, probabilities and long-term goals.
+    pub keep: bool,
+    /// Call `on_frame` with the episode so far after every this many steps (never when 0).
+    pub every: usize,
+    pub on_frame: &'f mut dyn FnMut(&NavResult),
+}
+
+/// The seed of an episode's explorer: the factory's [`crate::factory::explorer_seed`] of
+/// `seed ^ hash(scene/id)`, so the evaluation's FBE agent and a factory episode with that
+/// episode seed walk the same path from the same start.
+pub fn episode_explorer_seed(seed: u64, ep: &NavEpisode) -> u64 {
+    crate::factory::explorer_seed(seed ^ crate::io::hash64(format!("{}/{}", ep.scene, ep.id).as_bytes()))
+}
+
+/// [`run_episode`], calling `rec.on_frame` with the episode so far (map, trajectory, actions,
+/// probabilities, goals: as with `keep`) every `rec.every` steps — what `ovexp-eval episode`
+/// renders step by step.
+pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, rec: Recording) -> NavResult {
     let computed;
     let dist: &[f32] = match world.to_success.get(&ep.goal) {
         Some(d) => d,
@@ -312,168 +328,180 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
             &computed
         }
     };
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ crate::io::hash64(format!("{}/{}", ep.scene, ep.id).as_bytes()));
-    let frame = MapFrame { center_x: ep.start.x, center_z: ep.start.z, size: cfg.map.size, cell: cfg.map.cell };
-    let mut map = CategoricalMap::new(frame, world.categories);
-    let (mut hits, mut scratch) = (Vec::new(), FrameCounts::default());
-    let floor = world.nav.floor;
-    // The goal detector: cells where the camera saw an instance of the goal class (an oracle
-    // open-vocabulary detector; for training categories it marks what the map's channel marks).
-    let mut detected: std::collections::BTreeSet<u32> = Default::default();
-    let cat_lo = floor + cfg.map.category_min;
-    let mut observe = |map: &mut CategoricalMap, detected: &mut std::collections::BTreeSet<u32>, pose: Pose| {
-        hits.clear();
-        sensor::render(&world.spans, &cfg.camera, pose, floor, &mut hits);
-        map.integrate(&cfg.map, cfg.camera.camera_height, &hits, &world.labels, floor, (pose.x, pose.z), &mut scratch);
-        for h in hits.iter().filter(|h| h.y >= cat_lo) {
-            if world.labels.get(h.id as usize).and_then(GoalClass::of) == Some(ep.goal) {
-                detected.extend(map.frame.cell_of(h.x, h.z));
-            }
-        }
-    };
-    let mut pose = ep.start;
-    observe(&mut map, &mut detected, pose);
-    let mut trajectory = vec![pose];
-    let mut actions = Vec::new();
-    let mut nav = Navigator::default();
-    let (mut ltg, mut since_goal) = (None::<usize>, 0usize);
-    let mut path = 0.0f64;
-    let mut called_stop = false;
-    let mut last_prob = None;
-    let mut goals_chosen = Vec::new();
-    let mut stuck = 0usize;
-    let mut steps = 0;
-    let mut visited = Visited::new(map.frame.size / COARSE, cfg.visited_radius / (cfg.map.cell * COARSE as f32));
-    while steps < cfg.max_steps {
-        let m = map.frame.size;
-        let Some(agent_cell) = map.frame.cell_of(pose.x, pose.z).map(|c| c as usize) else { break };
-        let mut coarse = Coarse::new(&map, &nav.collisions);
-        let agent = coarse.of(agent_cell, m);
-        coarse.free(agent);
-        visited.visit(agent);
-        coarse.add_visited(&visited);
-        // The goal detected: go there and stop when close.
-        let seen: Vec<u32> = detected.iter().copied().collect();
-        let action = if !seen.is_empty() {
-            let near = seen.iter().map(|&c| {
-                let (x, z) = map.frame.center(c);
-                ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt()
-            });
-            if near.fold(f32::INFINITY, f32::min) <= cfg.stop_distance {
-                Some(Action::Stop)
-            } else {
-                // Walk to where stopping would be allowed: planning cells within the stop
-                // distance of the goal (the object's own cells are obstacles).
-                let targets = coarse.near(seen.iter().map(|&c| coarse.of(c as usize, m)), cfg.stop_distance - coarse.cell);
-                nav.act(&coarse, &map, pose, agent, &targets)
-            }
-        } else {
-            None
+    let mut run = EpisodeRun::start(world, ep, cfg, episode_explorer_seed(seed, ep));
+    while run.steps < cfg.max_steps {
+        let Some((action, plan)) = run.decide(policy, goal, rec.keep) else {
+            break;
         };
-        // Explore: the goal is not on the map yet, or no place near it is reachable.
-        let action = if let Some(a) = action {
-            a
-        } else {
-            let reached = ltg.is_some_and(|g| {
-                let (x, z) = map.frame.center(coarse.center(g, m) as u32);
-                ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt() <= cfg.goal_reached
-            });
-            if ltg.is_none() || since_goal >= cfg.goal_every || reached {
-                coarse.exclude_near(agent, cfg.goal_reached);
-                let (g, prob) = long_term_goal(policy, &map, &coarse, agent, goal, &mut rng);
-                ltg = g;
-                since_goal = 0;
-                if keep {
-                    if let Some(g) = g {
-                        goals_chosen.push(coarse.center(g, m));
-                    }
-                    if prob.is_some() {
-                        last_prob = prob;
-                    }
-                }
-            }
-            since_goal += 1;
-            match ltg {
-                Some(g) => match nav.act(&coarse, &map, pose, agent, &[g]) {
-                    Some(a) => a,
-                    None => {
-                        ltg = None;
-                        Action::TurnLeft
-                    }
-                },
-                None => Action::TurnLeft,
-            }
-        };
-        steps += 1;
+        run.steps += 1;
         if action == Action::Stop {
-            called_stop = true;
-            if keep {
-                actions.push(action);
+            run.called_stop = true;
+            if rec.keep {
+                run.trace.actions.push(action);
             }
             break;
         }
-        // Stuck against something the map does not show: turn away.
-        let action = if stuck >= 3 {
-            stuck = 0;
-            ltg = None;
-            if rng.random_bool(0.5) { Action::TurnLeft } else { Action::TurnRight }
-        } else {
-            action
+        run.act(action, &plan, rec.keep);
+        if rec.every > 0 && run.steps % rec.every == 0 {
+            (rec.on_frame)(&run.result(policy, dist, Some(run.trace.clone())));
+        }
+    }
+    let kept = rec.keep.then(|| std::mem::take(&mut run.trace));
+    run.result(policy, dist, kept)
+}
+
+/// What an episode keeps for rendering.
+#[derive(Clone, Default)]
+struct Trace {
+    trajectory: Vec<Pose>,
+    actions: Vec<Action>,
+    last_probabilities: Option<Vec<f32>>,
+    map: Option<CategoricalMap>,
+    long_term_goals: Vec<usize>,
+}
+
+/// An episode in progress: the agent's map, what its goal detector saw, its pose and path.
+struct EpisodeRun<'w> {
+    world: &'w NavWorld<'w>,
+    ep: &'w NavEpisode,
+    cfg: &'w NavConfig,
+    map: CategoricalMap,
+    /// Cells where the camera saw an instance of the goal class (an oracle open-vocabulary
+    /// detector; for training categories it marks what the map's channel marks).
+    detected: BTreeSet<u32>,
+    hits: Vec<sensor::Hit>,
+    scratch: FrameCounts,
+    explorer: Explorer,
+    pose: Pose,
+    path: f64,
+    steps: usize,
+    called_stop: bool,
+    trace: Trace,
+}
+
+impl<'w> EpisodeRun<'w> {
+    fn start(world: &'w NavWorld<'w>, ep: &'w NavEpisode, cfg: &'w NavConfig, explorer_seed: u64) -> Self {
+        let frame = MapFrame { center_x: ep.start.x, center_z: ep.start.z, size: cfg.map.size, cell: cfg.map.cell };
+        let mut run = EpisodeRun {
+            world,
+            ep,
+            cfg,
+            map: CategoricalMap::new(frame, world.categories),
+            detected: BTreeSet::new(),
+            hits: Vec::new(),
+            scratch: FrameCounts::default(),
+            explorer: Explorer::new(cfg.explore, explorer_seed),
+            pose: ep.start,
+            path: 0.0,
+            steps: 0,
+            called_stop: false,
+            trace: Trace { trajectory: vec![ep.start], ..Trace::default() },
         };
-        let (p, collided) = world.nav.step(pose, action, &cfg.agent);
-        if collided {
-            stuck += 1;
-            nav.collided(&coarse, &map, pose, agent);
-        } else {
-            stuck = 0;
+        run.observe();
+        run
+    }
+
+    /// Renders the camera at the current pose into the map and the goal detector.
+    fn observe(&mut self) {
+        let (world, cfg, pose) = (self.world, self.cfg, self.pose);
+        let floor = world.nav.floor;
+        self.hits.clear();
+        sensor::render(&world.spans, &cfg.camera, pose, floor, &mut self.hits);
+        self.map.integrate(&cfg.map, cfg.camera.camera_height, &self.hits, &world.labels, floor, (pose.x, pose.z), &mut self.scratch);
+        let cat_lo = floor + cfg.map.category_min;
+        for h in self.hits.iter().filter(|h| h.y >= cat_lo) {
+            if world.labels.get(h.id as usize).and_then(GoalClass::of) == Some(self.ep.goal) {
+                self.detected.extend(self.map.frame.cell_of(h.x, h.z));
+            }
         }
-        path += (((p.x - pose.x).powi(2) + (p.z - pose.z).powi(2)) as f64).sqrt();
-        pose = p;
-        observe(&mut map, &mut detected, pose);
+    }
+
+    /// The next action (`None` when the agent left its map): once the goal is detected, walk
+    /// to a place near it and stop there; otherwise explore with `policy`'s long-term goals.
+    fn decide(&mut self, policy: &GoalPolicy, goal: &[f32], keep: bool) -> Option<(Action, Step)> {
+        let mut plan = self.explorer.begin(&self.map, self.pose)?;
+        let action = self.towards_detected(&plan).unwrap_or_else(|| {
+            let m = self.map.frame.size;
+            let map = &self.map;
+            let mut prob = None;
+            let (action, chose) = self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| {
+                let (g, p) = long_term_goal(policy, map, grid, agent, goal, rng);
+                prob = p;
+                g
+            });
+            if keep && chose {
+                self.trace.long_term_goals.extend(self.explorer.goal().map(|g| plan.grid.center(g, m)));
+                if prob.is_some() {
+                    self.trace.last_probabilities = prob;
+                }
+            }
+            action
+        });
+        Some((self.explorer.finish(action), plan))
+    }
+
+    /// Stop when the map shows the goal within the stop distance, else walk to where stopping
+    /// would be allowed (planning cells within the stop distance of the goal: the object's own
+    /// cells are obstacles); `None` while the goal is not detected or no such place is reachable.
+    fn towards_detected(&mut self, plan: &Step) -> Option<Action> {
+        if self.detected.is_empty() {
+            return None;
+        }
+        let (map, pose) = (&self.map, self.pose);
+        let near = self.detected.iter().map(|&c| {
+            let (x, z) = map.frame.center(c);
+            ((x - pose.x).powi(2) + (z - pose.z).powi(2)).sqrt()
+        });
+        if near.fold(f32::INFINITY, f32::min) <= self.cfg.stop_distance {
+            return Some(Action::Stop);
+        }
+        let m = map.frame.size;
+        let targets = plan.grid.near(self.detected.iter().map(|&c| plan.grid.of(c as usize, m)), self.cfg.stop_distance - plan.grid.cell);
+        self.explorer.walk_to(plan, map, pose, &targets)
+    }
+
+    /// Runs `action` in the simulator, then observes.
+    fn act(&mut self, action: Action, plan: &Step, keep: bool) {
+        let (p, collided) = self.world.nav.step(self.pose, action, &self.cfg.agent);
+        self.explorer.outcome(plan, &self.map, self.pose, collided);
+        self.path += (((p.x - self.pose.x).powi(2) + (p.z - self.pose.z).powi(2)) as f64).sqrt();
+        self.pose = p;
+        self.observe();
         if keep {
-            trajectory.push(pose);
-            actions.push(action);
-        }
-        if every > 0 && steps % every == 0 {
-            let kept = (trajectory.clone(), actions.clone(), last_prob.clone(), map.clone(), goals_chosen.clone());
-            on_frame(&finish(world, ep, policy, dist, pose, false, path, steps, Some(kept)));
+            self.trace.trajectory.push(p);
+            self.trace.actions.push(action);
         }
     }
-    finish(world, ep, policy, dist, pose, called_stop, path, steps, keep.then_some((trajectory, actions, last_prob, map, goals_chosen)))
-}
 
-type Kept = (Vec<Pose>, Vec<Action>, Option<Vec<f32>>, CategoricalMap, Vec<usize>);
-
-/// The result of an episode ending (or paused) at `pose` after `steps`.
-#[allow(clippy::too_many_arguments)]
-fn finish(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, dist: &[f32], pose: Pose, called_stop: bool, path: f64, steps: usize, kept: Option<Kept>) -> NavResult {
-    let end = world.nav.cell_of(pose.x, pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);
-    let success = called_stop && end == 0.0;
-    let shortest = ep.shortest as f64;
-    let (trajectory, actions, last_probabilities, map, long_term_goals) = match kept {
-        Some((t, a, p, m, g)) => (t, a, p, Some(m), g),
-        None => Default::default(),
-    };
-    NavResult {
-        scene: ep.scene.clone(),
-        episode: ep.id,
-        policy: policy.name(),
-        goal: ep.goal_name.clone(),
-        split: ep.split.clone(),
-        success,
-        spl: spl(success, shortest, path),
-        distance_to_goal: if end.is_finite() { end as f64 } else { shortest },
-        steps,
-        path_length: path,
-        called_stop,
-        trajectory,
-        actions,
-        last_probabilities,
-        map,
-        long_term_goals,
+    /// The result of the episode ending (or paused) now; `kept` is the trace to hand out.
+    fn result(&self, policy: &GoalPolicy, dist: &[f32], kept: Option<Trace>) -> NavResult {
+        let end = self.world.nav.cell_of(self.pose.x, self.pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);
+        let success = self.called_stop && end == 0.0;
+        let shortest = self.ep.shortest as f64;
+        let mut t = kept.unwrap_or_default();
+        if t.map.is_none() && !t.trajectory.is_empty() {
+            t.map = Some(self.map.clone());
+        }
+        NavResult {
+            scene: self.ep.scene.clone(),
+            episode: self.ep.id,
+            policy: policy.name(),
+            goal: self.ep.goal_name.clone(),
+            split: self.ep.split.clone(),
+            success,
+            spl: spl(success, shortest, self.path),
+            distance_to_goal: if end.is_finite() { end as f64 } else { shortest },
+            steps: self.steps,
+            path_length: self.path,
+            called_stop: self.called_stop,
+            trajectory: t.trajectory,
+            actions: t.actions,
+            last_probabilities: t.last_probabilities,
+            map: t.map,
+            long_term_goals: t.long_term_goals,
+        }
     }
 }
-
 /// Success weighted by path length (Anderson et al. 2018): `S · ℓ / max(p, ℓ)` for shortest
 /// path length `ℓ` and the agent's path length `p`.
 pub fn spl(success: bool, shortest: f64, path: f64) -> f64 {

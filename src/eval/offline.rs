@@ -14,11 +14,12 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::nav::{GoalClass, NavConfig, goal_cells};
-use super::policy::{Coarse, GoalPolicy, LAMBDA, coarse_probabilities, crop_window, long_term_goal};
-use super::stats::{self, Interval};
+use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
 use super::select_long_term_goal;
+use super::stats::{self, Interval};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
+use crate::plan::{LAMBDA, PlanGrid};
 use crate::scene::Scene;
 use crate::store::{Dataset, EpisodeMaps, SampleRef};
 
@@ -164,7 +165,15 @@ fn target(ep: &Episode, input: &crate::mapping::CategoricalMap, goal: GoalClass)
 /// With `not_in_view`, a goal already on the input map (a category channel with a cell of it) is
 /// not a case: in closed loop the detector has found it, so such cases say nothing about
 /// choosing where to explore (unseen-split goals are never on a map).
-pub fn cases(ds: &Dataset, scene_split: &str, splits: &[(String, Vec<(GoalClass, String)>)], truth: &Truth, limit: usize, seed: u64, not_in_view: bool) -> Result<Vec<OfflineCase>> {
+pub fn cases(
+    ds: &Dataset,
+    scene_split: &str,
+    splits: &[(String, Vec<(GoalClass, String)>)],
+    truth: &Truth,
+    limit: usize,
+    seed: u64,
+    not_in_view: bool,
+) -> Result<Vec<OfflineCase>> {
     let mut out = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut by_episode: Vec<Vec<SampleRef>> = Vec::new();
@@ -248,18 +257,20 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
         let maps = &ep.maps;
         let input = &maps.snapshots[case.sample.snapshot];
         let m = input.frame.size;
-        let Some(agent_cell) = maps.agent_cell(case.sample.snapshot) else { continue };
-        let mut coarse = Coarse::new(input, &Default::default());
-        let agent = coarse.of(agent_cell, m);
-        coarse.free(agent);
+        let Some(agent_cell) = maps.agent_cell(case.sample.snapshot) else {
+            continue;
+        };
+        let mut grid = PlanGrid::new(input, []);
+        let agent = grid.of(agent_cell, m);
+        grid.free(agent);
         let gt_cells: Vec<usize> = ep.goals.get(&case.goal).map(|v| v.iter().map(|&c| c as usize).collect()).unwrap_or_default();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ci as u64);
         let (ltg, prob) = match method {
             Method::GroundTruth => {
                 let mut p = vec![0f32; m * m];
                 gt_cells.iter().for_each(|&c| p[c] = 1.0);
-                let cp = coarse_probabilities(&p, m, coarse.side);
-                (select_long_term_goal(&cp, &coarse.passable, &coarse.explored, coarse.side, coarse.side, agent, coarse.cell, LAMBDA), None)
+                let cp = coarse_probabilities(&p, m, grid.side);
+                (select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, LAMBDA), None)
             }
             Method::Policy(policy) => {
                 let goal = match policy {
@@ -267,11 +278,11 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                     GoalPolicy::Prior(p) => p.goal_weights(&case.goal_name)?,
                     _ => Vec::new(),
                 };
-                long_term_goal(policy, input, &coarse, agent, &goal, &mut rng)
+                long_term_goal(policy, input, &grid, agent, &goal, &mut rng)
             }
         };
         let hit = ltg.is_some_and(|g| {
-            let c = coarse.center(g, m);
+            let c = grid.center(g, m);
             let reach = (1.0 / input.frame.cell) as isize;
             let (r, col) = ((c / m) as isize, (c % m) as isize);
             gt_cells.iter().any(|&t| {
@@ -281,7 +292,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
         });
         let scored = prob.map(|prob| {
             let crop = crop.min(m);
-            let (r0, c0) = crop_window(m, crop, coarse.center(agent, m));
+            let (r0, c0) = crop_window(m, crop, grid.center(agent, m));
             score_window(&prob, &target(ep, input, case.goal), input, m, (r0, c0), crop)
         });
         out.push(CaseScore { split: case.split.clone(), hit, scored });

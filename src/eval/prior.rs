@@ -71,11 +71,15 @@ impl CooccurrencePrior {
     pub fn goal_weights(&self, name: &str) -> Result<Vec<f32>> {
         let goal = match self.vocab.find(name) {
             Some((l @ (Label::Category(_) | Label::Unseen(_)), _)) => l,
-            _ => return Err(Error::Config(format!("goal {name:?} is not a category of vocabulary {}", self.vocab.name()))),
+            _ => {
+                return Err(Error::Config(format!("goal {name:?} is not a category of vocabulary {}", self.vocab.name())));
+            }
         };
         let mut w = vec![0f32; self.categories.len()];
         for (k, cat) in self.categories.iter().enumerate() {
-            let Some((label, _)) = self.vocab.find(cat) else { continue };
+            let Some((label, _)) = self.vocab.find(cat) else {
+                continue;
+            };
             if label == goal {
                 w[k] = 1.0;
                 continue;
@@ -199,7 +203,8 @@ mod tests {
     /// more often than on a flat prediction (FBE) or a random unexplored cell.
     #[test]
     fn the_prior_beats_fbe_and_random_when_the_goal_sits_next_to_its_cue() {
-        use crate::eval::policy::{Coarse, GoalPolicy, long_term_goal};
+        use crate::eval::policy::{GoalPolicy, long_term_goal};
+        use crate::plan::PlanGrid;
         use rand::{RngExt, SeedableRng};
         let p = prior();
         let v = Vocabulary::embedded();
@@ -232,13 +237,13 @@ mod tests {
                 map.semantic.insert((at(decoy + a, 55.0) as u32, bed), 255);
             }
             let toilet = at(cue, 68.0);
-            let mut coarse = Coarse::new(&map, &Default::default());
-            let agent = coarse.of((m / 2) * m + m / 2, m);
-            coarse.free(agent);
+            let mut grid = PlanGrid::new(&map, []);
+            let agent = grid.of((m / 2) * m + m / 2, m);
+            grid.free(agent);
             for (i, policy) in [GoalPolicy::Prior(&p), GoalPolicy::Frontier, GoalPolicy::Random].iter().enumerate() {
                 let goal = if i == 0 { w.clone() } else { Vec::new() };
-                let (g, _) = long_term_goal(policy, &map, &coarse, agent, &goal, &mut rng);
-                let g = coarse.center(g.expect("a frontier is reachable"), m);
+                let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, &mut rng);
+                let g = grid.center(g.expect("a frontier is reachable"), m);
                 let d2 = ((g / m) as f32 - (toilet / m) as f32).powi(2) + ((g % m) as f32 - (toilet % m) as f32).powi(2);
                 hits[i] += (d2.sqrt() <= 20.0) as usize;
             }

@@ -6,7 +6,6 @@
 //! the scene's lowest floor; heading 0 faces −z, positive turns are counter-clockwise seen from
 //! above (`turn_left`); `move_forward` is 0.25 m and does not slide along walls.
 
-pub mod explore;
 pub mod sensor;
 
 use std::collections::BinaryHeap;

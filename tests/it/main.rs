@@ -7,6 +7,7 @@ mod embed;
 mod episodes;
 mod eval_cli;
 mod exit_codes;
+mod explore;
 mod factory;
 mod faults;
 mod model;

@@ -1,0 +1,262 @@
+//! The planning grid: the agent's categorical map at 20 cm ([`CELLS`] × [`CELLS`] map cells a
+//! planning cell), where a cell is passable when no map obstacle lies within the agent's
+//! clearance of its centre, unknown space counts as free and collision marks block.
+
+use std::collections::HashMap;
+
+use crate::mapping::CategoricalMap;
+
+/// Map cells per planning cell along each axis (4 × 5 cm = 20 cm).
+pub const CELLS: usize = 4;
+/// Map obstacle confidence (0–255) from which a map cell blocks planning.
+pub const OBSTACLE: u8 = 128;
+/// Clearance of a planning cell's centre: it is passable when no map obstacle cell lies within
+/// this many map cells of it along both axes, i.e. every obstacle cell's centre is at least
+/// `(CLEARANCE + 1) × 5 cm` = 0.2 m away along one axis (its edge 0.175 m: the 0.18 m agent
+/// radius; PEANUT dilates by a disk of 4 cells at 5 cm). Measured at map resolution, so a
+/// 0.7 m doorway keeps passable planning cells (the old 20 cm dilation closed it).
+pub const CLEARANCE: usize = 3;
+/// The clearance the explorer falls back to when nothing unexplored is reachable with
+/// [`CLEARANCE`] (the map's obstacles are a little wider than the objects): 0.125 m.
+pub const TIGHT_CLEARANCE: usize = 2;
+/// Planning cells beyond the explored part of the map kept passable (unknown space to plan into).
+pub const MARGIN: usize = 3;
+
+/// The agent's map on the planning grid.
+pub struct PlanGrid {
+    /// Planning cells per side.
+    pub side: usize,
+    /// The agent can stand at the cell's centre as far as the map knows (unknown counts as free).
+    pub passable: Vec<bool>,
+    /// At least half of the cell's map cells are explored.
+    pub explored: Vec<bool>,
+    /// Planning cell size (m).
+    pub cell: f32,
+    /// Holds a map obstacle or a collision mark itself (not just within the clearance).
+    blocked: Vec<bool>,
+}
+
+impl PlanGrid {
+    /// Builds the grid; `collisions` are planning cells where a forward move was blocked.
+    ///
+    /// Only the window around the explored part of the map (plus [`MARGIN`] planning cells) is
+    /// passable: everything beyond it is unknown, so plans and goals never need it, and
+    /// building and searching the grid costs the size of the explored area, not of the map.
+    pub fn new<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>) -> Self {
+        Self::with_clearance(map, collisions, CLEARANCE)
+    }
+
+    /// [`Self::new`] with another clearance (map cells, see [`CLEARANCE`]).
+    pub fn with_clearance<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize) -> Self {
+        let m = map.frame.size;
+        let side = m / CELLS;
+        let mut blocked = vec![false; side * side];
+        let mut explored = vec![0u16; side * side];
+        let mut passable = vec![false; side * side];
+        let [z0, z1, x0, x1] = known_window(map, side);
+        if z1 > z0 && x1 > x0 {
+            // Obstacle counts over map rows/cols [ra, rb) × [ca, cb): the window and the clearance.
+            let (ra, rb) = ((z0 * CELLS).saturating_sub(clearance), (z1 * CELLS + clearance).min(m));
+            let (ca, cb) = ((x0 * CELLS).saturating_sub(clearance), (x1 * CELLS + clearance).min(m));
+            let w = cb - ca + 1;
+            let mut sum = vec![0u32; (rb - ra + 1) * w];
+            for r in ra..rb {
+                let (row, erow) = (&map.obstacle[r * m..(r + 1) * m], &map.explored[r * m..(r + 1) * m]);
+                let mut acc = 0u32;
+                let inside = r >= z0 * CELLS && r < z1 * CELLS;
+                for c in ca..cb {
+                    let obstacle = row[c] >= OBSTACLE;
+                    acc += obstacle as u32;
+                    sum[(r - ra + 1) * w + c - ca + 1] = sum[(r - ra) * w + c - ca + 1] + acc;
+                    if inside && c >= x0 * CELLS && c < x1 * CELLS {
+                        let li = (r / CELLS) * side + c / CELLS;
+                        blocked[li] |= obstacle;
+                        explored[li] += (erow[c] > 0) as u16;
+                    }
+                }
+            }
+            let count = |r0: usize, r1: usize, c0: usize, c1: usize| {
+                // Obstacles in rows [r0, r1) × cols [c0, c1), all within [ra, rb) × [ca, cb).
+                let at = |r: usize, c: usize| sum[(r - ra) * w + c - ca];
+                at(r1, c1) + at(r0, c0) - at(r0, c1) - at(r1, c0)
+            };
+            for z in z0..z1 {
+                let rc = z * CELLS + CELLS / 2;
+                let (r0, r1) = (rc.saturating_sub(clearance).max(ra), (rc + clearance + 1).min(rb));
+                for x in x0..x1 {
+                    let cc = x * CELLS + CELLS / 2;
+                    let (c0, c1) = (cc.saturating_sub(clearance).max(ca), (cc + clearance + 1).min(cb));
+                    passable[z * side + x] = count(r0, r1, c0, c1) == 0;
+                }
+            }
+        }
+        // Where forward moves were blocked: obstacles the camera missed (closer than its
+        // minimum depth, or below the obstacle band). Not dilated and never freed.
+        for &c in collisions {
+            if c < passable.len() {
+                passable[c] = false;
+                blocked[c] = true;
+            }
+        }
+        let half = (CELLS * CELLS / 2) as u16;
+        PlanGrid { side, passable, explored: explored.iter().map(|&e| e >= half).collect(), cell: map.frame.cell * CELLS as f32, blocked }
+    }
+
+    /// Planning cell of a map cell.
+    pub fn of(&self, map_cell: usize, map_size: usize) -> usize {
+        ((map_cell / map_size) / CELLS).min(self.side - 1) * self.side + ((map_cell % map_size) / CELLS).min(self.side - 1)
+    }
+
+    /// The map cell at the centre of planning cell `c`.
+    pub fn center(&self, c: usize, map_size: usize) -> usize {
+        ((c / self.side) * CELLS + CELLS / 2) * map_size + (c % self.side) * CELLS + CELLS / 2
+    }
+
+    /// Marks the planning cells within `radius` (m) of planning cell `agent` as explored, so
+    /// that goal selection never proposes a goal that counts as reached where the agent stands.
+    pub fn exclude_near(&mut self, agent: usize, radius: f32) {
+        let side = self.side;
+        disc(side, agent, radius / self.cell, |c| self.explored[c] = true);
+    }
+
+    /// Marks `visited` planning cells as explored (see [`Visited`]).
+    pub fn add_visited(&mut self, visited: &Visited) {
+        for (e, &v) in self.explored.iter_mut().zip(&visited.cells) {
+            *e |= v;
+        }
+    }
+
+    /// Passable planning cells within `radius` (m) of any of `cells`, sorted.
+    pub fn near(&self, cells: impl IntoIterator<Item = usize>, radius: f32) -> Vec<usize> {
+        let mut mark = vec![false; self.passable.len()];
+        for c in cells {
+            disc(self.side, c, radius / self.cell, |n| mark[n] = true);
+        }
+        (0..mark.len()).filter(|&c| mark[c] && self.passable[c]).collect()
+    }
+
+    /// Whether the straight segment `from → to` (world m) crosses only passable planning cells
+    /// (the agent's own cell and `allowed` cells count as passable).
+    pub fn line_clear(&self, map: &CategoricalMap, from: (f32, f32), to: (f32, f32), agent: usize, allowed: &[usize]) -> bool {
+        let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
+        let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
+        (1..=n).all(|s| {
+            let t = s as f32 / n as f32;
+            map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|c| {
+                let c = self.of(c as usize, map.frame.size);
+                self.passable[c] || c == agent || allowed.contains(&c)
+            })
+        })
+    }
+
+    /// Frees the agent's own cell and its neighbours that hold no obstacle themselves (it
+    /// stands there, so the clearance is too cautious) so it can always plan out of it.
+    pub fn free(&mut self, c: usize) {
+        self.passable[c] = true;
+        for (x, z) in neighbours(c % self.side, c / self.side, self.side, false) {
+            let n = z * self.side + x;
+            if !self.blocked[n] {
+                self.passable[n] = true;
+            }
+        }
+    }
+}
+
+/// `[z0, z1, x0, x1)` (planning cells): the bounding box of the map's explored cells grown by
+/// [`MARGIN`], or an empty window for an empty map.
+fn known_window(map: &CategoricalMap, side: usize) -> [usize; 4] {
+    let m = map.frame.size;
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for (r, row) in map.explored.chunks_exact(m).enumerate() {
+        if let Some(first) = row.iter().position(|&v| v > 0) {
+            let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
+            (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(first), c1.max(last));
+        }
+    }
+    if r0 == usize::MAX {
+        return [0; 4];
+    }
+    let lo = |v: usize| (v / CELLS).saturating_sub(MARGIN);
+    let hi = |v: usize| (v / CELLS + 1 + MARGIN).min(side);
+    [lo(r0), hi(r1), lo(c0), hi(c1)]
+}
+
+/// Calls `f` on every cell of a `side × side` grid within `radius` cells of cell `center`.
+pub(crate) fn disc(side: usize, center: usize, radius: f32, mut f: impl FnMut(usize)) {
+    let r = radius.floor() as isize;
+    let (cx, cz) = ((center % side) as isize, (center / side) as isize);
+    for dz in -r..=r {
+        for dx in -r..=r {
+            let (x, z) = (cx + dx, cz + dz);
+            if x >= 0 && z >= 0 && (x as usize) < side && (z as usize) < side && ((dx * dx + dz * dz) as f32).sqrt() <= radius {
+                f(z as usize * side + x as usize);
+            }
+        }
+    }
+}
+
+/// Planning cells near the agent's past positions. A level camera never sees the floor within
+/// `camera_height / tan(VFOV / 2)` of itself (1.46 m for the ObjectNav camera), so the cells the
+/// agent just crossed stay unexplored on its map; counting them as explored for goal selection
+/// keeps nearest-frontier goals from pointing back at them, which made the agent oscillate.
+pub struct Visited {
+    cells: Vec<bool>,
+    side: usize,
+    radius: f32,
+}
+
+impl Visited {
+    /// `radius` in planning cells.
+    pub fn new(side: usize, radius: f32) -> Self {
+        Visited { cells: vec![false; side * side], side, radius }
+    }
+
+    pub fn visit(&mut self, cell: usize) {
+        let (side, radius) = (self.side, self.radius);
+        disc(side, cell, radius, |c| self.cells[c] = true);
+    }
+}
+
+/// Collision marks: planning cells where a forward move was blocked, each with the step it was
+/// last hit. Marks older than the memory are forgotten, so a wrong mark (the agent was turned
+/// away from a passage, or an obstacle's edge) cannot wall the agent in for the whole episode.
+#[derive(Debug, Default, Clone)]
+pub struct Collisions {
+    marks: HashMap<usize, usize>,
+}
+
+impl Collisions {
+    pub fn mark(&mut self, cell: usize, step: usize) {
+        self.marks.insert(cell, step);
+    }
+
+    /// Drops marks last hit before `step - memory`.
+    pub fn forget_older(&mut self, step: usize, memory: usize) {
+        self.marks.retain(|_, &mut s| s + memory > step);
+    }
+
+    pub fn clear(&mut self) {
+        self.marks.clear();
+    }
+
+    pub fn cells(&self) -> impl Iterator<Item = &usize> {
+        self.marks.keys()
+    }
+
+    pub fn len(&self) -> usize {
+        self.marks.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.marks.is_empty()
+    }
+}
+
+/// The 8 neighbours (and the cell itself when `with_self`) inside a `side × side` grid.
+pub(crate) fn neighbours(x: usize, z: usize, side: usize, with_self: bool) -> impl Iterator<Item = (usize, usize)> {
+    (-1isize..=1).flat_map(move |dz| (-1isize..=1).map(move |dx| (dx, dz))).filter_map(move |(dx, dz)| {
+        let (nx, nz) = (x as isize + dx, z as isize + dz);
+        let inside = nx >= 0 && nz >= 0 && (nx as usize) < side && (nz as usize) < side;
+        (inside && (with_self || (dx, dz) != (0, 0))).then_some((nx as usize, nz as usize))
+    })
+}
