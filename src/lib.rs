@@ -11,13 +11,15 @@
 //! | [`scene`] | indoor scenes as labelled 5 cm voxels: HM3DSem `.semantic.{glb,txt}` reader |
 //! | [`vocab`] | the training vocabulary (92 HM3DSem categories + `other`) and goal splits |
 //! | [`synth`] | procedural HM3DSem-style houses written in HM3DSem format |
-//! | [`sim`] | navigable grid, discrete actions, depth sensor, frontier explorer, geodesics |
+//! | [`sim`] | navigable grid, discrete actions, depth sensor, geodesics |
 //! | [`mapping`] | categorical semantic maps (SemExp/PEANUT procedure) |
+//! | [`plan`] | planning on the agent's own map: planning grid, navigator, Eq. 6 goals, the explorer |
 //! | [`store`] | compressed map records, shards, manifest, random-access dataset reader |
 //! | [`factory`] | `ovexp-data generate`: exploration episodes → dataset folder |
-//! | [`embed`] | text encoders (MiniLM, CLIP) in burn, embedding tables, language maps (Eq. 1, 2) |
+//! | [`embed`] | text encoders (MiniLM, CLIP) in burn, embedding tables, language maps (Eq. 1, 2), crops |
 //! | [`model`] | the goal predictor in burn (PyTorch names), safetensors checkpoints |
 //! | [`train`] | `ovexp-train fit`: samples, augmentation, BCE + AdamW + cosine schedule |
+//! | [`eval`] | `ovexp-eval`: offline goal ranking and closed-loop ObjectNav against FBE, with intervals |
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
 //! | [`io`] | atomic file writes (temporary file + fsync + rename) |

@@ -163,7 +163,7 @@ fn main() -> ExitCode {
             }
         }
         Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, out } => {
-            use ovexp::eval::inspect::{EpisodeJob, GoalEmbedding};
+            use ovexp::eval::watch::{EpisodeJob, GoalEmbedding};
             let embedding = match (goal_text, goal_vector) {
                 (Some(text), _) => {
                     let encoder = if encoder == "clip" { ovexp::embed::EncoderKind::Clip } else { ovexp::embed::EncoderKind::MiniLm };
@@ -174,7 +174,7 @@ fn main() -> ExitCode {
             };
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
             let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
-            match ovexp::eval::inspect::run_episode_job(&job, ovexp::vocab::Vocabulary::embedded()) {
+            match ovexp::eval::watch::run_episode_job(&job, ovexp::vocab::Vocabulary::embedded()) {
                 Ok(v) => {
                     let r = &v["result"];
                     println!(

@@ -7,6 +7,7 @@ pub mod langmap;
 pub mod layers;
 pub mod minilm;
 pub mod table;
+pub mod warp;
 
 pub use table::EmbeddingTable;
 

@@ -7,7 +7,7 @@
 //! ([`habitat_scenes`]); `ovexp-eval episode` (one episode step by step) is [`inspect`].
 
 pub mod episodes;
-pub mod inspect;
+pub mod watch;
 pub mod nav;
 pub mod offline;
 pub mod policy;
@@ -170,8 +170,9 @@ pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<
 /// A policy's goal input for a goal name (an embedding, the prior's weights, or nothing).
 type GoalOf<'a> = &'a (dyn Fn(&str) -> Result<Vec<f32>> + Sync);
 
-/// Runs the evaluation and writes its outputs into `job.out`.
-pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
+/// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
+/// every checkpoint's vocabulary checked against the dataset's before any episode runs.
+fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset)> {
     let mut checkpoints = Vec::new();
     for r in &job.runs {
         checkpoints.extend(find_checkpoints(r)?);
@@ -182,13 +183,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let first = Predictor::load(&checkpoints[0])?;
     let data = match (&job.data, &first.data_dir) {
         (Some(d), _) | (None, Some(d)) => d.clone(),
-        (None, None) => {
-            return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data"));
-        }
+        (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
     };
     let ds = Dataset::open(&data)?;
-    // Every checkpoint must have been trained on this dataset's categories (channel order), checked
-    // before any episode runs.
     for path in &checkpoints {
         let (cfg_path, categories) = policy::checkpoint_categories(path)?;
         if categories != ds.manifest.vocab.categories {
@@ -201,19 +198,19 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             ));
         }
     }
-    let splits = goal_splits(&ds, vocab)?;
-    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
-    // Held-out scenes, loaded once; a scene that fails is reported and skipped.
-    let mut scenes = Vec::new();
-    let mut skipped = Vec::new();
-    let habitat = match &job.habitat {
+    Ok((checkpoints, first, ds))
+}
+
+/// The held-out scenes (the dataset's `job.split`, or the Habitat episode file's scenes) with
+/// the episode set when Habitat episodes are used; a scene that fails is reported and skipped
+/// (its reason in the third value).
+fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>)> {
+    let (mut scenes, mut skipped, habitat) = match &job.habitat {
         Some((file, dir)) => {
             let (set, loaded, sk) = habitat_scenes(file, dir, vocab)?;
-            scenes = loaded;
-            skipped = sk;
-            Some(set)
+            (loaded, sk, Some(set))
         }
-        None => None,
+        None => (Vec::new(), Vec::new(), None),
     };
     for s in ds.manifest.scenes.iter().filter(|s| habitat.is_none() && s.split == job.split && s.status == "ok") {
         // sources are recorded relative to the dataset folder when they lie inside it
@@ -239,41 +236,27 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             format!("no loadable scene in split {:?} to evaluate on (skipped: {}); generate more scenes or pass --split", job.split, skipped.len()),
         ));
     }
-    let categories = ds.manifest.vocab.categories.len();
+    Ok((scenes, habitat, skipped))
+}
+
+/// The navigation worlds (one per scene and floor) and the closed-loop episodes on them: the
+/// Habitat episodes converted (those that cannot be are added to `skipped`), or `job.episodes`
+/// seeded episodes per goal split spread evenly over the scenes.
+fn closed_loop_episodes<'s>(
+    job: &CheckpointsJob,
+    scenes: &'s [(String, scene::Scene)],
+    habitat: Option<&episodes::EpisodeSet>,
+    splits: &[(String, Vec<(GoalClass, String)>)],
+    categories: usize,
+    vocab: &Vocabulary,
+    skipped: &mut Vec<String>,
+) -> Result<(Vec<NavWorld<'s>>, Vec<(usize, NavEpisode)>)> {
     let mut worlds: Vec<NavWorld> = Vec::new();
     let mut episodes = Vec::new();
-    if let Some(set) = &habitat {
-        // one world per (scene, floor)
-        let mut keys: Vec<(usize, usize)> = Vec::new();
-        for (i, e) in set.episodes.iter().enumerate() {
-            let Some(si) = scenes.iter().position(|(id, _)| id == &e.scene) else {
-                continue;
-            };
-            let sc = &scenes[si].1;
-            let floor = (0..sc.floors.len()).min_by(|&a, &b| (sc.floors[a] - e.start_height).abs().total_cmp(&(sc.floors[b] - e.start_height).abs())).unwrap_or(0);
-            let wi = match keys.iter().position(|&k| k == (si, floor)) {
-                Some(wi) => wi,
-                None => {
-                    keys.push((si, floor));
-                    worlds.push(NavWorld::on_floor(&e.scene, sc, categories, &job.nav, sc.floors.get(floor).copied()));
-                    worlds.len() - 1
-                }
-            };
-            match convert_episode(&mut worlds[wi], e, i as u32, vocab, &job.nav) {
-                Ok(ep) => episodes.push((wi, ep)),
-                Err(why) => skipped.push(format!("{} episode {}: {why}", e.scene, e.episode_id)),
-            }
-        }
-        if episodes.is_empty() {
-            return Err(Error::format(&job.habitat.as_ref().expect("habitat").0, format!("no episode could be converted: {}", skipped.join("; "))));
-        }
-    } else {
+    let Some(set) = habitat else {
         worlds = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
-    }
-    if habitat.is_none() {
-        // `job.episodes` per goal split in all, spread evenly over the held-out scenes
         let per_world = job.episodes.div_ceil(worlds.len().max(1));
-        for (name, classes) in &splits {
+        for (name, classes) in splits {
             let goals: Vec<(GoalClass, String, String)> = classes.iter().map(|(k, n)| (*k, n.clone(), name.clone())).collect();
             let mut taken = 0;
             for (wi, w) in worlds.iter_mut().enumerate() {
@@ -284,7 +267,42 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
                 }
             }
         }
+        return Ok((worlds, episodes));
+    };
+    let mut keys: Vec<(usize, usize)> = Vec::new();
+    for (i, e) in set.episodes.iter().enumerate() {
+        let Some(si) = scenes.iter().position(|(id, _)| id == &e.scene) else { continue };
+        let sc = &scenes[si].1;
+        let floor = (0..sc.floors.len()).min_by(|&a, &b| (sc.floors[a] - e.start_height).abs().total_cmp(&(sc.floors[b] - e.start_height).abs())).unwrap_or(0);
+        let wi = match keys.iter().position(|&k| k == (si, floor)) {
+            Some(wi) => wi,
+            None => {
+                keys.push((si, floor));
+                worlds.push(NavWorld::on_floor(&e.scene, sc, categories, &job.nav, sc.floors.get(floor).copied()));
+                worlds.len() - 1
+            }
+        };
+        match convert_episode(&mut worlds[wi], e, i as u32, vocab, &job.nav) {
+            Ok(ep) => episodes.push((wi, ep)),
+            Err(why) => skipped.push(format!("{} episode {}: {why}", e.scene, e.episode_id)),
+        }
     }
+    if episodes.is_empty() {
+        let file = job.habitat.as_ref().map_or_else(|| PathBuf::from("episodes"), |h| h.0.clone());
+        return Err(Error::format(file, format!("no episode could be converted: {}", skipped.join("; "))));
+    }
+    Ok((worlds, episodes))
+}
+
+/// Runs the evaluation and writes its outputs into `job.out`: FBE first (every other method is
+/// compared with it on the same episodes and cases), the baselines, then each checkpoint.
+pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
+    let (checkpoints, first, ds) = open_checkpoints(job)?;
+    let splits = goal_splits(&ds, vocab)?;
+    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    let (scenes, habitat, mut skipped) = held_out_scenes(job, &ds, vocab)?;
+    let categories = ds.manifest.vocab.categories.len();
+    let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
     let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
     let crop = first.config.crop;
@@ -296,7 +314,6 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     };
     let mut rows = Vec::new();
     let mut results: Vec<NavResult> = Vec::new();
-    // FBE first: every other method is compared with it on the same episodes and cases.
     let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_: &str| Ok(Vec::new()), 0)?;
     let fbe_off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Frontier), job.seed, crop)?;
     let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: &[offline::CaseScore]| {

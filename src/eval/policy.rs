@@ -17,7 +17,7 @@ use crate::model::patch_kernel::{KernelScratch, PatchKernel, PatchPlan};
 use crate::model::{GoalPredictor, ModelConfig, SparseClasses, checkpoint, host};
 use crate::plan::{CELLS, LAMBDA, PlanGrid, frontier_goal, select_long_term_goal};
 use crate::sim::geodesic_distance;
-use crate::train::data::{Warp, warp_sparse};
+use crate::embed::warp::{Warp, warp_sparse};
 use crate::{Error, Result};
 
 /// A checkpoint ready for inference on CPU.

@@ -490,15 +490,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
     }
     let table_t = Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
-    // The run records absolute paths, so `ovexp-eval` finds the dataset and table from any folder.
-    let mut recorded = cfg.clone();
-    recorded.data.dir = absolute(&cfg.data.dir)?;
-    recorded.data.table = absolute(&cfg.data.table)?;
-    let meta = serde_json::json!({
-        "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
-        "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
-    });
-    crate::io::write_atomic(&job.out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))?;
+    write_run_config(&job.out, cfg, &ds, &table)?;
     let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
     // The schedule always spans the configured epochs; --max-steps only stops early.
     let total = steps_per_epoch * cfg.optim.epochs;
@@ -515,20 +507,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         start_epoch = st.epochs_done;
         report.first_loss = st.first_loss;
         report.samples = st.samples;
-        // The finished epochs' records are kept; an unreadable file or line is an error, not a
-        // silently shorter history.
-        let path = job.out.join("metrics.jsonl");
-        let text = match std::fs::read_to_string(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound && start_epoch == 0 => String::new(),
-            Err(e) => return Err(Error::io(&path, e)),
-        };
-        for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let m: EpochMetrics = serde_json::from_str(l).map_err(|e| Error::format(&path, format!("line {}: not a metrics record ({e}); fix or remove the line to resume", i + 1)))?;
-            if m.epoch < start_epoch {
-                metrics.push(m);
-            }
-        }
+        metrics = finished_epochs_metrics(&job.out.join("metrics.jsonl"), start_epoch)?;
     }
     'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();
@@ -640,40 +619,18 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
         report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
         if step % steps_per_epoch == 0 && step > 0 {
-            // An epoch boundary: record what a resumed run needs (model, optimizer, counters).
-            // Into a fresh folder, committed by `state.json` (written last, atomically).
-            let dir = format!("epoch-{epoch:03}");
-            let state_dir = resume_dir.join(&dir);
-            std::fs::create_dir_all(&state_dir).map_err(|e| Error::io(&state_dir, e))?;
-            checkpoint::save(&model, &state_dir.join("model.safetensors"))?;
-            let tmp = state_dir.join(".optimizer.bpk.tmp");
-            optim.save(&tmp).map_err(|e| Error::format(&tmp, format!("cannot write the optimizer state: {e:?}")))?;
-            std::fs::rename(&tmp, state_dir.join("optimizer.bpk")).map_err(|e| Error::io(&state_dir, e))?;
-            use burn::module::Module;
-            let mut ids = IdCollector(Vec::new());
-            model.visit(&mut ids);
-            if let Some(k) = &kernel {
-                save_kernel_moments(k, &state_dir.join("patch_adam.safetensors"))?;
-            }
-            let st = ResumeState {
+            let counters = ResumeState {
                 epochs_done: epoch + 1,
                 step,
                 best,
                 first_loss: report.first_loss,
                 samples: report.samples,
-                param_ids: ids.0,
+                param_ids: Vec::new(),
                 config: cfg_json.clone(),
                 patch_kernel_time: kernel.as_ref().map(|k| k.time),
-                dir: dir.clone(),
+                dir: format!("epoch-{epoch:03}"),
             };
-            crate::io::write_atomic(&resume_dir.join("state.json"), &serde_json::to_vec_pretty(&st).expect("serialise"))?;
-            // older states are superseded (and files of the pre-0.1 layout)
-            for e in std::fs::read_dir(&resume_dir).map_err(|e| Error::io(&resume_dir, e))?.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if name != dir && name != "state.json" {
-                    let _ = if e.path().is_dir() { std::fs::remove_dir_all(e.path()) } else { std::fs::remove_file(e.path()) };
-                }
-            }
+            save_resume_state(&resume_dir, counters, &model, &optim, kernel.as_ref())?;
         }
         if step >= stop {
             break 'epochs;
@@ -682,6 +639,67 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     report.steps = step;
     report.seconds = t0.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// Writes the run's `config.json` (model and train configs, the dataset's vocabulary, the
+/// encoder and table hash). It records absolute paths, so `ovexp-eval` finds the dataset and
+/// table from any folder.
+fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable) -> Result<()> {
+    let mut recorded = cfg.clone();
+    recorded.data.dir = absolute(&cfg.data.dir)?;
+    recorded.data.table = absolute(&cfg.data.table)?;
+    let meta = serde_json::json!({
+        "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
+        "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
+    });
+    crate::io::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))
+}
+
+/// The metrics records of the epochs a resumed run already finished (before `start_epoch`); an
+/// unreadable file or line is an error, not a silently shorter history.
+fn finished_epochs_metrics(path: &Path, start_epoch: usize) -> Result<Vec<EpochMetrics>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound && start_epoch == 0 => String::new(),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    let mut metrics = Vec::new();
+    for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let m: EpochMetrics = serde_json::from_str(l).map_err(|e| Error::format(path, format!("line {}: not a metrics record ({e}); fix or remove the line to resume", i + 1)))?;
+        if m.epoch < start_epoch {
+            metrics.push(m);
+        }
+    }
+    Ok(metrics)
+}
+
+/// At an epoch boundary: records what a resumed run needs (model, optimizer, patch-kernel
+/// moments, counters) into a fresh folder `resume/<counters.dir>`, committed by `state.json`
+/// (written last, atomically); older states are removed.
+fn save_resume_state(resume_dir: &Path, mut st: ResumeState, model: &GoalPredictor, optim: &burn::optim::ModuleOptimizer, kernel: Option<&PatchKernel>) -> Result<()> {
+    let dir = st.dir.clone();
+    let state_dir = resume_dir.join(&dir);
+    std::fs::create_dir_all(&state_dir).map_err(|e| Error::io(&state_dir, e))?;
+    checkpoint::save(&model, &state_dir.join("model.safetensors"))?;
+    let tmp = state_dir.join(".optimizer.bpk.tmp");
+    optim.save(&tmp).map_err(|e| Error::format(&tmp, format!("cannot write the optimizer state: {e:?}")))?;
+    std::fs::rename(&tmp, state_dir.join("optimizer.bpk")).map_err(|e| Error::io(&state_dir, e))?;
+    use burn::module::Module;
+    let mut ids = IdCollector(Vec::new());
+    model.visit(&mut ids);
+    if let Some(k) = kernel {
+        save_kernel_moments(k, &state_dir.join("patch_adam.safetensors"))?;
+    }
+    st.param_ids = ids.0;
+    crate::io::write_atomic(&resume_dir.join("state.json"), &serde_json::to_vec_pretty(&st).expect("serialise"))?;
+    // older states are superseded (and files of the pre-0.1 layout)
+    for e in std::fs::read_dir(&resume_dir).map_err(|e| Error::io(&resume_dir, e))?.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name != dir && name != "state.json" {
+            let _ = if e.path().is_dir() { std::fs::remove_dir_all(e.path()) } else { std::fs::remove_file(e.path()) };
+        }
+    }
+    Ok(())
 }
 
 impl EpochMetrics {

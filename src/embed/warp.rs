@@ -1,0 +1,132 @@
+//! Crops and rigid warps (rotation about the crop centre, flips) of class-weight maps
+//! ([`ClassWeights`]) into model inputs: shared by training's augmentation (which samples the
+//! warp, `train::data`) and the evaluation's predictor (the centre crop around the agent).
+
+use crate::embed::langmap::ClassWeights;
+
+/// The geometric part of an augmentation: output pixel → source map coordinates.
+#[derive(Debug, Clone, Copy)]
+pub struct Warp {
+    pub crop: usize,
+    /// Source coordinates of the crop centre (row, col).
+    pub center: (f32, f32),
+    pub angle: f32,
+    pub flip_h: bool,
+    pub flip_v: bool,
+}
+
+impl Warp {
+    /// Whether source pixel (row, col) lands inside the crop (the inverse of [`Self::source`]).
+    pub fn covers(&self, row: usize, col: usize) -> bool {
+        let h = self.crop as f32 / 2.0;
+        let (yr, xr) = (row as f32 + 0.5 - self.center.0, col as f32 + 0.5 - self.center.1);
+        let (s, co) = self.angle.sin_cos();
+        let (mut x, mut y) = (co * xr + s * yr, -s * xr + co * yr);
+        if self.flip_h {
+            x = -x;
+        }
+        if self.flip_v {
+            y = -y;
+        }
+        let inside = |v: f32| (0.0..self.crop as f32).contains(&(v + h));
+        inside(x) && inside(y)
+    }
+
+    /// Source (row, col) in map pixels of the centre of output pixel (r, c).
+    #[inline]
+    pub fn source(&self, r: usize, c: usize) -> (f32, f32) {
+        let h = self.crop as f32 / 2.0;
+        let mut y = r as f32 + 0.5 - h;
+        let mut x = c as f32 + 0.5 - h;
+        if self.flip_h {
+            x = -x;
+        }
+        if self.flip_v {
+            y = -y;
+        }
+        let (s, co) = self.angle.sin_cos();
+        let (xr, yr) = (co * x - s * y, s * x + co * y);
+        (self.center.0 + yr - 0.5, self.center.1 + xr - 0.5)
+    }
+}
+
+/// Per-cell index into sorted sparse entries.
+fn offsets(entries: &[(u32, u16, f32)], n: usize) -> Vec<u32> {
+    let mut off = vec![0u32; n + 1];
+    for &(c, _, _) in entries {
+        off[c as usize + 1] += 1;
+    }
+    for i in 0..n {
+        off[i + 1] += off[i];
+    }
+    off
+}
+
+/// Warps class weights bilinearly into a dense `[K + 2, c, c]` array (the dense form of
+/// [`warp_sparse`]).
+pub fn warp_inputs(s: &ClassWeights, w: &Warp) -> Vec<f32> {
+    let plane = w.crop * w.crop;
+    let (planes, entries) = warp_sparse(s, w);
+    let mut out = vec![0f32; (s.classes + 2) * plane];
+    out[..2 * plane].copy_from_slice(&planes);
+    for (p, k, v) in entries {
+        out[(2 + k as usize) * plane + p as usize] += v;
+    }
+    out
+}
+
+/// [`warp_inputs`] in sparse form: dense obstacle/explored planes `[2, c, c]` and the non-zero
+/// class weights as `(pixel, class, weight)`.
+pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)>) {
+    let c = w.crop;
+    let plane = c * c;
+    let m = s.size;
+    let off = offsets(&s.entries, m * m);
+    let mut planes = vec![0f32; 2 * plane];
+    let mut entries = Vec::with_capacity(plane);
+    let mut acc: Vec<(u16, f32)> = Vec::with_capacity(8);
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = w.source(r, col);
+            let (y0, x0) = (sy.floor(), sx.floor());
+            let (fy, fx) = (sy - y0, sx - x0);
+            let p = r * c + col;
+            acc.clear();
+            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+                    continue;
+                }
+                let i = yy as usize * m + xx as usize;
+                planes[p] += wt * s.obstacle[i];
+                planes[plane + p] += wt * s.explored[i];
+                for &(_, k, v) in &s.entries[off[i] as usize..off[i + 1] as usize] {
+                    match acc.iter_mut().find(|a| a.0 == k) {
+                        Some(a) => a.1 += wt * v,
+                        None => acc.push((k, wt * v)),
+                    }
+                }
+            }
+            acc.sort_unstable_by_key(|a| a.0);
+            entries.extend(acc.iter().filter(|a| a.1 != 0.0).map(|&(k, v)| (p as u32, k, v)));
+        }
+    }
+    (planes, entries)
+}
+
+/// Nearest-neighbour warp of a dense `M × M` plane.
+pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
+    let c = w.crop;
+    let mut out = vec![0f32; c * c];
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = w.source(r, col);
+            let (yy, xx) = ((sy + 0.5).floor() as i64, (sx + 0.5).floor() as i64);
+            if yy >= 0 && xx >= 0 && yy < m as i64 && xx < m as i64 {
+                out[r * c + col] = plane[yy as usize * m + xx as usize];
+            }
+        }
+    }
+    out
+}
+
