@@ -19,19 +19,38 @@ fn line(name: &str, config: &str, v: &[f64], unit: &str, threads: usize) {
     common::figure(name, serde_json::from_str(config).expect("bench configs are JSON"), v, unit, threads, "cpu");
 }
 
+/// A procedural house written to `dir` and loaded, with what an episode needs.
+struct Loaded {
+    house: ovexp::synth::House,
+    scene: ovexp::scene::Scene,
+    nav: NavGrid,
+    spans: SpanScene,
+    labels: Vec<ovexp::vocab::Label>,
+}
+
+impl Loaded {
+    fn new(seed: u64, index: usize, dir: &std::path::Path, vocab: &Vocabulary, cfg: &GenerateConfig) -> Self {
+        let house = ovexp::synth::generate(seed, index, vocab);
+        let path = house.write(dir).expect("write house");
+        let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
+        let scene = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
+        let nav = NavGrid::build(&scene, &cfg.agent);
+        let (spans, labels) = (SpanScene::from_scene(&scene), scene.label_table());
+        Loaded { house, scene, nav, spans, labels }
+    }
+
+    fn world(&self, vocab: &Vocabulary) -> EpisodeWorld<'_> {
+        EpisodeWorld { scene: &self.scene, nav: &self.nav, spans: &self.spans, labels: &self.labels, categories: vocab.len() }
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let vocab = Vocabulary::embedded();
     let cfg = GenerateConfig { steps: if quick { 100 } else { 500 }, ..GenerateConfig::default() };
     let dir = tempfile::tempdir().expect("temporary folder");
-    let house = ovexp::synth::generate(0, 1, vocab);
-    let path = house.write(dir.path()).expect("write house");
-    let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
-    let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
-    let nav = NavGrid::build(&sc, &cfg.agent);
-    let spans = SpanScene::from_scene(&sc);
-    let labels = sc.label_table();
-    let world = EpisodeWorld { scene: &sc, nav: &nav, spans: &spans, labels: &labels, categories: vocab.len() };
+    let loaded = Loaded::new(0, 1, dir.path(), vocab, &cfg);
+    let (house, world) = (&loaded.house, loaded.world(vocab));
     let config = format!(
         "{{\"house\":\"{}\",\"footprint_m\":[{:.1},{:.1}],\"camera\":[{},{}],\"map\":{},\"steps\":{}}}",
         house.id,
@@ -130,15 +149,9 @@ fn coverage(vocab: &Vocabulary, cfg: &GenerateConfig, quick: bool) {
     let mut values: Vec<f64> = (0..houses)
         .into_par_iter()
         .flat_map_iter(|i| {
-            let house = ovexp::synth::generate(7, i, vocab);
-            let path = house.write(dir.path()).expect("write house");
-            let src = SceneSource::from_glb(&path.join(format!("{}.semantic.glb", house.id))).unwrap();
-            let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
-            let nav = NavGrid::build(&sc, &cfg.agent);
-            let spans = SpanScene::from_scene(&sc);
-            let labels = sc.label_table();
-            let world = EpisodeWorld { scene: &sc, nav: &nav, spans: &spans, labels: &labels, categories: vocab.len() };
-            (0..episodes).map(|e| run_episode(&world, cfg, &house.id, e).unwrap().entry.floor_coverage as f64).collect::<Vec<_>>()
+            let loaded = Loaded::new(7, i, dir.path(), vocab, cfg);
+            let world = loaded.world(vocab);
+            (0..episodes).map(|e| run_episode(&world, cfg, &loaded.house.id, e).unwrap().entry.floor_coverage as f64).collect::<Vec<_>>()
         })
         .collect();
     values.sort_by(f64::total_cmp);
