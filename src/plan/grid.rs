@@ -28,8 +28,12 @@ pub struct PlanGrid {
     pub side: usize,
     /// The agent can stand at the cell's centre as far as the map knows (unknown counts as free).
     pub passable: Vec<bool>,
-    /// At least half of the cell's map cells are explored.
+    /// At least half of the cell's map cells are explored, or the cell is excluded from goal
+    /// choice ([`Self::exclude_near`]).
     pub explored: Vec<bool>,
+    /// At least half of the cell's map cells are explored, or the agent has been there
+    /// ([`Self::add_visited`]): `explored` without the exclusions.
+    pub seen: Vec<bool>,
     /// Planning cell size (m).
     pub cell: f32,
     /// Holds a map obstacle or a collision mark itself (not just within the clearance).
@@ -99,7 +103,8 @@ impl PlanGrid {
             }
         }
         let half = (CELLS * CELLS / 2) as u16;
-        PlanGrid { side, passable, explored: explored.iter().map(|&e| e >= half).collect(), cell: map.frame.cell * CELLS as f32, blocked }
+        let explored: Vec<bool> = explored.iter().map(|&e| e >= half).collect();
+        PlanGrid { side, passable, seen: explored.clone(), explored, cell: map.frame.cell * CELLS as f32, blocked }
     }
 
     /// Planning cell of a map cell.
@@ -121,8 +126,9 @@ impl PlanGrid {
 
     /// Marks `visited` planning cells as explored (see [`Visited`]).
     pub fn add_visited(&mut self, visited: &Visited) {
-        for (e, &v) in self.explored.iter_mut().zip(&visited.cells) {
+        for ((e, s), &v) in self.explored.iter_mut().zip(self.seen.iter_mut()).zip(&visited.cells) {
             *e |= v;
+            *s |= v;
         }
     }
 

@@ -11,9 +11,12 @@
 //! after [`ExploreConfig::collision_memory`] steps, and three blocked moves in a row turn the
 //! agent at random.
 
+mod fine;
 mod grid;
 
 pub use grid::{CELLS, CLEARANCE, Collisions, MARGIN, OBSTACLE, PlanGrid, TIGHT_CLEARANCE, Visited};
+
+use std::collections::HashMap;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -102,11 +105,23 @@ pub fn select_long_term_goal(prob: &[f32], passable: &[bool], explored: &[bool],
     best.map(|(_, c)| c)
 }
 
-/// Frontier-based exploration's goal: Eq. 6 with a flat prediction, i.e. the nearest
-/// reachable unexplored planning cell.
+/// Frontier-based exploration's goal: the nearest reachable frontier cell — an unexplored
+/// planning cell next to an explored passable one (Yamauchi's frontier; Eq. 6 with a flat
+/// prediction over frontier cells). Unexplored cells that only border obstacles or other
+/// unknown space (beyond an outer wall, say) are not frontiers: walking to them explores
+/// nothing the map can tell of.
 pub fn frontier_goal(grid: &PlanGrid, agent: usize) -> Option<usize> {
-    let n = grid.side * grid.side;
-    select_long_term_goal(&vec![1.0; n], &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, LAMBDA)
+    let side = grid.side;
+    let n = side * side;
+    let known_free = |c: usize| grid.seen[c] && grid.passable[c];
+    let not_frontier: Vec<bool> = (0..n)
+        .map(|c| {
+            let (x, z) = (c % side, c / side);
+            let borders = (x > 0 && known_free(c - 1)) || (x + 1 < side && known_free(c + 1)) || (z > 0 && known_free(c - side)) || (z + 1 < side && known_free(c + side));
+            grid.explored[c] || !borders
+        })
+        .collect();
+    select_long_term_goal(&vec![1.0; n], &grid.passable, &not_frontier, side, side, agent, grid.cell, LAMBDA)
 }
 
 /// This step's planning grid and the agent's planning cell on it ([`Explorer::begin`]).
@@ -132,11 +147,17 @@ pub struct Explorer {
     since_progress: usize,
     /// Goals given up for lack of progress: never proposed again.
     given_up: Vec<usize>,
+    /// Steps spent walking towards goals, per 0.6 m block of the planning grid: goals that
+    /// alternate (the nearest frontier flips between two places the agent cannot reach) are
+    /// given up once their block has had `2 × patience` steps.
+    effort: HashMap<usize, usize>,
     /// Blocked forward moves in a row.
     stuck: usize,
     steps: usize,
     /// Plan with [`TIGHT_CLEARANCE`] until this step (after nothing was reachable).
     tight_until: usize,
+    /// The fine local planner's field and the step it was built ([`fine::FineField`]).
+    fine: Option<(fine::FineField, usize)>,
     /// Wandering without a goal: turns left to make (in `turn`'s direction) before walking on.
     turns: usize,
     turn: Action,
@@ -154,9 +175,11 @@ impl Explorer {
             best: f32::INFINITY,
             since_progress: 0,
             given_up: Vec::new(),
+            effort: HashMap::new(),
             stuck: 0,
             steps: 0,
             tight_until: 0,
+            fine: None,
             turns: 0,
             turn: Action::TurnLeft,
         }
@@ -213,11 +236,11 @@ impl Explorer {
         }
         self.since_goal += 1;
         let Some(g) = self.goal else {
-            return (self.wander(), chose);
+            return (self.fine_step(map, pose).unwrap_or_else(|| self.wander()), chose);
         };
         match self.nav.act(&step.grid, map, pose, step.agent, &[g]) {
             Some(a) => {
-                self.track_progress(step.agent);
+                self.track_progress(step.agent, step.grid.side);
                 (a, chose)
             }
             None => {
@@ -231,10 +254,10 @@ impl Explorer {
         self.exclude(step);
         let mut goal = choose(&step.grid, step.agent, &mut self.rng);
         if goal.is_none() && self.steps >= self.tight_until {
-            // Nothing unexplored is reachable: the given-up goals and collision marks may be what
-            // walls the agent in, or the map's obstacles (a little wider than the objects) close
-            // a passage. Forget the marks, plan with the tight clearance for a while, look again.
-            self.given_up.clear();
+            // Nothing unexplored is reachable: the collision marks may be what walls the agent
+            // in, or the map's obstacles (a little wider than the objects) close a passage.
+            // Forget the marks, plan with the tight clearance for a while, look again (given-up
+            // goals stay given up: they are places the agent tried and failed to reach).
             self.nav.collisions.clear();
             self.tight_until = self.steps + 4 * self.cfg.goal_every;
             let agent_cell = map.frame.cell_of(pose.x, pose.z).map_or(0, |c| c as usize);
@@ -253,18 +276,25 @@ impl Explorer {
     fn exclude(&self, step: &mut Step) {
         step.grid.exclude_near(step.agent, self.cfg.goal_reached);
         for &g in &self.given_up {
-            step.grid.exclude_near(g, self.cfg.goal_reached);
+            step.grid.exclude_near(g, 2.0 * self.cfg.goal_reached);
         }
     }
 
     /// Gives the goal up when the agent got no closer to it for `patience` steps.
-    fn track_progress(&mut self, agent: usize) {
+    /// Gives the goal up when the agent got no closer to it for `patience` steps, or when its
+    /// block has had `2 × patience` steps of effort in all.
+    fn track_progress(&mut self, agent: usize, side: usize) {
+        let Some(goal) = self.goal else { return };
+        let block = (goal / side / 3) * side + (goal % side) / 3;
+        let effort = self.effort.entry(block).or_insert(0);
+        *effort += 1;
+        let exhausted = *effort >= 2 * self.cfg.patience;
         let d = self.nav.field.get(agent).copied().unwrap_or(f32::INFINITY);
-        if d < self.best - 1.0 || !self.best.is_finite() {
+        if (d < self.best - 1.0 || !self.best.is_finite()) && !exhausted {
             (self.best, self.since_progress) = (d, 0);
         } else {
             self.since_progress += 1;
-            if self.since_progress >= self.cfg.patience {
+            if self.since_progress >= self.cfg.patience || exhausted {
                 self.given_up.extend(self.goal.take());
                 (self.best, self.since_progress) = (f32::INFINITY, 0);
             }
@@ -276,7 +306,18 @@ impl Explorer {
         self.nav.act(&step.grid, map, pose, step.agent, targets)
     }
 
-    /// No goal is reachable on the map (the agent stands in a pocket whose way out the map
+    /// No goal is reachable on the planning grid: walk the fine local planner's path to the
+    /// nearest frontier map cell (rebuilt every 3 steps), if it has one.
+    fn fine_step(&mut self, map: &CategoricalMap, pose: Pose) -> Option<Action> {
+        if self.fine.as_ref().is_none_or(|(_, built)| self.steps >= built + 3) {
+            let agent = map.frame.cell_of(pose.x, pose.z)? as usize;
+            self.fine = fine::FineField::build(map, agent, &self.nav.collisions).map(|f| (f, self.steps));
+        }
+        let (x, z) = self.fine.as_ref()?.0.waypoint(map, pose)?;
+        Some(aim(pose, x, z))
+    }
+
+    /// Nothing is reachable even at 5 cm (the agent stands in a pocket whose way out the map
     /// draws closed): walk straight on and turn a random amount at every blocked move, so the
     /// simulator's geometry, not the map, finds the way out.
     fn wander(&mut self) -> Action {

@@ -156,7 +156,10 @@ pub struct Placement {
 }
 
 /// An agent's radius for reachability checks (ObjectNav HM3D, m).
-const AGENT_RADIUS: f32 = 0.18;
+/// Clearance of the lanes kept free between doors and to every footprint: the agent radius (0.18 m) plus
+/// a margin, so passages are at least 0.6 m wide (a lane barely wider than the agent, which a
+/// 0.25 m-step, 30°-turn agent cannot follow, trapped explorers in a tenth of the episodes).
+const LANE_CLEARANCE: f32 = 0.3;
 const CELL: f32 = 0.1;
 
 /// The room being furnished.
@@ -336,8 +339,8 @@ fn room_navigable(room: &RoomSpace, floor: &[Footprint]) -> bool {
         .flat_map(|j| (0..nx).map(move |i| (i, j)))
         .map(|(i, j)| {
             let (x, z) = centre(i, j);
-            x - r.x0 > AGENT_RADIUS && r.x1 - x > AGENT_RADIUS && z - r.z0 > AGENT_RADIUS && r.z1 - z > AGENT_RADIUS
-                && floor.iter().all(|f| f.rect.distance(x, z) > AGENT_RADIUS)
+            x - r.x0 > LANE_CLEARANCE && r.x1 - x > LANE_CLEARANCE && z - r.z0 > LANE_CLEARANCE && r.z1 - z > LANE_CLEARANCE
+                && floor.iter().all(|f| f.rect.distance(x, z) > LANE_CLEARANCE)
         })
         .collect();
     let cell_near = |x: f32, z: f32| -> Option<usize> {

@@ -65,6 +65,7 @@ fn factory_episodes_cover_most_of_the_house_floor() {
         .collect();
     cov.sort_by(f32::total_cmp);
     eprintln!("floor coverage after {} steps: {cov:?}", cfg.steps);
-    assert!(cov[0] >= 0.15, "{cov:?}");
-    assert!(cov[cov.len() / 2] >= 0.6, "{cov:?}");
+    // Generous floors under the targets (no episode below 0.2, median ≥ 0.8).
+    assert!(cov[0] >= 0.3, "{cov:?}");
+    assert!(cov[cov.len() / 2] >= 0.8, "{cov:?}");
 }

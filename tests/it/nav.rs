@@ -131,13 +131,15 @@ fn unseen_goals_are_found_with_the_detector_though_no_map_channel_labels_them() 
         })
         .collect();
     assert!(!unseen.is_empty(), "procedural houses hold unseen-split objects");
-    let eps = w.episodes(&unseen, 4, 2, &cfg);
-    assert_eq!(eps.len(), 4);
+    // FBE finds about a third of unseen goals within 500 steps on held-out houses: 8 episodes.
+    let eps = w.episodes(&unseen, 8, 2, &cfg);
+    assert_eq!(eps.len(), 8);
     let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, true)).collect();
     for r in &results {
         let m = r.map.as_ref().unwrap();
         assert!(m.semantic.keys().all(|&(_, k)| (k as usize) < vocab.len()), "maps hold training categories only");
         eprintln!("{} success {} steps {} spl {:.2}", r.goal, r.success, r.steps, r.spl);
+        assert!(!r.success || (r.called_stop && r.distance_to_goal == 0.0), "{r:?}");
     }
     assert!(results.iter().filter(|r| r.success).count() >= 2);
 }

@@ -1,0 +1,178 @@
+//! The fine local planner: when the 20 cm planning grid finds nothing reachable (a passage
+//! narrower than its cells resolve), plan at the map's own 5 cm in a window around the agent to
+//! the nearest frontier map cell, and walk along that path.
+
+use super::grid::Collisions;
+use super::CELLS;
+use crate::mapping::CategoricalMap;
+use crate::sim::{Pose, geodesic_distance};
+
+/// Half the window's side (map cells): 6 m around the agent.
+const HALF_WINDOW: usize = 120;
+/// Clearance (map cells, Chebyshev) between a fine cell and a map obstacle: obstacle cell centres
+/// at least 0.15 m away along one axis (the map draws obstacles up to a cell wider than they are).
+const FINE_CLEARANCE: usize = 2;
+/// The waypoint lies at most this many fine cells (0.6 m) down the distance field.
+const LOOKAHEAD: usize = 12;
+
+/// A distance field (fine cells) to the nearest frontier map cell over a window of the map.
+pub struct FineField {
+    r0: usize,
+    c0: usize,
+    h: usize,
+    w: usize,
+    passable: Vec<bool>,
+    dist: Vec<f32>,
+}
+
+impl FineField {
+    /// The field around map cell `agent` (`None` if no frontier is reachable in the window).
+    /// Collision marks (planning cells) block their map cells.
+    pub fn build(map: &CategoricalMap, agent: usize, collisions: &Collisions) -> Option<FineField> {
+        let m = map.frame.size;
+        let (ar, ac) = (agent / m, agent % m);
+        let (r0, c0) = (ar.saturating_sub(HALF_WINDOW), ac.saturating_sub(HALF_WINDOW));
+        let (r1, c1) = ((ar + HALF_WINDOW + 1).min(m), (ac + HALF_WINDOW + 1).min(m));
+        let (h, w) = (r1 - r0, c1 - c0);
+        let k = FINE_CLEARANCE as isize;
+        // Obstacle counts (integral image) over the window.
+        let mut sum = vec![0u32; (h + 1) * (w + 1)];
+        for r in 0..h {
+            let mut acc = 0;
+            for c in 0..w {
+                acc += (map.obstacle[(r0 + r) * m + c0 + c] >= super::OBSTACLE) as u32;
+                sum[(r + 1) * (w + 1) + c + 1] = sum[r * (w + 1) + c + 1] + acc;
+            }
+        }
+        let at = |r: isize, c: isize| sum[(r.clamp(0, h as isize) as usize) * (w + 1) + c.clamp(0, w as isize) as usize];
+        let mut passable = vec![false; h * w];
+        for r in 0..h as isize {
+            for c in 0..w as isize {
+                let n = at(r + k + 1, c + k + 1) + at(r - k, c - k) - at(r - k, c + k + 1) - at(r + k + 1, c - k);
+                passable[r as usize * w + c as usize] = n == 0;
+            }
+        }
+        let side = m / CELLS;
+        for &cell in collisions.cells() {
+            let (cr, cc) = ((cell / side) * CELLS, (cell % side) * CELLS);
+            for r in cr..cr + CELLS {
+                for c in cc..cc + CELLS {
+                    if r >= r0 && r < r1 && c >= c0 && c < c1 {
+                        passable[(r - r0) * w + c - c0] = false;
+                    }
+                }
+            }
+        }
+        // The agent stands where it stands.
+        let (la_r, la_c) = (ar - r0, ac - c0);
+        for r in la_r.saturating_sub(1)..(la_r + 2).min(h) {
+            for c in la_c.saturating_sub(1)..(la_c + 2).min(w) {
+                passable[r * w + c] = map.obstacle[(r0 + r) * m + c0 + c] < super::OBSTACLE;
+            }
+        }
+        passable[la_r * w + la_c] = true;
+        // Frontier cells: unexplored, passable, next to an explored passable cell.
+        let explored = |r: usize, c: usize| map.explored[(r0 + r) * m + c0 + c] > 0;
+        let mut targets = Vec::new();
+        for r in 1..h.saturating_sub(1) {
+            for c in 1..w.saturating_sub(1) {
+                let i = r * w + c;
+                if passable[i] && !explored(r, c) && [(r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)].iter().any(|&(rr, cc)| explored(rr, cc) && passable[rr * w + cc]) {
+                    targets.push(i);
+                }
+            }
+        }
+        let dist = geodesic_distance(&passable, w, h, &targets);
+        dist[la_r * w + la_c].is_finite().then_some(FineField { r0, c0, h, w, passable, dist })
+    }
+
+    /// The point to walk to from `pose`: the farthest cell down the field (at most
+    /// [`LOOKAHEAD`] cells) the agent sees in a straight line over passable cells.
+    pub fn waypoint(&self, map: &CategoricalMap, pose: Pose) -> Option<(f32, f32)> {
+        let m = map.frame.size;
+        let cell = map.frame.cell_of(pose.x, pose.z)? as usize;
+        let (r, c) = (cell / m, cell % m);
+        if r < self.r0 || c < self.c0 || r >= self.r0 + self.h || c >= self.c0 + self.w {
+            return None;
+        }
+        let (mut cur, mut aim_at) = ((r - self.r0) * self.w + c - self.c0, None);
+        if !self.dist[cur].is_finite() {
+            return None;
+        }
+        for _ in 0..LOOKAHEAD {
+            let (cr, cc) = ((cur / self.w) as isize, (cur % self.w) as isize);
+            let mut best = cur;
+            for (dr, dc) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
+                let (nr, nc) = (cr + dr, cc + dc);
+                if nr >= 0 && nc >= 0 && (nr as usize) < self.h && (nc as usize) < self.w {
+                    let n = nr as usize * self.w + nc as usize;
+                    if self.dist[n] < self.dist[best] {
+                        best = n;
+                    }
+                }
+            }
+            if best == cur {
+                break;
+            }
+            cur = best;
+            let point = map.frame.center(((self.r0 + cur / self.w) * m + self.c0 + cur % self.w) as u32);
+            if aim_at.is_some() && !self.line_clear(map, (pose.x, pose.z), point) {
+                break;
+            }
+            aim_at = Some(point);
+        }
+        aim_at
+    }
+
+    fn line_clear(&self, map: &CategoricalMap, from: (f32, f32), to: (f32, f32)) -> bool {
+        let m = map.frame.size;
+        let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
+        let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
+        (1..=n).all(|s| {
+            let t = s as f32 / n as f32;
+            map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|cell| {
+                let (r, c) = (cell as usize / m, cell as usize % m);
+                r >= self.r0 && c >= self.c0 && r < self.r0 + self.h && c < self.c0 + self.w && self.passable[(r - self.r0) * self.w + c - self.c0]
+            })
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::MapFrame;
+
+    #[test]
+    fn a_0_4_m_gap_is_found_at_5_cm_at_every_offset_and_a_wall_is_not_crossed() {
+        let m = 240;
+        for (gap, open) in [(8usize, true), (0, false)] {
+            for shift in 0..4 {
+                let mut map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 }, 3);
+                // Explored floor up to a wall across the map at rows 120–121; unexplored beyond.
+                for r in 0..122 {
+                    for c in 0..m {
+                        map.explored[r * m + c] = 255;
+                    }
+                }
+                let g0 = 116 + shift;
+                for r in 120..122 {
+                    for c in 0..m {
+                        if !(g0 <= c && c < g0 + gap) {
+                            map.obstacle[r * m + c] = 255;
+                        }
+                    }
+                }
+                let agent = 90 * m + 120;
+                let field = FineField::build(&map, agent, &Collisions::default());
+                assert_eq!(field.is_some(), open, "gap {gap} shift {shift}");
+                if let Some(f) = field {
+                    let (x, z) = map.frame.center(agent as u32);
+                    let (wx, wz) = f.waypoint(&map, Pose { x, z, heading: 0.0 }).expect("a waypoint");
+                    assert!(wz > z, "the waypoint leads towards the gap");
+                    let _ = wx;
+                }
+            }
+        }
+    }
+}
