@@ -196,7 +196,7 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
     let start = pose;
     let frame = MapFrame { center_x: x, center_z: z, size: cfg.map.size, cell: cfg.map.cell };
     let mut map = CategoricalMap::new(frame, world.categories);
-    let mut explorer = Explorer::new(cfg.explore, explorer_seed(seed));
+    let mut explorer = Explorer::new(cfg.explore, cfg.camera.max_depth, explorer_seed(seed));
     let mut hits = Vec::with_capacity(cfg.camera.width * cfg.camera.height);
     let mut scratch = FrameCounts::default();
     let floor = world.nav.floor;

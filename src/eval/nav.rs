@@ -390,7 +390,7 @@ impl<'w> EpisodeRun<'w> {
             detected: BTreeSet::new(),
             hits: Vec::new(),
             scratch: FrameCounts::default(),
-            explorer: Explorer::new(cfg.explore, explorer_seed),
+            explorer: Explorer::new(cfg.explore, cfg.camera.max_depth, explorer_seed),
             pose: ep.start,
             path: 0.0,
             steps: 0,

@@ -53,11 +53,19 @@ impl PlanGrid {
     /// [`Self::new`] with another clearance (map cells, see [`CLEARANCE`]).
     pub fn with_clearance<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize) -> Self {
         let m = map.frame.size;
+        Self::with_known(map, collisions, clearance, explored_box(map, 0..m, 0..m))
+    }
+
+    /// [`Self::with_clearance`] given the bounding box of the map's explored cells (map cells,
+    /// inclusive; see [`explored_box`]), which a caller that follows one agent keeps up to date
+    /// cheaply instead of scanning the whole map.
+    pub fn with_known<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize, known: Option<[usize; 4]>) -> Self {
+        let m = map.frame.size;
         let side = m / CELLS;
         let mut blocked = vec![false; side * side];
         let mut explored = vec![0u16; side * side];
         let mut passable = vec![false; side * side];
-        let [z0, z1, x0, x1] = known_window(map, side);
+        let [z0, z1, x0, x1] = known_window(known, side);
         if z1 > z0 && x1 > x0 {
             // Obstacle counts over map rows/cols [ra, rb) × [ca, cb): the window and the clearance.
             let (ra, rb) = ((z0 * CELLS).saturating_sub(clearance), (z1 * CELLS + clearance).min(m));
@@ -168,20 +176,25 @@ impl PlanGrid {
     }
 }
 
-/// `[z0, z1, x0, x1)` (planning cells): the bounding box of the map's explored cells grown by
-/// [`MARGIN`], or an empty window for an empty map.
-fn known_window(map: &CategoricalMap, side: usize) -> [usize; 4] {
+/// The bounding box `[r0, r1, c0, c1]` (map cells, inclusive) of the explored cells of `map` in
+/// rows `rows` and columns `cols`, if any.
+pub fn explored_box(map: &CategoricalMap, rows: std::ops::Range<usize>, cols: std::ops::Range<usize>) -> Option<[usize; 4]> {
     let m = map.frame.size;
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for (r, row) in map.explored.chunks_exact(m).enumerate() {
+    for r in rows.start..rows.end.min(m) {
+        let row = &map.explored[r * m + cols.start.min(m)..r * m + cols.end.min(m)];
         if let Some(first) = row.iter().position(|&v| v > 0) {
             let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
-            (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(first), c1.max(last));
+            (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(cols.start + first), c1.max(cols.start + last));
         }
     }
-    if r0 == usize::MAX {
-        return [0; 4];
-    }
+    (r0 != usize::MAX).then_some([r0, r1, c0, c1])
+}
+
+/// `[z0, z1, x0, x1)` (planning cells): the explored box `known` (map cells, see
+/// [`explored_box`]) grown by [`MARGIN`], or an empty window.
+fn known_window(known: Option<[usize; 4]>, side: usize) -> [usize; 4] {
+    let Some([r0, r1, c0, c1]) = known else { return [0; 4] };
     let lo = |v: usize| (v / CELLS).saturating_sub(MARGIN);
     let hi = |v: usize| (v / CELLS + 1 + MARGIN).min(side);
     [lo(r0), hi(r1), lo(c0), hi(c1)]

@@ -156,6 +156,12 @@ pub struct Explorer {
     steps: usize,
     /// Plan with [`TIGHT_CLEARANCE`] until this step (after nothing was reachable).
     tight_until: usize,
+    /// Bounding box of the map's explored cells (map cells, inclusive), grown each step by the
+    /// explored cells within `reach` of the agent.
+    known: Option<[usize; 4]>,
+    /// Farther than anything the camera maps from where the agent stands (m): its maximum depth
+    /// plus a metre.
+    reach: f32,
     /// The fine local planner's field and the step it was built ([`fine::FineField`]).
     fine: Option<(fine::FineField, usize)>,
     /// Wandering without a goal: turns left to make (in `turn`'s direction) before walking on.
@@ -164,8 +170,10 @@ pub struct Explorer {
 }
 
 impl Explorer {
-    pub fn new(cfg: ExploreConfig, seed: u64) -> Self {
+    /// An explorer for an agent whose camera sees up to `max_depth` (m).
+    pub fn new(cfg: ExploreConfig, max_depth: f32, seed: u64) -> Self {
         Explorer {
+            reach: max_depth.max(0.0) + 1.0,
             cfg,
             rng: ChaCha8Rng::seed_from_u64(seed),
             nav: Navigator::default(),
@@ -179,6 +187,7 @@ impl Explorer {
             stuck: 0,
             steps: 0,
             tight_until: 0,
+            known: None,
             fine: None,
             turns: 0,
             turn: Action::TurnLeft,
@@ -195,6 +204,7 @@ impl Explorer {
     pub fn begin(&mut self, map: &CategoricalMap, pose: Pose) -> Option<Step> {
         let agent_cell = map.frame.cell_of(pose.x, pose.z)? as usize;
         self.nav.collisions.forget_older(self.steps, self.cfg.collision_memory);
+        self.update_known(map, agent_cell);
         let clearance = if self.steps < self.tight_until { TIGHT_CLEARANCE } else { CLEARANCE };
         let mut step = self.grid(map, agent_cell, clearance);
         let visited = self.visited.get_or_insert_with(|| Visited::new(step.grid.side, self.cfg.visited_radius / step.grid.cell));
@@ -203,9 +213,27 @@ impl Explorer {
         Some(step)
     }
 
+    /// Grows the explored box by the explored cells within the camera's reach of the agent
+    /// (all of the map on the first step).
+    fn update_known(&mut self, map: &CategoricalMap, agent_cell: usize) {
+        let m = map.frame.size;
+        let near = match self.known {
+            None => grid::explored_box(map, 0..m, 0..m),
+            Some(_) => {
+                let reach = (self.reach / map.frame.cell).ceil() as usize;
+                let (r, c) = (agent_cell / m, agent_cell % m);
+                grid::explored_box(map, r.saturating_sub(reach)..r + reach + 1, c.saturating_sub(reach)..c + reach + 1)
+            }
+        };
+        self.known = match (self.known, near) {
+            (Some([a, b, c, d]), Some([e, f, g, h])) => Some([a.min(e), b.max(f), c.min(g), d.max(h)]),
+            (k, n) => k.or(n),
+        };
+    }
+
     /// The planning grid with `clearance`, the agent's cell freed and visited cells explored.
     fn grid(&self, map: &CategoricalMap, agent_cell: usize, clearance: usize) -> Step {
-        let mut grid = PlanGrid::with_clearance(map, self.nav.collisions.cells(), clearance);
+        let mut grid = PlanGrid::with_known(map, self.nav.collisions.cells(), clearance, self.known);
         let agent = grid.of(agent_cell, map.frame.size);
         grid.free(agent);
         if let Some(v) = &self.visited {
@@ -473,7 +501,7 @@ mod tests {
     #[test]
     fn an_agent_walled_in_by_collision_marks_forgets_them_and_gets_a_goal() {
         let (map, m) = walled_map(14);
-        let mut explorer = Explorer::new(ExploreConfig::default(), 1);
+        let mut explorer = Explorer::new(ExploreConfig::default(), 5.0, 1);
         let (x, z) = map.frame.center((80 * m + 120) as u32);
         let pose = Pose { x, z, heading: 0.0 };
         let probe = explorer.begin(&map, pose).unwrap();
@@ -495,6 +523,27 @@ mod tests {
     }
 
     #[test]
+    fn the_explorers_incremental_explored_box_equals_a_full_scan_of_the_map() {
+        let m = 240;
+        let mut map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 }, 3);
+        let mut explorer = Explorer::new(ExploreConfig::default(), 5.0, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut r, mut c) = (120usize, 120usize);
+        for _ in 0..60 {
+            // The agent moves a little and "sees" cells up to 5 m (100 cells) away.
+            r = (r as isize + rng.random_range(-5i64..=5) as isize).clamp(0, m as isize - 1) as usize;
+            c = (c as isize + rng.random_range(-5i64..=5) as isize).clamp(0, m as isize - 1) as usize;
+            for _ in 0..20 {
+                let (dr, dc) = (rng.random_range(-100i64..=100) as isize, rng.random_range(-100i64..=100) as isize);
+                let (rr, cc) = ((r as isize + dr).clamp(0, m as isize - 1) as usize, (c as isize + dc).clamp(0, m as isize - 1) as usize);
+                map.explored[rr * m + cc] = 255;
+            }
+            explorer.update_known(&map, r * m + c);
+            assert_eq!(explorer.known, grid::explored_box(&map, 0..m, 0..m));
+        }
+    }
+
+    #[test]
     fn collision_marks_are_forgotten_after_their_memory() {
         let mut c = Collisions::default();
         c.mark(5, 10);
@@ -509,7 +558,7 @@ mod tests {
     fn a_goal_the_agent_gets_no_closer_to_is_given_up() {
         let (map, m) = walled_map(14);
         let cfg = ExploreConfig { patience: 5, ..ExploreConfig::default() };
-        let mut explorer = Explorer::new(cfg, 1);
+        let mut explorer = Explorer::new(cfg, 5.0, 1);
         let (x, z) = map.frame.center((80 * m + 120) as u32);
         let pose = Pose { x, z, heading: 0.0 };
         let mut first = None;
