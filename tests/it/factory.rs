@@ -261,3 +261,22 @@ fn a_bad_scene_is_reported_and_skipped_and_bad_configs_are_refused() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("stepz"));
 }
+
+#[test]
+fn a_folder_generated_by_another_explorer_version_is_refused_on_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    let cfg = dir.path().join("config.json");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let current = format!("\"explorer_version\": {}", ovexp::plan::EXPLORER_VERSION);
+    assert!(text.contains(&current), "config.json records the explorer version");
+    // A folder of the old explorer (no version recorded) and one of a future version.
+    for old in [text.replace(&format!(",\n  {current}"), "").replace(&format!("{current},\n  "), ""), text.replace(&current, "\"explorer_version\": 99")] {
+        assert_ne!(old, text);
+        std::fs::write(&cfg, &old).unwrap();
+        let e = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
+        assert!(e.contains("config.json") && e.contains("explorer version") && e.contains("new --out"), "{e}");
+    }
+    std::fs::write(&cfg, &text).unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+}
