@@ -454,31 +454,13 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let mut model: GoalPredictor = cfg.model.init_seeded(cfg.optim.seed, &device);
     let resume_dir = job.out.join("resume");
     let cfg_json = serde_json::to_value(cfg).expect("configs serialise");
-    let mut state: Option<ResumeState> = None;
-    let state_file = resume_dir.join("state.json");
-    if job.resume && !state_file.exists() {
-        // killed before its first epoch ended: there is nothing to resume
-        eprintln!("fit: no resume state in {} (no epoch finished yet); starting from the beginning", resume_dir.display());
-    }
-    if job.resume && state_file.exists() {
-        let sp = state_file;
-        let st: ResumeState = serde_json::from_str(&crate::io::read_text(&sp)?)
-            .map_err(|e| Error::format(&sp, format!("not a resume state: {e}")))?;
-        if st.config != cfg_json {
-            return Err(Error::format(&sp, "the run was started with a different config; resume with the same config or start a new --out"));
-        }
+    let state = if job.resume { read_resume_state(&resume_dir, &cfg_json)? } else { None };
+    if let Some(st) = &state {
         use burn::module::Module;
         let state_dir = resume_dir.join(&st.dir);
         model = checkpoint::load(&state_dir.join("model.safetensors"), &cfg.model, &device)?.map(&mut IdSetter(st.param_ids.clone().into_iter()));
-        state = Some(st);
     }
-    let mut optim = {
-        let mut a = AdamWConfig::new().with_weight_decay(cfg.optim.weight_decay as f32).with_epsilon(1e-8);
-        if let Some(clip) = cfg.optim.grad_clip {
-            a = a.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(clip as f32)));
-        }
-        a.init()
-    };
+    let mut optim = adamw(&cfg.optim);
     let mut kernel = use_kernel.then(|| patch_kernel_of(&model, &cfg.model));
     let kernel_opt = AdamW::new(cfg.optim.weight_decay as f32, 1e-8, cfg.optim.grad_clip.map(|c| c as f32));
     if let Some(st) = &state {
@@ -542,25 +524,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
                 let current = slot.take().expect("the model is in its slot between steps");
                 let lr = learning_rate(&cfg.optim, step, total);
-                let pos_weight = cfg.optim.pos_weight;
-                // CPU: host kernels for the patch embedding and attention; GPU: burn throughout.
-                let (lv, grads) = match (kernel.as_mut(), &b.plan) {
-                    (Some(k), Some(plan)) => {
-                        let tokens = kernel_tokens(k, plan, &classes, b.n, &cfg.model, &device);
-                        let affinity = current.affinity_tokens(x, &b.sparse, g.clone(), table_t.clone());
-                        let out = crate::model::host::forward_backward(&current, tokens, g, affinity, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
-                        if out.loss.is_finite() {
-                            k.backward(plan, &out.dtokens);
-                            k.step(lr, &kernel_opt);
-                        }
-                        (out.loss, out.grads)
-                    }
-                    _ => {
-                        let loss = bce_with_logits(current.forward_sparse(x, &b.sparse, g, table_t.clone()), y, pos_weight);
-                        let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
-                        (lv, GradientsParams::from_grads(loss.backward(), &current))
-                    }
-                };
+                let ctx = StepContext { cfg, classes: &classes, table: &table_t, device: &device, kernel_opt: &kernel_opt };
+                let (lv, grads) = loss_and_grads(&ctx, &current, &b, (x, y, g), kernel.as_mut(), step, lr)?;
                 if !lv.is_finite() {
                     return Err(Error::Config(format!(
                         "loss became {lv} at step {step}; stopping. The last good checkpoint is {} (lower optim.lr or set optim.grad_clip)",
@@ -639,6 +604,66 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     report.steps = step;
     report.seconds = t0.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// The resume state in `resume_dir` (`None`, with a note, when no epoch finished yet); an
+/// unreadable state or one of another config is an error.
+fn read_resume_state(resume_dir: &Path, cfg_json: &serde_json::Value) -> Result<Option<ResumeState>> {
+    let sp = resume_dir.join("state.json");
+    if !sp.exists() {
+        // killed before its first epoch ended: there is nothing to resume
+        eprintln!("fit: no resume state in {} (no epoch finished yet); starting from the beginning", resume_dir.display());
+        return Ok(None);
+    }
+    let st: ResumeState = serde_json::from_str(&crate::io::read_text(&sp)?).map_err(|e| Error::format(&sp, format!("not a resume state: {e}")))?;
+    if &st.config != cfg_json {
+        return Err(Error::format(&sp, "the run was started with a different config; resume with the same config or start a new --out"));
+    }
+    Ok(Some(st))
+}
+
+/// AdamW with the run's weight decay and optional gradient-norm clipping (paper Sec. 4.2).
+fn adamw(o: &OptimConfig) -> burn::optim::ModuleOptimizer {
+    let mut a = AdamWConfig::new().with_weight_decay(o.weight_decay as f32).with_epsilon(1e-8);
+    if let Some(clip) = o.grad_clip {
+        a = a.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(clip as f32)));
+    }
+    a.init()
+}
+
+/// What every training step reads.
+struct StepContext<'a> {
+    cfg: &'a TrainConfig,
+    /// Class embeddings `[K, C]` (host, for the patch kernel) and as a tensor (for burn).
+    classes: &'a [f32],
+    table: &'a Tensor<2>,
+    device: &'a Device,
+    kernel_opt: &'a AdamW,
+}
+
+/// One step's BCE loss and the model's gradients for batch `b` (`inputs`: planes, targets,
+/// goals). On CPU the patch embedding and attention run as host kernels and the patch kernel
+/// takes its own AdamW step here (when the loss is finite); on GPU burn runs throughout.
+fn loss_and_grads(ctx: &StepContext, model: &GoalPredictor, b: &Batch, inputs: (Tensor<4>, Tensor<4>, Tensor<2>), kernel: Option<&mut PatchKernel>, step: usize, lr: f64) -> Result<(f64, GradientsParams)> {
+    let (x, y, g) = inputs;
+    let (cfg, pos_weight) = (ctx.cfg, ctx.cfg.optim.pos_weight);
+    Ok(match (kernel, &b.plan) {
+        (Some(k), Some(plan)) => {
+            let tokens = kernel_tokens(k, plan, ctx.classes, b.n, &cfg.model, ctx.device);
+            let affinity = model.affinity_tokens(x, &b.sparse, g.clone(), ctx.table.clone());
+            let out = crate::model::host::forward_backward(model, tokens, g, affinity, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
+            if out.loss.is_finite() {
+                k.backward(plan, &out.dtokens);
+                k.step(lr, ctx.kernel_opt);
+            }
+            (out.loss, out.grads)
+        }
+        _ => {
+            let loss = bce_with_logits(model.forward_sparse(x, &b.sparse, g, ctx.table.clone()), y, pos_weight);
+            let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+            (lv, GradientsParams::from_grads(loss.backward(), model))
+        }
+    })
 }
 
 /// Writes the run's `config.json` (model and train configs, the dataset's vocabulary, the
