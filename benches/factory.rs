@@ -141,21 +141,22 @@ fn main() {
 }
 
 /// Floor coverage (explored ∩ navigable floor ÷ floor, [`ovexp::plan::floor_coverage`]) of the
-/// factory's episodes over a fixed set of procedural houses (seed 7, the first 12; 4 episodes
-/// each): the distribution's minimum, p10 and median.
+/// factory's episodes over a fixed set of procedural houses (the first 12 of seed 7, or of
+/// `$OVEXP_COVERAGE_SEED`; 4 episodes each): the distribution's minimum, p10 and median.
 fn coverage(vocab: &Vocabulary, cfg: &GenerateConfig, quick: bool) {
     let (houses, episodes) = if quick { (2, 2) } else { (12, 4) };
+    let seed: u64 = std::env::var("OVEXP_COVERAGE_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(7);
     let dir = tempfile::tempdir().expect("temporary folder");
     let mut values: Vec<f64> = (0..houses)
         .into_par_iter()
         .flat_map_iter(|i| {
-            let loaded = Loaded::new(7, i, dir.path(), vocab, cfg);
+            let loaded = Loaded::new(seed, i, dir.path(), vocab, cfg);
             let world = loaded.world(vocab);
             (0..episodes).map(|e| run_episode(&world, cfg, &loaded.house.id, e).unwrap().entry.floor_coverage as f64).collect::<Vec<_>>()
         })
         .collect();
     values.sort_by(f64::total_cmp);
-    let config = format!("{{\"houses\":{houses},\"house_seed\":7,\"episodes_per_house\":{episodes},\"steps\":{}}}", cfg.steps);
+    let config = format!("{{\"houses\":{houses},\"house_seed\":{seed},\"episodes_per_house\":{episodes},\"steps\":{}}}", cfg.steps);
     line("factory.floor_coverage", &config, &values, "fraction", rayon::current_num_threads());
     let p10 = values[((values.len() as f64 * 0.1).floor() as usize).min(values.len() - 1)];
     line("factory.floor_coverage_p10", &config, &[p10], "fraction", rayon::current_num_threads());
