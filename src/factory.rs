@@ -190,9 +190,21 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
     if cells.is_empty() {
         return Err(Error::Config(format!("scene {scene_id} has no navigable floor for a {} m agent", cfg.agent.radius)));
     }
-    let c = cells[rng.random_range(0..cells.len())];
-    let (x, z) = world.nav.center(c);
-    let mut pose = Pose { x, z, heading: rng.random_range(-std::f32::consts::PI..std::f32::consts::PI) };
+    // A start from which the agent can step forward in at least two of the headings its turns
+    // reach (a navigable cell can sit in a pocket or a dead-end lane too narrow for 0.25 m steps:
+    // such an episode never moved).
+    let draw = |rng: &mut ChaCha8Rng| {
+        let (x, z) = world.nav.center(cells[rng.random_range(0..cells.len())]);
+        Pose { x, z, heading: rng.random_range(-std::f32::consts::PI..std::f32::consts::PI) }
+    };
+    let mut pose = draw(&mut rng);
+    for _ in 0..100 {
+        if world.nav.stepping_headings(pose, &cfg.agent) >= 2 {
+            break;
+        }
+        pose = draw(&mut rng);
+    }
+    let (x, z) = (pose.x, pose.z);
     let start = pose;
     let frame = MapFrame { center_x: x, center_z: z, size: cfg.map.size, cell: cfg.map.cell };
     let mut map = CategoricalMap::new(frame, world.categories);

@@ -160,6 +160,12 @@ impl NavGrid {
         self.navigable.iter().filter(|&&n| n).count() as f32 * self.cell * self.cell
     }
 
+    /// In how many of the headings the turn actions reach from `pose` a forward step succeeds.
+    pub fn stepping_headings(&self, pose: Pose, agent: &AgentConfig) -> usize {
+        let headings = (360.0 / agent.turn_degrees.max(1.0)).round().max(1.0) as usize;
+        (0..headings).filter(|&k| !self.step(Pose { heading: wrap_angle(pose.heading + (k as f32 * agent.turn_degrees).to_radians()), ..pose }, Action::MoveForward, agent).1).count()
+    }
+
     /// Applies `action` to `pose`; returns the new pose and whether a forward move was blocked
     /// (then the pose is unchanged: no sliding).
     pub fn step(&self, pose: Pose, action: Action, agent: &AgentConfig) -> (Pose, bool) {
@@ -345,5 +351,25 @@ mod tests {
         let m = vec![true, true, false, true, true, true, false, false, false, false, false, false];
         let l = largest_component(&m, 4, 3);
         assert_eq!(l.iter().filter(|&&v| v).count(), 4, "{l:?}"); // cells 0,1 + 4,5 connected via 0-4,1-5
+    }
+
+    #[test]
+    fn a_start_in_a_pocket_narrower_than_a_step_cannot_step_and_an_open_one_can() {
+        let agent = AgentConfig::default();
+        let (w, d) = (40, 40);
+        let grid = |navigable: Vec<bool>| NavGrid { origin: [0.0, 0.0], cell: 0.05, width: w, depth: d, navigable, floor: 0.0 };
+        let open = grid(vec![true; w * d]);
+        let mut pocket = vec![false; w * d];
+        for z in 18..22 {
+            for x in 18..22 {
+                pocket[z * w + x] = true; // 0.2 m across: no 0.25 m step fits
+            }
+        }
+        let pocket = grid(pocket);
+        let (x, z) = open.center(20 * w + 20);
+        for heading in [0.0f32, 0.3, -2.44] {
+            assert_eq!(open.stepping_headings(Pose { x, z, heading }, &agent), 12);
+            assert_eq!(pocket.stepping_headings(Pose { x, z, heading }, &agent), 0);
+        }
     }
 }
