@@ -67,6 +67,10 @@ enum Command {
         /// HM3DSem scenes folder for --habitat-episodes (scenes matched by id).
         #[arg(long, requires = "habitat_episodes")]
         scenes: Option<PathBuf>,
+        /// The vocabulary JSON the dataset was generated with (default: the embedded
+        /// hm3dsem-ovexp92); checked against the hash in the dataset's manifest.
+        #[arg(long)]
+        vocab: Option<PathBuf>,
     },
     /// Run one closed-loop episode and render it step by step (frame-NNNN.png, episode.png,
     /// trace.jsonl, result.json) for inspection.
@@ -119,7 +123,7 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes } => {
+        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes, vocab } => {
             if let Some(t) = threads {
                 if t == 0 {
                     eprintln!("error: --threads must be at least 1");
@@ -142,7 +146,14 @@ fn main() -> ExitCode {
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
             let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
-            match ovexp::eval::run_checkpoints(&job, ovexp::vocab::Vocabulary::embedded()) {
+            let vocab = match vocab.as_deref().map(ovexp::vocab::Vocabulary::load).transpose() {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("ovexp-eval: error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            match ovexp::eval::run_checkpoints(&job, vocab.as_ref().unwrap_or_else(|| ovexp::vocab::Vocabulary::embedded())) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));
                     println!(

@@ -36,6 +36,10 @@ enum Command {
         /// Backend: flex (CPU, default), ndarray (CPU), wgpu (GPU, needs `--features wgpu`).
         #[arg(long, default_value = "flex")]
         device: String,
+        /// The vocabulary JSON the dataset was generated with (default: the embedded
+        /// hm3dsem-ovexp92); checked against the hash in the dataset's manifest.
+        #[arg(long)]
+        vocab: Option<PathBuf>,
     },
     /// Write the prepared samples `fit` trains on (the same batches, crops, augmentation, goals
     /// and targets, in order) and the validation batches as safetensors, for other frameworks:
@@ -54,13 +58,16 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// The vocabulary JSON the dataset was generated with (default: the embedded one).
+        #[arg(long)]
+        vocab: Option<PathBuf>,
     },
 }
 
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
-        Command::Fit { config, data, out, max_steps, threads, resume, device } => run(config, data, out, max_steps, threads, resume, device),
-        Command::Export { config, data, out, steps, threads } => export(config, data, out, steps, threads),
+        Command::Fit { config, data, out, max_steps, threads, resume, device, vocab } => load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, resume, device, &v)),
+        Command::Export { config, data, out, steps, threads, vocab } => load_vocab(&vocab).and_then(|v| export(config, data, out, steps, threads, &v)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -83,10 +90,10 @@ fn setup(config: &std::path::Path, data: Option<PathBuf>, threads: Option<usize>
     Ok(cfg)
 }
 
-fn export(config: PathBuf, data: Option<PathBuf>, out: PathBuf, steps: Option<usize>, threads: Option<usize>) -> anyhow::Result<()> {
+fn export(config: PathBuf, data: Option<PathBuf>, out: PathBuf, steps: Option<usize>, threads: Option<usize>, vocab: &ovexp::vocab::Vocabulary) -> anyhow::Result<()> {
     let cfg = setup(&config, data, threads)?;
     let job = ovexp::train::export::ExportJob { config: cfg, out: out.clone(), steps, progress: true };
-    let r = ovexp::train::export::export(&job, ovexp::vocab::Vocabulary::embedded())?;
+    let r = ovexp::train::export::export(&job, vocab)?;
     eprintln!(
         "export: {} training steps ({} samples), {} validation batches ({} samples), {:.1} MB → {}",
         r.train_steps,
@@ -99,10 +106,19 @@ fn export(config: PathBuf, data: Option<PathBuf>, out: PathBuf, steps: Option<us
     Ok(())
 }
 
-fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String) -> anyhow::Result<()> {
+/// The vocabulary at `path`, or the embedded one.
+fn load_vocab(path: &Option<PathBuf>) -> anyhow::Result<ovexp::vocab::Vocabulary> {
+    Ok(match path {
+        Some(p) => ovexp::vocab::Vocabulary::load(p)?,
+        None => ovexp::vocab::Vocabulary::embedded().clone(),
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String, vocab: &ovexp::vocab::Vocabulary) -> anyhow::Result<()> {
     let cfg = setup(&config, data, threads)?;
     let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, device };
-    let r = ovexp::train::fit(&job, ovexp::vocab::Vocabulary::embedded())?;
+    let r = ovexp::train::fit(&job, vocab)?;
     eprintln!(
         "fit: {} steps, {} samples in {:.1} s ({:.2} samples/s), loss {:.4} → {:.4}, best val {} → {}",
         r.steps,

@@ -298,6 +298,7 @@ fn closed_loop_episodes<'s>(
 /// compared with it on the same episodes and cases), the baselines, then each checkpoint.
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
     let (checkpoints, first, ds) = open_checkpoints(job)?;
+    ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let (scenes, habitat, mut skipped) = held_out_scenes(job, &ds, vocab)?;

@@ -156,6 +156,25 @@ impl Dataset {
         Ok(Dataset { root: root.to_path_buf(), manifest })
     }
 
+    /// Checks that the dataset was generated with `vocab` (its categories' hash, recorded in the
+    /// manifest): training and evaluation label channels, goal splits and `exclude` with it.
+    pub fn require_vocabulary(&self, vocab: &crate::vocab::Vocabulary) -> Result<()> {
+        let info = &self.manifest.vocab;
+        if info.hash != vocab.hash() {
+            return Err(Error::format(
+                self.root.join("manifest.json"),
+                format!(
+                    "the dataset was generated with vocabulary {} (hash {}), but this run uses {} (hash {}); pass --vocab with the vocabulary file the dataset was generated with",
+                    info.name,
+                    info.hash,
+                    vocab.name(),
+                    vocab.hash()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Split of a scene (`train`, `val`), if known.
     pub fn scene_split(&self, scene: &str) -> Option<&str> {
         self.manifest.scenes.iter().find(|s| s.id == scene).map(|s| s.split.as_str())

@@ -59,6 +59,7 @@ pub struct ExportReport {
 pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
     let cfg = &job.config;
     let ds = Dataset::open(&cfg.data.dir)?;
+    ds.require_vocabulary(vocab)?;
     let table = EmbeddingTable::load(&cfg.data.table)?;
     let excluded = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();

@@ -437,6 +437,7 @@ fn absolute(path: &Path) -> Result<PathBuf> {
 pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let cfg = &job.config;
     let ds = Dataset::open(&cfg.data.dir)?;
+    ds.require_vocabulary(vocab)?;
     let table = EmbeddingTable::load(&cfg.data.table)?;
     let excluded = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();

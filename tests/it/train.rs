@@ -237,3 +237,28 @@ fn a_run_trained_with_relative_paths_is_found_from_another_folder() {
     let p = ovexp::eval::policy::Predictor::load(&root.path().join("run/last.safetensors")).unwrap();
     assert_eq!(p.data_dir.as_deref(), Some(dir.as_path()));
 }
+
+#[test]
+fn a_dataset_of_another_vocabulary_is_refused_naming_both_hashes() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    // The embedded vocabulary with another background name: another category hash.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/vocab/hm3dsem-ovexp92.json")).unwrap();
+    let changed = text.replacen("\"other\": \"other\"", "\"other\": \"misc\"", 1);
+    assert_ne!(changed, text);
+    let file = data.path().join("misc.json");
+    std::fs::write(&file, changed).unwrap();
+    let misc = Vocabulary::load(&file).unwrap();
+    assert_ne!(misc.hash(), Vocabulary::embedded().hash());
+    let out = tempfile::tempdir().unwrap();
+    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() };
+    let e = ovexp::train::fit(&job, &misc).unwrap_err().to_string();
+    assert!(e.contains("manifest.json") && e.contains(misc.hash()) && e.contains(Vocabulary::embedded().hash()) && e.contains("--vocab"), "{e}");
+    assert!(!out.path().join("config.json").exists(), "nothing is written");
+    // The CLI takes --vocab and fails the same way, exit code 1.
+    let cfg = out.path().join("fit.toml");
+    std::fs::write(&cfg, toml::to_string(&tiny_config(data.path())).unwrap()).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train")).arg("fit").arg(&cfg).arg("--out").arg(out.path().join("run")).arg("--max-steps").arg("1").arg("--vocab").arg(&file).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(misc.hash()));
+}
