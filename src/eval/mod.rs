@@ -288,7 +288,7 @@ fn closed_loop_episodes<'s>(
         }
     }
     if episodes.is_empty() {
-        let file = job.habitat.as_ref().map_or_else(|| PathBuf::from("episodes"), |h| h.0.clone());
+        let file = &job.habitat.as_ref().expect("Habitat episodes come from job.habitat").0;
         return Err(Error::format(file, format!("no episode could be converted: {}", skipped.join("; "))));
     }
     Ok((worlds, episodes))
@@ -397,4 +397,3 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     Ok(report)
 }
 
-pub use crate::plan::select_long_term_goal;

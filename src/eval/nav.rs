@@ -350,13 +350,12 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
     run.result(policy, dist, kept)
 }
 
-/// What an episode keeps for rendering.
+/// What an episode keeps for rendering (its map is cloned when the trace is handed out).
 #[derive(Clone, Default)]
 struct Trace {
     trajectory: Vec<Pose>,
     actions: Vec<Action>,
     last_probabilities: Option<Vec<f32>>,
-    map: Option<CategoricalMap>,
     long_term_goals: Vec<usize>,
 }
 
@@ -478,10 +477,8 @@ impl<'w> EpisodeRun<'w> {
         let end = self.world.nav.cell_of(self.pose.x, self.pose.z).map(|c| dist[c]).unwrap_or(f32::INFINITY);
         let success = self.called_stop && end == 0.0;
         let shortest = self.ep.shortest as f64;
-        let mut t = kept.unwrap_or_default();
-        if t.map.is_none() && !t.trajectory.is_empty() {
-            t.map = Some(self.map.clone());
-        }
+        let map = kept.is_some().then(|| self.map.clone());
+        let t = kept.unwrap_or_default();
         NavResult {
             scene: self.ep.scene.clone(),
             episode: self.ep.id,
@@ -497,7 +494,7 @@ impl<'w> EpisodeRun<'w> {
             trajectory: t.trajectory,
             actions: t.actions,
             last_probabilities: t.last_probabilities,
-            map: t.map,
+            map,
             long_term_goals: t.long_term_goals,
         }
     }

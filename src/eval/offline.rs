@@ -15,11 +15,10 @@ use serde::{Deserialize, Serialize};
 
 use super::nav::{GoalClass, NavConfig, goal_cells};
 use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
-use super::select_long_term_goal;
 use super::stats::{self, Interval};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
-use crate::plan::{LAMBDA, PlanGrid};
+use crate::plan::{LAMBDA, PlanGrid, select_long_term_goal};
 use crate::scene::Scene;
 use crate::store::{Dataset, EpisodeMaps, SampleRef};
 

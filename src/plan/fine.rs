@@ -2,7 +2,7 @@
 //! narrower than its cells resolve), plan at the map's own 5 cm in a window around the agent to
 //! the nearest frontier map cell, and walk along that path.
 
-use super::grid::Collisions;
+use super::grid::{Collisions, ObstacleCounts, segment_clear};
 use super::CELLS;
 use crate::mapping::CategoricalMap;
 use crate::sim::{Pose, geodesic_distance};
@@ -34,22 +34,11 @@ impl FineField {
         let (r0, c0) = (ar.saturating_sub(HALF_WINDOW), ac.saturating_sub(HALF_WINDOW));
         let (r1, c1) = ((ar + HALF_WINDOW + 1).min(m), (ac + HALF_WINDOW + 1).min(m));
         let (h, w) = (r1 - r0, c1 - c0);
-        let k = FINE_CLEARANCE as isize;
-        // Obstacle counts (integral image) over the window.
-        let mut sum = vec![0u32; (h + 1) * (w + 1)];
-        for r in 0..h {
-            let mut acc = 0;
-            for c in 0..w {
-                acc += (map.obstacle[(r0 + r) * m + c0 + c] >= super::OBSTACLE) as u32;
-                sum[(r + 1) * (w + 1) + c + 1] = sum[r * (w + 1) + c + 1] + acc;
-            }
-        }
-        let at = |r: isize, c: isize| sum[(r.clamp(0, h as isize) as usize) * (w + 1) + c.clamp(0, w as isize) as usize];
+        let counts = ObstacleCounts::new(map, (r0, r1), (c0, c1));
         let mut passable = vec![false; h * w];
-        for r in 0..h as isize {
-            for c in 0..w as isize {
-                let n = at(r + k + 1, c + k + 1) + at(r - k, c - k) - at(r - k, c + k + 1) - at(r + k + 1, c - k);
-                passable[r as usize * w + c as usize] = n == 0;
+        for r in 0..h {
+            for c in 0..w {
+                passable[r * w + c] = counts.near(r0 + r, c0 + c, FINE_CLEARANCE) == 0;
             }
         }
         let side = m / CELLS;
@@ -126,14 +115,9 @@ impl FineField {
 
     fn line_clear(&self, map: &CategoricalMap, from: (f32, f32), to: (f32, f32)) -> bool {
         let m = map.frame.size;
-        let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
-        let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
-        (1..=n).all(|s| {
-            let t = s as f32 / n as f32;
-            map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|cell| {
-                let (r, c) = (cell as usize / m, cell as usize % m);
-                r >= self.r0 && c >= self.c0 && r < self.r0 + self.h && c < self.c0 + self.w && self.passable[(r - self.r0) * self.w + c - self.c0]
-            })
+        segment_clear(map, from, to, |cell| {
+            let (r, c) = (cell / m, cell % m);
+            r >= self.r0 && c >= self.c0 && r < self.r0 + self.h && c < self.c0 + self.w && self.passable[(r - self.r0) * self.w + c - self.c0]
         })
     }
 }

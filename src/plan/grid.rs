@@ -47,18 +47,13 @@ impl PlanGrid {
     /// passable: everything beyond it is unknown, so plans and goals never need it, and
     /// building and searching the grid costs the size of the explored area, not of the map.
     pub fn new<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>) -> Self {
-        Self::with_clearance(map, collisions, CLEARANCE)
-    }
-
-    /// [`Self::new`] with another clearance (map cells, see [`CLEARANCE`]).
-    pub fn with_clearance<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize) -> Self {
         let m = map.frame.size;
-        Self::with_known(map, collisions, clearance, explored_box(map, 0..m, 0..m))
+        Self::with_known(map, collisions, CLEARANCE, explored_box(map, 0..m, 0..m))
     }
 
-    /// [`Self::with_clearance`] given the bounding box of the map's explored cells (map cells,
-    /// inclusive; see [`explored_box`]), which a caller that follows one agent keeps up to date
-    /// cheaply instead of scanning the whole map.
+    /// [`Self::new`] with another clearance (map cells, see [`CLEARANCE`]) and given the bounding
+    /// box of the map's explored cells (map cells, inclusive; see [`explored_box`]), which a
+    /// caller that follows one agent keeps up to date cheaply instead of scanning the whole map.
     pub fn with_known<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize, known: Option<[usize; 4]>) -> Self {
         let m = map.frame.size;
         let side = m / CELLS;
@@ -67,38 +62,21 @@ impl PlanGrid {
         let mut passable = vec![false; side * side];
         let [z0, z1, x0, x1] = known_window(known, side);
         if z1 > z0 && x1 > x0 {
-            // Obstacle counts over map rows/cols [ra, rb) × [ca, cb): the window and the clearance.
-            let (ra, rb) = ((z0 * CELLS).saturating_sub(clearance), (z1 * CELLS + clearance).min(m));
-            let (ca, cb) = ((x0 * CELLS).saturating_sub(clearance), (x1 * CELLS + clearance).min(m));
-            let w = cb - ca + 1;
-            let mut sum = vec![0u32; (rb - ra + 1) * w];
-            for r in ra..rb {
+            // Obstacles over the window and the clearance around it.
+            let rows = ((z0 * CELLS).saturating_sub(clearance), (z1 * CELLS + clearance).min(m));
+            let cols = ((x0 * CELLS).saturating_sub(clearance), (x1 * CELLS + clearance).min(m));
+            let counts = ObstacleCounts::new(map, rows, cols);
+            for r in z0 * CELLS..z1 * CELLS {
                 let (row, erow) = (&map.obstacle[r * m..(r + 1) * m], &map.explored[r * m..(r + 1) * m]);
-                let mut acc = 0u32;
-                let inside = r >= z0 * CELLS && r < z1 * CELLS;
-                for c in ca..cb {
-                    let obstacle = row[c] >= OBSTACLE;
-                    acc += obstacle as u32;
-                    sum[(r - ra + 1) * w + c - ca + 1] = sum[(r - ra) * w + c - ca + 1] + acc;
-                    if inside && c >= x0 * CELLS && c < x1 * CELLS {
-                        let li = (r / CELLS) * side + c / CELLS;
-                        blocked[li] |= obstacle;
-                        explored[li] += (erow[c] > 0) as u16;
-                    }
+                for c in x0 * CELLS..x1 * CELLS {
+                    let li = (r / CELLS) * side + c / CELLS;
+                    blocked[li] |= row[c] >= OBSTACLE;
+                    explored[li] += (erow[c] > 0) as u16;
                 }
             }
-            let count = |r0: usize, r1: usize, c0: usize, c1: usize| {
-                // Obstacles in rows [r0, r1) × cols [c0, c1), all within [ra, rb) × [ca, cb).
-                let at = |r: usize, c: usize| sum[(r - ra) * w + c - ca];
-                at(r1, c1) + at(r0, c0) - at(r0, c1) - at(r1, c0)
-            };
             for z in z0..z1 {
-                let rc = z * CELLS + CELLS / 2;
-                let (r0, r1) = (rc.saturating_sub(clearance).max(ra), (rc + clearance + 1).min(rb));
                 for x in x0..x1 {
-                    let cc = x * CELLS + CELLS / 2;
-                    let (c0, c1) = (cc.saturating_sub(clearance).max(ca), (cc + clearance + 1).min(cb));
-                    passable[z * side + x] = count(r0, r1, c0, c1) == 0;
+                    passable[z * side + x] = counts.near(z * CELLS + CELLS / 2, x * CELLS + CELLS / 2, clearance) == 0;
                 }
             }
         }
@@ -117,7 +95,7 @@ impl PlanGrid {
 
     /// Planning cell of a map cell.
     pub fn of(&self, map_cell: usize, map_size: usize) -> usize {
-        ((map_cell / map_size) / CELLS).min(self.side - 1) * self.side + ((map_cell % map_size) / CELLS).min(self.side - 1)
+        planning_cell(map_cell, map_size)
     }
 
     /// The map cell at the centre of planning cell `c`.
@@ -152,14 +130,9 @@ impl PlanGrid {
     /// Whether the straight segment `from → to` (world m) crosses only passable planning cells
     /// (the agent's own cell and `allowed` cells count as passable).
     pub fn line_clear(&self, map: &CategoricalMap, from: (f32, f32), to: (f32, f32), agent: usize, allowed: &[usize]) -> bool {
-        let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
-        let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
-        (1..=n).all(|s| {
-            let t = s as f32 / n as f32;
-            map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|c| {
-                let c = self.of(c as usize, map.frame.size);
-                self.passable[c] || c == agent || allowed.contains(&c)
-            })
+        segment_clear(map, from, to, |cell| {
+            let c = self.of(cell, map.frame.size);
+            self.passable[c] || c == agent || allowed.contains(&c)
         })
     }
 
@@ -173,6 +146,63 @@ impl PlanGrid {
                 self.passable[n] = true;
             }
         }
+    }
+}
+
+/// The planning cell of map cell `map_cell` on a map of side `map_size`.
+pub fn planning_cell(map_cell: usize, map_size: usize) -> usize {
+    let side = map_size / CELLS;
+    ((map_cell / map_size) / CELLS).min(side - 1) * side + ((map_cell % map_size) / CELLS).min(side - 1)
+}
+
+/// Whether every map cell the straight segment `from → to` (world m) crosses, sampled every
+/// half cell after `from`, lies on the map and satisfies `clear`.
+pub(crate) fn segment_clear(map: &CategoricalMap, from: (f32, f32), to: (f32, f32), clear: impl Fn(usize) -> bool) -> bool {
+    let len = ((to.0 - from.0).powi(2) + (to.1 - from.1).powi(2)).sqrt();
+    let n = (len / (map.frame.cell * 0.5)).ceil() as usize;
+    (1..=n).all(|s| {
+        let t = s as f32 / n as f32;
+        map.frame.cell_of(from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t).is_some_and(|c| clear(c as usize))
+    })
+}
+
+/// Map obstacle cells counted over a window of the map (an integral image), for clearance
+/// tests: how many lie near any map cell.
+pub(crate) struct ObstacleCounts {
+    r0: usize,
+    c0: usize,
+    h: usize,
+    w: usize,
+    /// `sum[r * (w + 1) + c]`: obstacles in the window's rows `< r` and columns `< c`.
+    sum: Vec<u32>,
+}
+
+impl ObstacleCounts {
+    /// Over map rows `rows.0..rows.1` and columns `cols.0..cols.1`.
+    pub fn new(map: &CategoricalMap, rows: (usize, usize), cols: (usize, usize)) -> Self {
+        let m = map.frame.size;
+        let (h, w) = (rows.1 - rows.0, cols.1 - cols.0);
+        let mut sum = vec![0u32; (h + 1) * (w + 1)];
+        for r in 0..h {
+            let row = &map.obstacle[(rows.0 + r) * m + cols.0..(rows.0 + r) * m + cols.1];
+            let mut acc = 0u32;
+            for (c, &v) in row.iter().enumerate() {
+                acc += (v >= OBSTACLE) as u32;
+                sum[(r + 1) * (w + 1) + c + 1] = sum[r * (w + 1) + c + 1] + acc;
+            }
+        }
+        ObstacleCounts { r0: rows.0, c0: cols.0, h, w, sum }
+    }
+
+    /// Obstacle cells within `k` map cells (along both axes) of map cell (`row`, `col`), counting
+    /// the part of that box inside the window.
+    pub fn near(&self, row: usize, col: usize, k: usize) -> u32 {
+        let clip = |v: isize, lo: usize, n: usize| (v - lo as isize).clamp(0, n as isize) as usize;
+        let (k, row, col) = (k as isize, row as isize, col as isize);
+        let (a, b) = (clip(row - k, self.r0, self.h), clip(row + k + 1, self.r0, self.h));
+        let (c, d) = (clip(col - k, self.c0, self.w), clip(col + k + 1, self.c0, self.w));
+        let at = |r: usize, c: usize| self.sum[r * (self.w + 1) + c];
+        at(b, d) + at(a, c) - at(a, d) - at(b, c)
     }
 }
 

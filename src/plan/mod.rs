@@ -194,11 +194,6 @@ impl Explorer {
         }
     }
 
-    /// The random source of goal choices that need one (the random policy).
-    pub fn rng(&mut self) -> &mut ChaCha8Rng {
-        &mut self.rng
-    }
-
     /// The planning grid for `map` with the agent at `pose` (its cell freed, visited cells
     /// counted as explored), or `None` if the agent is outside the map.
     pub fn begin(&mut self, map: &CategoricalMap, pose: Pose) -> Option<Step> {
@@ -206,11 +201,10 @@ impl Explorer {
         self.nav.collisions.forget_older(self.steps, self.cfg.collision_memory);
         self.update_known(map, agent_cell);
         let clearance = if self.steps < self.tight_until { TIGHT_CLEARANCE } else { CLEARANCE };
-        let mut step = self.grid(map, agent_cell, clearance);
-        let visited = self.visited.get_or_insert_with(|| Visited::new(step.grid.side, self.cfg.visited_radius / step.grid.cell));
-        visited.visit(step.agent);
-        step.grid.add_visited(visited);
-        Some(step)
+        let m = map.frame.size;
+        let radius = self.cfg.visited_radius / (map.frame.cell * CELLS as f32);
+        self.visited.get_or_insert_with(|| Visited::new(m / CELLS, radius)).visit(grid::planning_cell(agent_cell, m));
+        Some(self.grid(map, agent_cell, clearance))
     }
 
     /// Grows the explored box by the explored cells within the camera's reach of the agent
@@ -308,7 +302,6 @@ impl Explorer {
         }
     }
 
-    /// Gives the goal up when the agent got no closer to it for `patience` steps.
     /// Gives the goal up when the agent got no closer to it for `patience` steps, or when its
     /// block has had `2 × patience` steps of effort in all.
     fn track_progress(&mut self, agent: usize, side: usize) {
@@ -362,9 +355,14 @@ impl Explorer {
         if self.stuck >= 3 && action != Action::Stop {
             self.stuck = 0;
             self.goal = None;
-            return if self.rng.random_bool(0.5) { Action::TurnLeft } else { Action::TurnRight };
+            return self.random_turn();
         }
         action
+    }
+
+    /// Left or right, at random.
+    fn random_turn(&mut self) -> Action {
+        if self.rng.random_bool(0.5) { Action::TurnLeft } else { Action::TurnRight }
     }
 
     /// Records the simulator's answer to the step's action from `pose`: a blocked forward move
@@ -373,7 +371,7 @@ impl Explorer {
         if collided {
             if self.goal.is_none() {
                 self.turns = self.rng.random_range(1..=6);
-                self.turn = if self.rng.random_bool(0.5) { Action::TurnLeft } else { Action::TurnRight };
+                self.turn = self.random_turn();
             }
             self.stuck += 1;
             self.nav.collided(&step.grid, map, pose, step.agent, self.steps);

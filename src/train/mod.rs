@@ -492,6 +492,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         report.samples = st.samples;
         metrics = finished_epochs_metrics(&job.out.join("metrics.jsonl"), start_epoch)?;
     }
+    let ctx = StepContext { cfg, classes: &classes, table: &table_t, device: &device, kernel_opt: &kernel_opt };
     'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();
         let batches = epoch_batches(cfg, &train, epoch);
@@ -525,7 +526,6 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
                 let current = slot.take().expect("the model is in its slot between steps");
                 let lr = learning_rate(&cfg.optim, step, total);
-                let ctx = StepContext { cfg, classes: &classes, table: &table_t, device: &device, kernel_opt: &kernel_opt };
                 let (lv, grads) = loss_and_grads(&ctx, &current, &b, (x, y, g), kernel.as_mut(), step, lr)?;
                 if !lv.is_finite() {
                     return Err(Error::Config(format!(
