@@ -392,7 +392,9 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     }
     manifest.summarize();
     crate::io::write_atomic(&job.out.join("manifest.json"), &serde_json::to_vec_pretty(&manifest).expect("JSON values serialise"))?;
+    // Best effort: `parts/` goes when empty (scratch of finished scenes); if not, it stays and is listed.
     let _ = std::fs::remove_dir(job.out.join("parts"));
+    crate::store::dataset::write_checksums(&job.out)?;
     report.summary = manifest.summary.clone();
     report.episodes_run = done.load(Ordering::Relaxed);
     report.episodes_resumed = resumed.load(Ordering::Relaxed);
@@ -555,5 +557,6 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
     m.episodes.sort_by_key(|e| (order[&e.scene], e.episode));
     m.summarize();
     crate::io::write_atomic(&out.join("manifest.json"), &serde_json::to_vec_pretty(&m).expect("JSON values serialise"))?;
+    crate::store::dataset::write_checksums(out)?;
     Ok(m.summary)
 }

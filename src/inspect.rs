@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::render::{Canvas, category_color};
+use crate::render::{Canvas, LABEL_PX, TITLE_PX, category_color};
 use crate::scene::{Aabb, EMPTY, Scene};
 use crate::vocab::{Label, Vocabulary};
 use crate::Result;
@@ -161,7 +161,7 @@ pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result
     let height = mh.max(320) + 30;
     let per_col = ((height - 30) / row_h).max(1);
     let cols = (entries.len() as i64 + per_col - 1) / per_col;
-    let col_w = 12 + 6 * 2 * entries.iter().map(|e| e.0.len() as i64).max().unwrap_or(5).min(24) + 16;
+    let col_w = 16 + entries.iter().map(|e| crate::render::text_width(&e.0.chars().take(24).collect::<String>(), LABEL_PX)).max().unwrap_or(40) + 16;
     let width = mw + 20 + cols * col_w;
     let mut c = Canvas::new(width as u32, height as u32, [255, 255, 255]);
     for z in 0..g.dims[2] {
@@ -169,12 +169,12 @@ pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result
             c.fill(x as i64 * scale, 30 + z as i64 * scale, scale, scale, pixels[z * g.dims[0] + x]);
         }
     }
-    c.text(4, 8, &format!("{} top-down, {:.0} cm cells", scene.id, g.size * 100.0), 2, [0, 0, 0]);
+    c.text(4, 6, &format!("{} top-down, {:.0} cm cells", scene.id, g.size * 100.0), TITLE_PX, [0, 0, 0]);
     for (k, (name, color)) in entries.iter().enumerate() {
         let (cx, cy) = (mw + 20 + (k as i64 / per_col) * col_w, 30 + (k as i64 % per_col) * row_h);
         c.fill(cx, cy + 1, 12, 12, *color);
         let short: String = name.chars().take(24).collect();
-        c.text(cx + 16, cy, &short, 2, [0, 0, 0]);
+        c.text(cx + 16, cy - 1, &short, LABEL_PX, [0, 0, 0]);
     }
     c.save_png(path)
 }
@@ -254,7 +254,7 @@ pub fn render_maps(
     let width = (cols_per_row * (pw + 10) + 10).max(400) + 260;
     let height = (30 + rows * (ph + 30)).max(30 + legend_rows.min(60) * 16) + 10;
     let mut c = Canvas::new(width as u32, height as u32, [255, 255, 255]);
-    c.text(6, 8, title, 2, [0, 0, 0]);
+    c.text(6, 6, title, TITLE_PX, [0, 0, 0]);
     let frame = maps[0].frame;
     for (i, (map, label, upto)) in panels.iter().enumerate() {
         let (ox, oy) = (10 + (i as i64 % cols_per_row) * (pw + 10), 30 + (i as i64 / cols_per_row) * (ph + 30));
@@ -272,19 +272,19 @@ pub fn render_maps(
                 }
             }
         }
-        c.text(ox, oy, label, 2, [0, 0, 0]);
+        c.text(ox, oy - 1, label, LABEL_PX, [0, 0, 0]);
     }
     let lx = cols_per_row * (pw + 10) + 20;
     let mut y = 30;
     for (name, col) in [("obstacle", [90, 90, 90]), ("explored", [225, 225, 225]), ("trajectory", [220, 20, 20])] {
         c.fill(lx, y + 1, 12, 12, col);
-        c.text(lx + 16, y, name, 2, [0, 0, 0]);
+        c.text(lx + 16, y - 1, name, LABEL_PX, [0, 0, 0]);
         y += 16;
     }
     for k in present.iter().take(57) {
         c.fill(lx, y + 1, 12, 12, category_color(*k as usize));
         let name: String = vocab_names.get(*k as usize).map(|s| s.chars().take(18).collect()).unwrap_or_default();
-        c.text(lx + 16, y, &name, 2, [0, 0, 0]);
+        c.text(lx + 16, y - 1, &name, LABEL_PX, [0, 0, 0]);
         y += 16;
     }
     c.save_png(path)

@@ -258,7 +258,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Verify { dir } => {
             let d = Dataset::open(&dir)?;
             let n = d.verify()?;
-            println!("verify: {n} records, {} maps, all checksums and decodes ok ({})", d.manifest.summary.maps, dir.display());
+            if d.has_checksums() {
+                println!("verify: every file matches {}; {n} records, {} maps, all CRCs and decodes ok ({})", ovexp::store::dataset::CHECKSUMS, d.manifest.summary.maps, dir.display());
+            } else {
+                println!(
+                    "verify: {n} records, {} maps, all CRCs and decodes ok ({}); no {} (a dataset from before it existed): files other than the shards were not checked",
+                    d.manifest.summary.maps,
+                    dir.display(),
+                    ovexp::store::dataset::CHECKSUMS
+                );
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Render { dir, sample, episode, png } => {

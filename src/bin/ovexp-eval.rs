@@ -109,6 +109,10 @@ enum Command {
         every: usize,
         #[arg(long, default_value_t = 500)]
         max_steps: usize,
+        /// The vocabulary JSON the scene is labelled with and the checkpoint was trained on
+        /// (default: the embedded HM3DSem vocabulary).
+        #[arg(long)]
+        vocab: Option<PathBuf>,
         #[arg(long)]
         out: PathBuf,
     },
@@ -173,7 +177,7 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, out } => {
+        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, vocab, out } => {
             use ovexp::eval::watch::{EpisodeJob, GoalEmbedding};
             let embedding = match (goal_text, goal_vector) {
                 (Some(text), _) => {
@@ -185,7 +189,14 @@ fn main() -> ExitCode {
             };
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
             let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
-            match ovexp::eval::watch::run_episode_job(&job, ovexp::vocab::Vocabulary::embedded()) {
+            let vocab = match vocab.as_deref().map(ovexp::vocab::Vocabulary::load).transpose() {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("ovexp-eval: error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            match ovexp::eval::watch::run_episode_job(&job, vocab.as_ref().unwrap_or_else(|| ovexp::vocab::Vocabulary::embedded())) {
                 Ok(v) => {
                     let r = &v["result"];
                     println!(

@@ -35,6 +35,8 @@ pub struct Predictor {
     class_table: Tensor<2>,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
+    /// The background class name (`vocab.other` of the run's config).
+    pub other: String,
     /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
     pub data_dir: Option<PathBuf>,
     device: Device,
@@ -84,7 +86,7 @@ impl Predictor {
         let folded = kernel.fold_all(&classes);
         let class_table = Tensor::<2>::from_data(TensorData::new(classes, [categories.len() + 1, config.embed_dim]), &device);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, data_dir, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, other, data_dir, device })
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).

@@ -9,7 +9,7 @@ use super::nav::{NavResult, NavSummary};
 use super::offline::OfflineSummary;
 use super::stats::Interval;
 use crate::Result;
-use crate::render::Canvas;
+use crate::render::{Canvas, LABEL_PX, text_width};
 
 /// One row of the results: a method (checkpoint or baseline) on one goal split.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -104,61 +104,88 @@ pub fn csv(rows: &[Row]) -> String {
     s
 }
 
-/// Plots SPL and Success of the checkpoints against epoch (one panel per split), with the
-/// baselines as horizontal lines.
+/// Plots SPL and Success of the checkpoints against epoch (one panel per split) with their 95 %
+/// intervals as error bars, and the baselines as horizontal lines (FBE with its interval as a
+/// band). The legend sits below the panels, outside the data.
 pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
-    let splits = ["seen", "unseen"];
-    let (pw, ph, pad) = (360i64, 220i64, 40i64);
-    let mut cv = Canvas::new((2 * (pw + pad) + pad) as u32, (ph + 3 * pad + 40) as u32, [255, 255, 255]);
-    let colors = [([200, 40, 40], "SPL"), ([40, 90, 200], "Success")];
-    for (si, split) in splits.iter().enumerate() {
-        let x0 = pad + si as i64 * (pw + pad);
-        let y0 = pad;
-        cv.text(x0, 8, &format!("{split} goals"), 2, [0, 0, 0]);
-        cv.fill(x0, y0, pw, 1, [0, 0, 0]);
-        cv.fill(x0, y0 + ph, pw, 1, [0, 0, 0]);
-        cv.fill(x0, y0, 1, ph, [0, 0, 0]);
-        cv.text(x0 - 30, y0 - 3, "1.0", 1, [0, 0, 0]);
-        cv.text(x0 - 30, y0 + ph - 3, "0.0", 1, [0, 0, 0]);
-        let pts: Vec<&Row> = rows.iter().filter(|r| r.split == *split && r.epoch.is_some() && r.nav.is_some()).collect();
-        let max_epoch = pts.iter().filter_map(|r| r.epoch).max().unwrap_or(0).max(1) as i64;
-        let y_of = |v: f64| y0 + ph - (v.clamp(0.0, 1.0) * ph as f64) as i64;
-        for (ci, (color, _)) in colors.iter().enumerate() {
-            let value = |r: &Row| r.nav.as_ref().map(|n| if ci == 0 { n.spl } else { n.success }).unwrap_or(0.0);
-            // baselines: dashed lines, FBE long dashes, random short dashes, the prior dotted
-            for (b, dash) in [("fbe", 12i64), ("random", 4), ("cooccurrence", 1)] {
-                if let Some(r) = rows.iter().find(|r| r.split == *split && r.method == b) {
-                    let y = y_of(value(r));
-                    let mut x = x0;
-                    while x < x0 + pw {
-                        cv.fill(x, y, dash.min(x0 + pw - x), 1, color.map(|c| c / 2 + 100));
-                        x += 2 * dash;
+    use plotters::prelude::*;
+    const METRICS: [(&str, RGBColor); 2] = [("SPL", RGBColor(200, 40, 40)), ("Success", RGBColor(40, 90, 200))];
+    const BASELINES: [&str; 3] = ["fbe", "random", "cooccurrence"];
+    let metric = |n: &NavSummary, m: usize| if m == 0 { n.spl_ci } else { n.success_ci };
+    crate::render::chart(path, 960, 440, |root| {
+        let font = crate::render::plot_font();
+        let (panels, legend) = root.split_vertically(370);
+        let max_epoch = rows.iter().filter(|r| r.nav.is_some()).filter_map(|r| r.epoch).max().unwrap_or(0).max(1);
+        for (area, split) in panels.split_evenly((1, 2)).iter().zip(["seen", "unseen"]) {
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{split} goals"), (font, 18))
+                .margin(10)
+                .x_label_area_size(36)
+                .y_label_area_size(44)
+                .build_cartesian_2d(-0.3f64..max_epoch as f64 + 0.3, 0f64..1f64)?;
+            chart.configure_mesh().x_desc("epoch").y_desc("SPL / Success").x_labels(max_epoch.min(10) + 1).x_label_formatter(&|x| format!("{x:.0}")).light_line_style(WHITE).label_style((font, 13)).axis_desc_style((font, 14)).draw()?;
+            for (m, (_, color)) in METRICS.iter().enumerate() {
+                for (b, name) in BASELINES.iter().enumerate() {
+                    let Some(ci) = rows.iter().find(|r| r.split == split && r.method == *name).and_then(|r| r.nav.as_ref()).map(|n| metric(n, m)) else { continue };
+                    let ends = [(-0.3, ci.mean), (max_epoch as f64 + 0.3, ci.mean)];
+                    let style = color.mix(0.8).stroke_width(2);
+                    match b {
+                        0 => {
+                            chart.draw_series([Rectangle::new([(-0.3, ci.lo), (max_epoch as f64 + 0.3, ci.hi)], color.mix(0.12).filled())])?;
+                            chart.draw_series(DashedLineSeries::new(ends, 12, 6, style))?;
+                        }
+                        1 => {
+                            chart.draw_series(DashedLineSeries::new(ends, 3, 5, style))?;
+                        }
+                        _ => {
+                            chart.draw_series(DashedLineSeries::new(ends, 10, 4, color.mix(0.5).stroke_width(2)))?;
+                        }
                     }
                 }
-            }
-            let mut prev: Option<(i64, i64)> = None;
-            for r in &pts {
-                let x = x0 + r.epoch.unwrap_or(0) as i64 * (pw - 10) / max_epoch + 5;
-                let y = y_of(value(r));
-                cv.fill(x - 3, y - 3, 7, 7, *color);
-                if let Some((px, py)) = prev {
-                    let n = (x - px).abs().max((y - py).abs()).max(1);
-                    for s in 0..=n {
-                        cv.fill(px + (x - px) * s / n, py + (y - py) * s / n, 2, 2, *color);
-                    }
-                }
-                prev = Some((x, y));
+                let mut points: Vec<(usize, super::stats::Interval)> =
+                    rows.iter().filter(|r| r.split == split).filter_map(|r| Some((r.epoch?, metric(r.nav.as_ref()?, m)))).collect();
+                points.sort_by_key(|p| p.0);
+                chart.draw_series(LineSeries::new(points.iter().map(|(e, ci)| (*e as f64, ci.mean)), color.stroke_width(2)))?;
+                chart.draw_series(points.iter().map(|(e, ci)| PathElement::new([(*e as f64, ci.lo), (*e as f64, ci.hi)], color.stroke_width(1))))?;
+                chart.draw_series(points.iter().map(|(e, ci)| Circle::new((*e as f64, ci.mean), 4, color.filled())))?;
             }
         }
-        cv.text(x0, y0 + ph + 8, &format!("epoch 0..{max_epoch}"), 1, [0, 0, 0]);
-    }
-    let mut x = pad;
-    for (color, name) in colors {
-        cv.fill(x, ph + 2 * pad + 10, 12, 12, color);
-        x = cv.text(x + 16, ph + 2 * pad + 12, name, 1, [0, 0, 0]) + 20;
-    }
-    cv.text(x, ph + 2 * pad + 12, "dashed: fbe (long), random (short), cooccurrence (dotted)", 1, [0, 0, 0]);
-    cv.save_png(path)
+        // The legend: metric colours, then what each line style is.
+        let text = |s: &str, x: i32, y: i32| Text::new(s.to_string(), (x, y), (font, 14).into_font().color(&BLACK));
+        let mut x = 50;
+        for (name, color) in METRICS {
+            legend.draw(&Rectangle::new([(x, 12), (x + 14, 26)], color.filled()))?;
+            legend.draw(&text(name, x + 20, 11))?;
+            x += 30 + crate::render::text_width(name, 14.0) as i32;
+        }
+        let styles = [
+            ("checkpoint per epoch (bars: 95 % CI)", 0),
+            ("fbe (band: 95 % CI)", 1),
+            ("random", 2),
+            ("co-occurrence prior", 3),
+        ];
+        let (mut x, y) = (50, 48);
+        for (name, kind) in styles {
+            let seg = [(x, y + 7), (x + 34, y + 7)];
+            let grey = RGBColor(60, 60, 60);
+            match kind {
+                0 => {
+                    legend.draw(&PathElement::new(seg, grey.stroke_width(2)))?;
+                    legend.draw(&Circle::new((x + 17, y + 7), 4, grey.filled()))?;
+                }
+                1 => legend.draw(&PathElement::new([(x, y + 7), (x + 12, y + 7)], grey.stroke_width(2))).and_then(|()| legend.draw(&PathElement::new([(x + 18, y + 7), (x + 30, y + 7)], grey.stroke_width(2))))?,
+                2 => {
+                    for k in 0..5 {
+                        legend.draw(&PathElement::new([(x + 8 * k, y + 7), (x + 8 * k + 3, y + 7)], grey.stroke_width(2)))?;
+                    }
+                }
+                _ => legend.draw(&PathElement::new([(x, y + 7), (x + 10, y + 7)], grey.mix(0.5).stroke_width(2))).and_then(|()| legend.draw(&PathElement::new([(x + 14, y + 7), (x + 24, y + 7)], grey.mix(0.5).stroke_width(2))))?,
+            }
+            legend.draw(&text(name, x + 42, y))?;
+            x += 60 + crate::render::text_width(name, 14.0) as i32;
+        }
+        Ok(())
+    })
 }
 
 /// Renders an episode: the agent's final map (cropped to what it saw), the last predicted
@@ -185,7 +212,10 @@ pub fn render_episode(r: &NavResult, goal_cells_world: &[(f32, f32)], path: &Pat
     }
     let scale = (600 / (r1 - r0 + 1).max(c1 - c0 + 1)).clamp(1, 4) as i64;
     let (w, h) = ((c1 - c0 + 1) as i64 * scale, (r1 - r0 + 1) as i64 * scale);
-    let mut cv = Canvas::new(w.max(320) as u32, (h + 30) as u32, [255, 255, 255]);
+    let caption = format!("{} {} goal {} ({}): {}, SPL {:.2}, {} steps", r.scene, r.episode, r.goal, r.split, if r.success { "success" } else { "failure" }, r.spl, r.steps);
+    let key = [("trajectory", [30, 60, 220]), ("long-term goals", [240, 140, 0]), ("goal cells", [30, 160, 60]), ("predicted probability", [255, 60, 60])];
+    let key_w: i64 = key.iter().map(|(name, _)| 20 + text_width(name, LABEL_PX) + 12).sum();
+    let mut cv = Canvas::new(w.max(text_width(&caption, LABEL_PX) + 8).max(key_w + 8) as u32, (h + 48) as u32, [255, 255, 255]);
     for r in r0..=r1 {
         for c in c0..=c1 {
             cv.fill((c - c0) as i64 * scale, (r - r0) as i64 * scale, scale, scale, px[r * m + c]);
@@ -203,7 +233,49 @@ pub fn render_episode(r: &NavResult, goal_cells_world: &[(f32, f32)], path: &Pat
             cv.fill(x - 3, y - 3, 7, 7, [240, 140, 0]);
         }
     }
-    let caption = format!("{} {} goal {} ({}): {} spl {:.2} {} steps", r.scene, r.episode, r.goal, r.split, if r.success { "success" } else { "failure" }, r.spl, r.steps);
-    cv.text(4, h + 8, &caption, 1, [0, 0, 0]);
+    cv.text(4, h + 6, &caption, LABEL_PX, [0, 0, 0]);
+    let mut x = 4;
+    for (name, color) in key {
+        cv.fill(x, h + 28, 12, 12, color);
+        x += 16 + cv.text(x + 16, h + 26, name, LABEL_PX, [0, 0, 0]) + 12;
+    }
     cv.save_png(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nav(spl: f64, success: f64) -> NavSummary {
+        let ci = |m: f64| Interval { mean: m, lo: m - 0.05, hi: m + 0.05 };
+        NavSummary { episodes: 100, success, spl, distance_to_goal: 1.0, success_ci: ci(success), spl_ci: ci(spl), distance_to_goal_ci: ci(1.0), vs_fbe: None }
+    }
+
+    fn row(method: &str, epoch: Option<usize>, split: &str, spl: f64, success: f64) -> Row {
+        Row { method: method.into(), epoch, split: split.into(), nav: Some(nav(spl, success)), offline: None }
+    }
+
+    #[test]
+    fn the_metric_plot_draws_both_panels_and_a_legend_below_them() {
+        let mut rows = Vec::new();
+        for split in ["seen", "unseen"] {
+            rows.push(row("fbe", None, split, 0.4, 0.8));
+            rows.push(row("random", None, split, 0.2, 0.5));
+            rows.push(row("cooccurrence", None, split, 0.3, 0.6));
+            for e in 0..3 {
+                rows.push(row(&format!("epoch-{e:03}"), Some(e), split, 0.35 + 0.03 * e as f64, 0.7 + 0.05 * e as f64));
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("eval.png");
+        plot(&rows, &path).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (960, 440));
+        let red = |x0: u32, x1: u32, y0: u32, y1: u32| (x0..x1).flat_map(|x| (y0..y1).map(move |y| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == [200, 40, 40]).count();
+        assert!(red(0, 480, 0, 370) > 50, "the seen panel has SPL lines");
+        assert!(red(480, 960, 0, 370) > 50, "the unseen panel has SPL lines");
+        assert!(red(0, 960, 370, 440) > 50, "the legend's SPL swatch is below the panels");
+        let dark = (0..960).flat_map(|x| (370..440).map(move |y| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 80)).count();
+        assert!(dark > 200, "the legend has text ({dark} dark pixels)");
+    }
 }

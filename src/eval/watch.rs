@@ -72,6 +72,21 @@ pub fn read_vector(path: &Path) -> Result<Vec<f32>> {
 /// Runs the episode and writes its outputs; returns the result as JSON.
 pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_json::Value> {
     let predictor = job.checkpoint.as_deref().map(Predictor::load).transpose()?;
+    if let Some(p) = &predictor {
+        let trained = crate::vocab::category_hash(p.categories.iter().map(String::as_str), &p.other);
+        if trained != vocab.hash() {
+            return Err(Error::format(
+                p.path.with_file_name("config.json"),
+                format!(
+                    "the checkpoint was trained on {} categories (hash {trained}) but the scene would be labelled with vocabulary {} ({} categories, hash {}); pass the vocabulary of its dataset with --vocab",
+                    p.categories.len(),
+                    vocab.name(),
+                    vocab.len(),
+                    vocab.hash()
+                ),
+            ));
+        }
+    }
     // the prior only when it drives the agent (it clones the vocabulary)
     let prior = (predictor.is_none() && job.baseline == "cooccurrence").then(|| {
         let categories: Vec<String> = vocab.categories().iter().map(|c| c.name.clone()).collect();

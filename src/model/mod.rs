@@ -798,9 +798,9 @@ mod tests {
     use super::*;
 
     fn flat(m: &GoalPredictor) -> Vec<f32> {
-        let mut v = m.pos_embed.val().into_data().to_vec::<f32>().unwrap();
-        v.extend(m.encoder.layers[0].self_attn.in_proj_weight.val().into_data().to_vec::<f32>().unwrap());
-        v.extend(m.decoder.up2.weight.val().into_data().to_vec::<f32>().unwrap());
+        let mut v = m.pos_embed.val().into_data().try_to_vec::<f32>().unwrap();
+        v.extend(m.encoder.layers[0].self_attn.in_proj_weight.val().into_data().try_to_vec::<f32>().unwrap());
+        v.extend(m.decoder.up2.weight.val().into_data().try_to_vec::<f32>().unwrap());
         v
     }
 
@@ -817,7 +817,7 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, flat(&cfg.init_seeded(8, &device)));
         // the position embedding is N(0, 0.02) as in the reference
-        let pos = cfg.init_seeded(7, &device).pos_embed.val().into_data().to_vec::<f32>().unwrap();
+        let pos = cfg.init_seeded(7, &device).pos_embed.val().into_data().try_to_vec::<f32>().unwrap();
         let mean = pos.iter().sum::<f32>() / pos.len() as f32;
         let std = (pos.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / pos.len() as f32).sqrt();
         assert!(mean.abs() < 0.003 && (std - 0.02).abs() < 0.002, "mean {mean} std {std}");
@@ -828,7 +828,7 @@ mod tests {
         let cfg = ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 64, decoder_channels: [8, 4], output_prior: Some(0.01), ..Default::default() };
         cfg.validate().unwrap();
         let m = cfg.init_seeded(3, &Device::flex());
-        let b = m.decoder.up2.bias.val().into_data().to_vec::<f32>().unwrap();
+        let b = m.decoder.up2.bias.val().into_data().try_to_vec::<f32>().unwrap();
         assert!((1.0 / (1.0 + (-b[0]).exp()) - 0.01).abs() < 1e-6, "{b:?}");
         let e = ModelConfig { output_prior: Some(1.0), ..cfg }.validate().unwrap_err().to_string();
         assert!(e.contains("model.output_prior"), "{e}");

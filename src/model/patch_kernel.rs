@@ -325,6 +325,7 @@ impl PatchKernel {
     /// `out [K, P², D] = table [K, C] · W` over the class rows of the weights.
     fn fold_into(&self, table: &[f32], out: &mut Vec<f32>) {
         let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
+        assert_eq!(table.len() % c, 0, "the class table holds whole {c}-d rows (langmap::class_table builds it so)");
         let k = table.len() / c;
         out.resize(k * pp * d, 0.0);
         if k > 0 {

@@ -9,6 +9,11 @@ use super::{EpisodeMaps, decode_record};
 use crate::sim::Pose;
 use crate::{Error, Result};
 
+/// The checksum list of a dataset folder: one `SHA256  PATH` line (the `sha256sum` format, so
+/// `sha256sum -c checksums.sha256` checks it too) for every file under the folder except itself
+/// and hidden files (the lock, temporaries). Written last by `generate` and `merge`.
+pub const CHECKSUMS: &str = "checksums.sha256";
+
 /// Manifest format name and version.
 pub const MANIFEST_FORMAT: &str = "ovexp-maps";
 pub const MANIFEST_VERSION: u32 = 1;
@@ -247,6 +252,13 @@ impl Dataset {
     }
 
     /// Checks every record's checksum and decodes it; returns the number of records checked.
+    /// Whether the folder has a [`CHECKSUMS`] file (datasets written before it existed have not).
+    pub fn has_checksums(&self) -> bool {
+        self.root.join(CHECKSUMS).exists()
+    }
+
+    /// Checks the vocabulary hash, `config.json` against the manifest, every file against
+    /// [`CHECKSUMS`] (when present) and every record's CRC32 and decoding; returns the records.
     pub fn verify(&self) -> Result<usize> {
         let path = self.root.join("manifest.json");
         let v = &self.manifest.vocab;
@@ -261,9 +273,94 @@ impl Dataset {
                 return Err(Error::format(&cfg_path, "does not match manifest.json (generator config or vocabulary hash differ): the file is corrupt or from another dataset"));
             }
         }
+        // records first: a damaged record is named by its index, episode and scene
         for i in 0..self.manifest.episodes.len() {
             self.read_episode(i)?;
         }
+        if self.has_checksums() {
+            verify_checksums(&self.root)?;
+        }
         Ok(self.manifest.episodes.len())
     }
+}
+
+/// The files of `root` that [`CHECKSUMS`] lists, relative, `/`-separated and sorted.
+fn listed_files(root: &Path) -> Result<Vec<String>> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
+        for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+            let e = e.map_err(|e| Error::io(dir, e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let path = e.path();
+            if name.starts_with('.') || (dir == root && name == CHECKSUMS) {
+                continue;
+            }
+            if e.file_type().map_err(|err| Error::io(&path, err))?.is_dir() {
+                walk(root, &path, out)?;
+            } else {
+                let rel = path.strip_prefix(root).expect("walked under root");
+                out.push(rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/"));
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out)?;
+    out.sort();
+    Ok(out)
+}
+
+fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).map_err(|e| Error::io(path, e))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(crate::io::hex(&h.finalize()))
+}
+
+/// Writes [`CHECKSUMS`] for every file now under `root` (atomically).
+pub fn write_checksums(root: &Path) -> Result<()> {
+    let mut text = String::new();
+    for rel in listed_files(root)? {
+        text += &format!("{}  {rel}\n", sha256_file(&root.join(&rel))?);
+    }
+    crate::io::write_atomic(&root.join(CHECKSUMS), text.as_bytes())
+}
+
+/// Recomputes every checksum of [`CHECKSUMS`]: a changed, missing or unlisted file is an error
+/// naming it; so is a malformed line.
+fn verify_checksums(root: &Path) -> Result<()> {
+    let list = root.join(CHECKSUMS);
+    let text = crate::io::read_text(&list)?;
+    let mut listed = std::collections::BTreeSet::new();
+    for (i, line) in text.lines().enumerate() {
+        let bad = |msg: &str| Error::Parse { path: list.clone(), line: i + 1, msg: msg.into() };
+        let (hash, rel) = line.split_once("  ").ok_or_else(|| bad("not `SHA256  PATH`: the checksum list is corrupt; regenerate or re-copy the dataset"))?;
+        if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(bad("not a SHA-256 in hex: the checksum list is corrupt; regenerate or re-copy the dataset"));
+        }
+        if rel.is_empty() || rel.split('/').any(|c| !is_plain_file_name(c)) {
+            return Err(bad("the path is not a plain relative path inside the dataset"));
+        }
+        let path = root.join(rel);
+        if !path.is_file() {
+            return Err(Error::format(&path, format!("listed in {CHECKSUMS} but missing: the dataset is incomplete; re-copy it")));
+        }
+        let actual = sha256_file(&path)?;
+        if actual != hash {
+            return Err(Error::format(&path, format!("its SHA-256 is {actual}, {CHECKSUMS} records {hash}: the file was changed or corrupted; regenerate or re-copy the dataset")));
+        }
+        listed.insert(rel.to_string());
+    }
+    if let Some(extra) = listed_files(root)?.into_iter().find(|f| !listed.contains(f)) {
+        return Err(Error::format(root.join(&extra), format!("not listed in {CHECKSUMS}: a file was added to the dataset after it was written; remove it or regenerate")));
+    }
+    Ok(())
 }

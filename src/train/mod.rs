@@ -2,6 +2,7 @@
 //! from the factory's categorical maps (folded fast path), with BCE, AdamW and a cosine schedule
 //! (paper Sec. 3.4, 4.2).
 
+pub mod curves;
 pub mod data;
 pub mod export;
 
@@ -433,7 +434,8 @@ fn absolute(path: &Path) -> Result<PathBuf> {
     std::fs::canonicalize(path).or_else(|_| std::path::absolute(path)).map_err(|e| Error::io(path, e))
 }
 
-/// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`.
+/// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`,
+/// and the learning curves `out/train_loss.csv` and `out/curves.png` ([`curves`]).
 pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let cfg = &job.config;
     let ds = Dataset::open(&cfg.data.dir)?;
@@ -492,6 +494,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         report.samples = st.samples;
         metrics = finished_epochs_metrics(&job.out.join("metrics.jsonl"), start_epoch)?;
     }
+    let mut step_losses = curves::read_step_losses(&job.out.join(curves::STEP_LOSSES), step)?;
     let ctx = StepContext { cfg, classes: &classes, table: &table_t, device: &device, kernel_opt: &kernel_opt };
     'epochs: for epoch in start_epoch..cfg.optim.epochs {
         let te = Instant::now();
@@ -507,7 +510,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
             // `tx` moves into the producer, so the queue closes when the epoch's batches are sent.
             let producer = scope.spawn(move || {
-                for b in batches {
+                for (i, b) in batches.iter().enumerate() {
+                    loader_fault_point(epoch, i);
                     if tx.send(load_batch(ds, b, cfg, excluded, table, names, use_kernel)).is_err() {
                         break;
                     }
@@ -583,6 +587,9 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         metrics.push(record);
         let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
         crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
+        step_losses.extend(losses.iter().enumerate().map(|(i, &l)| (step - losses.len() + i + 1, l)));
+        curves::write_step_losses(&job.out.join(curves::STEP_LOSSES), &step_losses)?;
+        curves::plot(&job.out.join(curves::CURVES), &step_losses, &metrics)?;
         report.best_val_loss = val_loss.map(|v| report.best_val_loss.map_or(v, |b: f64| b.min(v)));
         if step % steps_per_epoch == 0 && step > 0 {
             let counters = ResumeState {
@@ -679,6 +686,18 @@ fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &Embeddi
         "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
     });
     crate::io::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))
+}
+
+/// Fault injection for the tests (debug builds only): `OVEXP_FAULT_LOADER_PANIC=E:B` makes the
+/// loader thread panic before batch B of epoch E, as a bug in decoding would.
+#[cfg_attr(not(debug_assertions), allow(unused_variables))]
+fn loader_fault_point(epoch: usize, batch: usize) {
+    #[cfg(debug_assertions)]
+    if let Ok(v) = std::env::var("OVEXP_FAULT_LOADER_PANIC") {
+        if v.split_once(':').and_then(|(e, b)| Some((e.parse::<usize>().ok()?, b.parse::<usize>().ok()?))) == Some((epoch, batch)) {
+            panic!("injected loader fault (OVEXP_FAULT_LOADER_PANIC={v})");
+        }
+    }
 }
 
 /// The metrics records of the epochs a resumed run already finished (before `start_epoch`); an

@@ -136,6 +136,21 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let bad = eval(&["episode", "--scene", s, "--goal", "unicorn", "--out", ep.to_str().unwrap()]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unicorn"));
+
+    // --vocab: a vocabulary other than the checkpoint's is refused, naming both hashes
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/vocab/hm3dsem-ovexp92.json")).unwrap();
+    let misc_file = dir.path().join("misc.json");
+    std::fs::write(&misc_file, text.replacen("\"other\": \"other\"", "\"other\": \"misc\"", 1)).unwrap();
+    let misc = Vocabulary::load(&misc_file).unwrap();
+    let bad = eval(&["episode", "--scene", s, "--goal", &goal, "--checkpoint", c, "--vocab", misc_file.to_str().unwrap(), "--max-steps", "5", "--out", ep.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(1), "{err}");
+    assert!(err.contains(misc.hash()) && err.contains(Vocabulary::embedded().hash()) && err.contains("--vocab"), "{err}");
+    // and the checkpoint's own vocabulary, given as a file, runs
+    let own = dir.path().join("own.json");
+    std::fs::write(&own, &text).unwrap();
+    let ok = eval(&["episode", "--scene", s, "--goal", &goal, "--checkpoint", c, "--vocab", own.to_str().unwrap(), "--max-steps", "5", "--out", ep.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
 #[test]

@@ -201,6 +201,40 @@ fn verify_detects_a_changed_category_name_and_a_changed_config_json() {
     assert!(e.contains("config.json"), "{e}");
 }
 
+/// `verify` covers every file of a dataset folder: a byte flipped in any of them (houses, shards,
+/// their resume records, manifest, config, the checksum list itself) is an error naming it.
+#[test]
+fn verify_detects_a_flipped_byte_in_every_file_of_the_dataset_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ovexp-data")).arg("verify").arg(dir.path()).output().unwrap();
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("every file matches checksums.sha256"), "{out:?}");
+    let list = std::fs::read_to_string(dir.path().join(ovexp::store::dataset::CHECKSUMS)).unwrap();
+    let mut files: Vec<PathBuf> = list.lines().map(|l| dir.path().join(l.split_once("  ").unwrap().1)).collect();
+    files.push(dir.path().join(ovexp::store::dataset::CHECKSUMS));
+    for kind in ["houses/", "shards/", "manifest.json", "config.json"] {
+        assert!(list.contains(kind), "{kind} is not listed:\n{list}");
+    }
+    for f in &files {
+        let original = std::fs::read(f).unwrap();
+        let mut bytes = original.clone();
+        let i = bytes.len() / 2;
+        bytes[i] ^= 0x04;
+        std::fs::write(f, &bytes).unwrap();
+        let r = Dataset::open(dir.path()).and_then(|d| d.verify());
+        std::fs::write(f, &original).unwrap();
+        let e = r.expect_err(&format!("a flipped byte in {} passed verify", f.display())).to_string();
+        let name = f.file_name().unwrap().to_string_lossy();
+        assert!(e.contains(&*name) || e.contains("record"), "{}: {e}", f.display());
+    }
+    // an added file and a removed one are reported too
+    std::fs::write(dir.path().join("shards/extra.bin"), b"x").unwrap();
+    let e = Dataset::open(dir.path()).unwrap().verify().unwrap_err().to_string();
+    assert!(e.contains("extra.bin") && e.contains("not listed"), "{e}");
+    std::fs::remove_file(dir.path().join("shards/extra.bin")).unwrap();
+    assert!(Dataset::open(dir.path()).unwrap().verify().is_ok());
+}
+
 #[test]
 fn the_folder_lock_is_an_os_lock_not_a_pid_file() {
     // A leftover `.lock` naming a live process (pid 1) but not locked does not block: what

@@ -1,6 +1,6 @@
-//! Resource faults: a full or read-only output folder (a small tmpfs, mounted in a private user
-//! and mount namespace with `unshare -rm`) gives a clear error naming the file, exit code 1, and
-//! leaves nothing recorded as complete that is not.
+//! Faults: a full or read-only output folder (a small tmpfs, mounted in a private user and mount
+//! namespace with `unshare -rm`) and a loader thread that panics (injected in debug builds) give
+//! a clear error naming the cause, exit code 1, and leave nothing recorded as complete that is not.
 
 use std::path::Path;
 use std::process::Command;
@@ -82,4 +82,38 @@ fn fit_into_a_full_folder_fails_clearly_and_leaves_no_corrupt_checkpoint() {
             ovexp::model::checkpoint::load(&e.path(), &cfg.model, &burn::tensor::Device::flex()).unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }
+}
+
+/// A loader thread that panics mid-epoch fails the run (exit 1, the cause named) instead of
+/// ending the epoch early and writing it as finished: the epochs before it are kept, that epoch
+/// leaves no checkpoint and no metrics line.
+#[test]
+fn a_loader_panic_fails_fit_and_writes_no_checkpoint_for_that_epoch() {
+    let data = tempfile::tempdir().unwrap();
+    crate::util::tiny_dataset(data.path(), 3);
+    let mut cfg = ovexp::train::TrainConfig::default();
+    cfg.data.dir = data.path().to_path_buf();
+    cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
+    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], ..Default::default() };
+    cfg.optim.batch_size = 4;
+    cfg.optim.epochs = 3;
+    let cfg_path = data.path().join("c.toml");
+    std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+    let run = data.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
+        .arg("fit")
+        .arg(&cfg_path)
+        .arg("--out")
+        .arg(&run)
+        .env("OVEXP_FAULT_LOADER_PANIC", "1:1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("loader thread panicked in epoch 1") && err.contains("injected loader fault"), "{err}");
+    assert!(run.join("epoch-000.safetensors").exists(), "the finished epoch is kept");
+    assert!(!run.join("epoch-001.safetensors").exists(), "the broken epoch wrote a checkpoint");
+    assert_eq!(std::fs::read(run.join("last.safetensors")).unwrap(), std::fs::read(run.join("epoch-000.safetensors")).unwrap());
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    assert!(metrics.lines().all(|l| l.contains("\"epoch\":0")), "{metrics}");
 }

@@ -188,6 +188,42 @@ fn manifest_and_shard_mutations_are_errors_not_panics() {
     });
 }
 
+/// `ovexp-data merge` of a part whose manifest is mutated (shard names included): an error or a
+/// merge, never a panic, and never a file written outside the output folder.
+#[test]
+fn merge_of_mutated_part_manifests_is_an_error_or_a_merge_and_writes_only_inside_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let part = dir.path().join("work/part");
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 50;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 1;
+    c.map.size = 96;
+    c.min_explored_cells = 10;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 2, out: part.clone(), part: Some((0, 1)), progress: false };
+    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    let manifest = std::fs::read(part.join("manifest.json")).unwrap();
+    let work = dir.path().join("work");
+    let listing = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    };
+    let before = (listing(dir.path()), listing(&work), listing(&part));
+    let m = manifest.clone();
+    let escape = br#"{"scenes": [{"id": "x", "shard": "../../../escaped.bin"}], "episodes": []}"#;
+    no_panic_no_hang("part manifest.json (merge)", mutations(&manifest, escape, SEED, 200), Duration::from_secs(120), move |b| {
+        std::fs::write(part.join("manifest.json"), b).unwrap();
+        let out = work.join("out/merged");
+        let _ = ovexp::factory::merge(std::slice::from_ref(&part), &out);
+        let _ = std::fs::remove_dir_all(work.join("out"));
+        let mut after_work = listing(&work);
+        after_work.retain(|n| n != "out");
+        assert_eq!((listing(part.parent().unwrap().parent().unwrap()), after_work, listing(&part)), before, "merge wrote outside its output folder");
+        std::fs::write(part.join("manifest.json"), &m).unwrap();
+    });
+}
+
 #[test]
 fn embedding_table_mutations_are_errors_not_panics() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
@@ -320,6 +356,15 @@ fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("ds"), part: None, progress: false };
     ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
     put("manifest", "one-episode", &std::fs::read(dir.path().join("ds/manifest.json")).unwrap());
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 50;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 1;
+    c.map.size = 96;
+    c.min_explored_cells = 10;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("part"), part: Some((0, 1)), progress: false };
+    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    put("merge_part", "one-scene", &std::fs::read(dir.path().join("part/manifest.json")).unwrap());
     // a three-name embedding table
     let table = ovexp::embed::EmbeddingTable::new(vec!["chair".into(), "bed".into(), "other".into()], (0..12).map(|i| i as f32 / 12.0).collect(), 4, "seed", "0", "{}", false, "make_seeds").unwrap();
     put("embedding_table", "three", &table.to_bytes());
@@ -372,6 +417,7 @@ fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
                 None => false,
             },
             "manifest" => serde_json::from_slice::<serde_json::Value>(&bytes).is_ok_and(|v| v["episodes"].is_array()),
+            "merge_part" => serde_json::from_slice::<serde_json::Value>(&bytes).is_ok_and(|v| v["part"].is_string() && v["scenes"][0]["shard"].is_string()),
             "embedding_table" => ovexp::embed::EmbeddingTable::from_bytes(&bytes).is_ok(),
             "checkpoint" => {
                 let cfg = ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
@@ -384,7 +430,7 @@ fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
         assert!(ok, "seed {} is not accepted by its parser", path.display());
         checked += 1;
     }
-    assert_eq!(checked, 11);
+    assert_eq!(checked, 12);
 }
 
 /// Inputs on which fuzzing found a crash (`fuzz/regressions/<target>/`), each answered with the
