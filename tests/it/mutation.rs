@@ -194,12 +194,7 @@ fn manifest_and_shard_mutations_are_errors_not_panics() {
 fn merge_of_mutated_part_manifests_is_an_error_or_a_merge_and_writes_only_inside_the_output() {
     let dir = tempfile::tempdir().unwrap();
     let part = dir.path().join("work/part");
-    let mut c = ovexp::factory::GenerateConfig::default();
-    c.steps = 50;
-    c.inputs_until = 50;
-    c.episodes_per_scene = 1;
-    c.map.size = 96;
-    c.min_explored_cells = 10;
+    let c = crate::util::one_episode_config();
     let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 2, out: part.clone(), part: Some((0, 1)), progress: false };
     ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
     let manifest = std::fs::read(part.join("manifest.json")).unwrap();
@@ -347,21 +342,11 @@ fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     put("shard_record", "payload", &payload);
     // a tiny dataset's manifest
     let dir = tempfile::tempdir().unwrap();
-    let mut c = ovexp::factory::GenerateConfig::default();
-    c.steps = 50;
-    c.inputs_until = 50;
-    c.episodes_per_scene = 1;
-    c.map.size = 96;
-    c.min_explored_cells = 10;
+    let c = crate::util::one_episode_config();
     let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("ds"), part: None, progress: false };
     ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
     put("manifest", "one-episode", &std::fs::read(dir.path().join("ds/manifest.json")).unwrap());
-    let mut c = ovexp::factory::GenerateConfig::default();
-    c.steps = 50;
-    c.inputs_until = 50;
-    c.episodes_per_scene = 1;
-    c.map.size = 96;
-    c.min_explored_cells = 10;
+    let c = crate::util::one_episode_config();
     let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 1, out: dir.path().join("part"), part: Some((0, 1)), progress: false };
     ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
     put("merge_part", "one-scene", &std::fs::read(dir.path().join("part/manifest.json")).unwrap());

@@ -74,6 +74,18 @@ pub fn write_scene(dir: &Path, id: &str, glb: &[u8], txt: &str) {
 
 /// A tiny generated dataset in `dir`: `houses` procedural houses, 2 episodes of 100 steps each
 /// on 240×240 maps (what the training and evaluation tests run on).
+/// A generator config for the smallest useful dataset: one 50-step episode per scene on 96²
+/// maps (the mutation tests' and fuzz seeds' inputs).
+pub fn one_episode_config() -> ovexp::factory::GenerateConfig {
+    let mut c = ovexp::factory::GenerateConfig::default();
+    c.steps = 50;
+    c.inputs_until = 50;
+    c.episodes_per_scene = 1;
+    c.map.size = 96;
+    c.min_explored_cells = 10;
+    c
+}
+
 pub fn tiny_dataset(dir: &Path, houses: usize) {
     let mut c = ovexp::factory::GenerateConfig::default();
     c.steps = 100;
