@@ -103,19 +103,31 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
             let planes = Tensor::<4>::from_data(TensorData::new(x.planes.clone(), [BATCH, 2, crop, crop]), &device);
             let g = cfg.grid();
             for r in 0..reps + 1 {
+                // the warm-up step is not profiled
+                if r == 1 {
+                    ovexp::model::profile::enable(true);
+                }
                 let t = Instant::now();
                 let mut tokens = Vec::new();
                 kernel.forward(&plan, &table_v, &mut tokens);
                 let tok = Tensor::<3>::from_data(TensorData::new(tokens, [BATCH, g * g, cfg.patch_dim]), &device);
-                let affinity = model.affinity_tokens(planes.clone(), &x.sparse, goal.clone(), table.clone());
+                let affinity = {
+                    let _t = ovexp::model::profile::span("affinity");
+                    model.affinity_tokens(planes.clone(), &x.sparse, goal.clone(), table.clone())
+                };
                 let out = host::forward_backward(&model, tok, goal.clone(), affinity, |l| bce_with_logits(l, y.clone(), None), r as u64);
                 kernel.backward(&plan, &out.dtokens);
                 kernel.step(1e-4, &opt);
-                model = optim.step(1e-4, model, out.grads);
+                model = {
+                    let _t = ovexp::model::profile::span("adamw.burn");
+                    optim.step(1e-4, model, out.grads)
+                };
                 if r > 0 {
                     times.push(BATCH as f64 / t.elapsed().as_secs_f64());
                 }
             }
+            ovexp::model::profile::enable(false);
+            phases(&cfg, &plan, &kernel, &model, crop, c_dim, reps, path);
         }
         "sparse" | "dense" => {
             let planes = Tensor::<4>::from_data(TensorData::new(x.planes.clone(), [BATCH, 2, crop, crop]), &device);
@@ -138,6 +150,96 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
     }
     let config = serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "categories": k - 1, "path": path, "entries": entries, "peak_rss_mib": common::peak_rss_mib().round()});
     common::figure("train.step", config, &times, "samples/s", common::threads(), backend);
+}
+
+/// Per-phase figures of the kernel path's profiled steps: seconds per step, share of the step,
+/// and where the work is countable, its FLOP (or byte) count and the achieved rate.
+#[allow(clippy::too_many_arguments)]
+fn phases(cfg: &ModelConfig, plan: &PatchPlan, kernel: &PatchKernel, model: &ovexp::model::GoalPredictor, crop: usize, c_dim: usize, reps: usize, path: &str) {
+    use burn::module::Module;
+    let totals = ovexp::model::profile::take();
+    let get = |n: &str| totals.iter().find(|t| t.0 == n).map_or(0.0, |t| t.1) / reps as f64;
+    let (b, n, pp, d) = (BATCH as f64, (cfg.grid() * cfg.grid()) as f64, (cfg.patch * cfg.patch) as f64, cfg.patch_dim as f64);
+    let (w, heads, layers) = (cfg.hidden as f64, cfg.heads as f64, cfg.layers as f64);
+    let hd = w / heads;
+    let k_used = plan.used.len() as f64;
+    let (entries, uniform) = plan.counts();
+    // attention: QKᵀ and PV (2 matmuls) forward; backward recomputes QKᵀ and does dO·Vᵀ, dV, dQ, dK (5)
+    let attn = b * heads * n * n * hd * 2.0 * layers;
+    // burn's copy of the patch-embedding weight is not updated on this path (the kernel's is)
+    let patch_params = kernel.weight.len() as f64;
+    let burn_params = model.num_params() as f64 - patch_params;
+    let rows: Vec<(&str, f64, Option<(f64, &str)>)> = vec![
+        ("patch.fold", get("patch.fold"), Some((2.0 * k_used * c_dim as f64 * pp * d, "FLOP"))),
+        ("patch.gather", get("patch.gather"), Some((2.0 * (entries as f64 + uniform as f64 + plan.blocks() as f64 * pp) * d, "FLOP"))),
+        ("affinity", get("affinity"), None),
+        ("dense.fwd (excl. attention)", get("dense.fwd") - get("attention.fwd"), None),
+        ("attention.fwd", get("attention.fwd"), Some((2.0 * attn, "FLOP"))),
+        ("attention.bwd", get("attention.bwd"), Some((5.0 * attn, "FLOP"))),
+        ("dense.bwd (excl. attention)", get("dense.bwd"), None),
+        ("patch.bwd.scatter", get("patch.bwd.scatter"), Some((2.0 * (entries as f64 + uniform as f64) * d, "FLOP"))),
+        ("patch.bwd.gemm", get("patch.bwd.gemm"), Some((2.0 * c_dim as f64 * k_used * pp * d, "FLOP"))),
+        // AdamW reads weight, gradient and both moments and writes weight and moments: 7 × 4 bytes
+        ("adamw.patch", get("adamw.patch"), Some((28.0 * patch_params, "byte"))),
+        ("adamw.burn", get("adamw.burn"), Some((28.0 * burn_params, "byte"))),
+    ];
+    let step: f64 = rows.iter().map(|r| r.1).sum();
+    for (phase, secs, work) in rows {
+        let mut config = serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "path": path, "phase": phase, "share": (secs / step.max(1e-12) * 1000.0).round() / 1000.0});
+        if let Some((count, unit)) = work {
+            config["work"] = serde_json::json!(format!("{:.3} G{unit}", count / 1e9));
+            config["rate"] = serde_json::json!(format!("{:.1} G{unit}/s", count / secs.max(1e-12) / 1e9));
+        }
+        common::figure("train.phase", config, &[secs], "s/step", common::threads(), "flex");
+    }
+}
+
+/// The CPU's measured FMA peak (FLOP/s over all threads): independent fused multiply-adds on
+/// 16-wide (AVX-512) or 8-wide (AVX2) registers, the ceiling the kernels' rates compare with.
+fn peak_flops(quick: bool) {
+    fn lane_loop(iters: usize) -> f32 {
+        let mut acc = [[0.5f32; 16]; 12];
+        let (a, c) = (std::hint::black_box(0.999_99f32), std::hint::black_box(1e-6f32));
+        for _ in 0..iters {
+            for v in acc.iter_mut() {
+                for x in v.iter_mut() {
+                    *x = x.mul_add(a, c);
+                }
+            }
+        }
+        acc.iter().flatten().sum()
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,fma")]
+    unsafe fn avx512(iters: usize) -> f32 {
+        lane_loop(iters)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn avx2(iters: usize) -> f32 {
+        lane_loop(iters)
+    }
+    let iters = if quick { 2_000_000 } else { 20_000_000 };
+    let run = |iters: usize| -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has the features the function is compiled for.
+                return unsafe { avx512(iters) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: as above.
+                return unsafe { avx2(iters) };
+            }
+        }
+        lane_loop(iters)
+    };
+    let threads = common::threads();
+    let t = Instant::now();
+    let sum: f32 = (0..threads).into_par_iter().map(|_| run(iters)).sum();
+    std::hint::black_box(sum);
+    let flops = threads as f64 * iters as f64 * 12.0 * 16.0 * 2.0 / t.elapsed().as_secs_f64();
+    common::figure("train.fma_peak", serde_json::json!({"what": "fp32 FMA, all threads"}), &[flops / 1e9], "GFLOP/s", threads, "cpu");
 }
 
 fn main() {
@@ -164,6 +266,7 @@ fn main() {
         step(&ds, &samples, crop, c, &args[i + 3], &args[i + 4], quick);
         return;
     }
+    peak_flops(quick);
     loader(&ds, &samples, quick);
     // Each (crop, C, path, backend) in its own process so peak memory is its own. The dense
     // path at crop 720 needs > 24 GiB; ndarray is measured at crop 240 (it is ~3x slower).

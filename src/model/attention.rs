@@ -50,21 +50,21 @@ fn splitmix(mut x: u64) -> u64 {
     x ^ (x >> 31)
 }
 
-/// Keep-mask scale of key `j` in the row with hash base `row`: 0 (dropped) or 1 / (1 − p).
-#[inline]
-fn keep(row: u64, j: usize, threshold: u32, scale: f32) -> f32 {
-    if (splitmix(row ^ (j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93)) >> 32) as u32 >= threshold { scale } else { 0.0 }
+/// murmur3's 32-bit finaliser (32-bit multiplies, so the mask loop vectorises).
+#[inline(always)]
+fn fmix32(mut h: u32) -> u32 {
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x85EB_CA6B);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0xC2B2_AE35);
+    h ^ (h >> 16)
 }
 
-/// Gathers head `h` of part `part` (0 q, 1 k, 2 v) of sample `b` into `[n, hd]`.
-fn gather(qkv: &[f32], s: &AttentionShape, b: usize, h: usize, part: usize) -> Vec<f32> {
-    let (n, d, hd) = (s.tokens, s.width, s.head_dim());
-    let mut out = Vec::with_capacity(n * hd);
-    for t in 0..n {
-        let base = (b * n + t) * 3 * d + part * d + h * hd;
-        out.extend_from_slice(&qkv[base..base + hd]);
-    }
-    out
+/// Keep-mask scale of key `j` in the row with hash base `row`: 0 (dropped) or 1 / (1 − p).
+#[inline(always)]
+fn keep(row: u64, j: usize, threshold: u32, scale: f32) -> f32 {
+    let h = fmix32(row as u32 ^ fmix32((j as u32).wrapping_mul(0x9E37_79B9) ^ (row >> 32) as u32));
+    if h >= threshold { scale } else { 0.0 }
 }
 
 struct Masking {
@@ -83,52 +83,602 @@ fn row_hash(s: &AttentionShape, bh: usize, i: usize) -> u64 {
     splitmix(s.seed ^ splitmix(((bh * s.tokens + i) as u64).wrapping_add(1)))
 }
 
+/// Query rows processed together: each pass over a key/value row serves this many queries.
+const QB: usize = 4;
+
+/// One head of one sample, laid out for the kernels: queries `[n, hd]` pre-multiplied by
+/// 1/√hd, keys and values transposed to `[hd, n]` so every inner loop runs over keys.
+struct Head {
+    q: Vec<f32>,
+    kt: Vec<f32>,
+    vt: Vec<f32>,
+}
+
+fn gather_head(qkv: &[f32], s: &AttentionShape, b: usize, h: usize) -> Head {
+    let (n, d, hd) = (s.tokens, s.width, s.head_dim());
+    let scale = 1.0 / (hd as f32).sqrt();
+    let mut head = Head { q: Vec::with_capacity(n * hd), kt: vec![0f32; hd * n], vt: vec![0f32; hd * n] };
+    for t in 0..n {
+        let base = (b * n + t) * 3 * d + h * hd;
+        head.q.extend(qkv[base..base + hd].iter().map(|x| x * scale));
+        for e in 0..hd {
+            head.kt[e * n + t] = qkv[base + d + e];
+            head.vt[e * n + t] = qkv[base + 2 * d + e];
+        }
+    }
+    head
+}
+
+/// `e^x` for `x ≤ 0` to ~2 ulp, branch-free: `x = k·ln 2 + r`, |r| ≤ ln 2 / 2, a degree-6
+/// Taylor polynomial for `e^r`, and `2^k` built in the exponent bits. Inputs below −87 give
+/// `e^−87` (the softmax rows it serves have their maximum subtracted: terms below e^−87 are lost
+/// either way). [`Avx2`] evaluates the same steps eight lanes at a time.
+#[inline(always)]
+fn exp_neg(x: f32) -> f32 {
+    let x = x.max(-87.0);
+    let t = x * std::f32::consts::LOG2_E + EXP_MAGIC;
+    let k = t - EXP_MAGIC;
+    let r = k * -LN2_HI + x;
+    let r = k * -LN2_LO + r;
+    let mut p = EXP_POLY[0];
+    for c in &EXP_POLY[1..] {
+        p = p * r + c;
+    }
+    let ki = (t.to_bits() as i32).wrapping_sub(EXP_MAGIC.to_bits() as i32);
+    p * f32::from_bits((ki.wrapping_add(127) << 23) as u32)
+}
+
+/// 1.5 · 2^23: adding it rounds to an integer held in the low mantissa bits.
+const EXP_MAGIC: f32 = 12_582_912.0;
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
+/// Taylor coefficients of e^r, highest degree first.
+const EXP_POLY: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
+
+/// The vector primitives of the kernels. [`Portable`] is plain Rust; [`Avx2`] uses AVX2 + FMA
+/// intrinsics (the compiler does not vectorise the reductions by itself) and is only
+/// instantiated inside functions compiled for those features, on a CPU that has them.
+trait Prims {
+    /// `y += a·x`.
+    fn axpy(a: f32, x: &[f32], y: &mut [f32]);
+    /// `Σ a·b`.
+    fn dot(a: &[f32], b: &[f32]) -> f32;
+    /// The largest element (−∞ for none).
+    fn max(x: &[f32]) -> f32;
+    /// `x ← e^(x − shift)` elementwise; returns `Σ x`.
+    fn exp_sum(x: &mut [f32], shift: f32) -> f32;
+    /// `x[j] ← x[j] · keep(row, j)`: the dropout keep-mask of a query row.
+    fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32);
+    /// `out [QB, n] = x [QB, hd] · mt [hd, n]` (scores, dO·Vᵀ).
+    fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]) {
+        out[..QB * n].fill(0.0);
+        for r in 0..QB {
+            for e in 0..hd {
+                Self::axpy(x[r * hd + e], &mt[e * n..(e + 1) * n], &mut out[r * n..(r + 1) * n]);
+            }
+        }
+    }
+    /// `out [hd] = mt [hd, n] · row [n]` (P·V, dS·K).
+    fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]) {
+        let n = row.len();
+        for e in 0..hd {
+            out[e] = Self::dot(row, &mt[e * n..(e + 1) * n]);
+        }
+    }
+    /// `mt [hd, n] += coefᵀ [hd, QB] · rows [QB, n]` (dV, dK).
+    fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize) {
+        for e in 0..hd {
+            for r in 0..QB {
+                Self::axpy(coef[r * hd + e], &rows[r * n..(r + 1) * n], &mut mt[e * n..(e + 1) * n]);
+            }
+        }
+    }
+}
+
+struct Portable;
+
+impl Prims for Portable {
+    #[inline(always)]
+    fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
+        for (yi, xi) in y.iter_mut().zip(x) {
+            *yi += a * xi;
+        }
+    }
+    #[inline(always)]
+    fn dot(a: &[f32], b: &[f32]) -> f32 {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+    #[inline(always)]
+    fn max(x: &[f32]) -> f32 {
+        x.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+    }
+    #[inline(always)]
+    fn exp_sum(x: &mut [f32], shift: f32) -> f32 {
+        let mut sum = 0.0;
+        for v in x.iter_mut() {
+            *v = exp_neg(*v - shift);
+            sum += *v;
+        }
+        sum
+    }
+    #[inline(always)]
+    fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32) {
+        for (j, v) in x.iter_mut().enumerate() {
+            *v *= keep(row, j, threshold, scale);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! AVX2 + FMA bodies of [`super::Prims`]. Every function here is `unsafe`: callable only
+    //! on a CPU with AVX2 and FMA, from code compiled for them (so that the intrinsics inline).
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn hsum(v: __m256) -> f32 {
+        unsafe {
+            let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+            let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+            _mm_cvtss_f32(_mm_add_ss(s, _mm_shuffle_ps::<1>(s, s)))
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn hmax(v: __m256) -> f32 {
+        unsafe {
+            let s = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+            let s = _mm_max_ps(s, _mm_movehl_ps(s, s));
+            _mm_cvtss_f32(_mm_max_ss(s, _mm_shuffle_ps::<1>(s, s)))
+        }
+    }
+
+    /// [`super::exp_neg`] on eight lanes.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn exp_neg(x: __m256) -> __m256 {
+        unsafe {
+            let x = _mm256_max_ps(x, _mm256_set1_ps(-87.0));
+            let magic = _mm256_set1_ps(super::EXP_MAGIC);
+            let t = _mm256_fmadd_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E), magic);
+            let k = _mm256_sub_ps(t, magic);
+            let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_HI), x);
+            let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_LO), r);
+            let c = super::EXP_POLY;
+            let mut p = _mm256_fmadd_ps(_mm256_set1_ps(c[0]), r, _mm256_set1_ps(c[1]));
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[2]));
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[3]));
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[4]));
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[5]));
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[6]));
+            let ki = _mm256_sub_epi32(_mm256_castps_si256(t), _mm256_castps_si256(magic));
+            let pow = _mm256_slli_epi32::<23>(_mm256_add_epi32(ki, _mm256_set1_epi32(127)));
+            _mm256_mul_ps(p, _mm256_castsi256_ps(pow))
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn fmix32(h: __m256i) -> __m256i {
+        unsafe {
+            let h = _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h));
+            let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0x85EB_CA6Bu32 as i32));
+            let h = _mm256_xor_si256(h, _mm256_srli_epi32::<13>(h));
+            let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0xC2B2_AE35u32 as i32));
+            _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h))
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
+        let n = x.len().min(y.len());
+        let (px, py) = (x.as_ptr(), y.as_mut_ptr());
+        let mut i = 0;
+        // SAFETY: loads/stores stay below n; AVX2/FMA are present (see the trait).
+        unsafe {
+            let va = _mm256_set1_ps(a);
+            while i + 16 <= n {
+                let v0 = _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i)), _mm256_loadu_ps(py.add(i)));
+                let v1 = _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i + 8)), _mm256_loadu_ps(py.add(i + 8)));
+                _mm256_storeu_ps(py.add(i), v0);
+                _mm256_storeu_ps(py.add(i + 8), v1);
+                i += 16;
+            }
+            while i + 8 <= n {
+                _mm256_storeu_ps(py.add(i), _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i)), _mm256_loadu_ps(py.add(i))));
+                i += 8;
+            }
+        }
+        for k in i..n {
+            y[k] += a * x[k];
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mut i = 0;
+        // SAFETY: as in `axpy`.
+        let mut sum = unsafe {
+            let (mut a0, mut a1, mut a2, mut a3) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+            while i + 32 <= n {
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), a0);
+                a1 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8)), _mm256_loadu_ps(pb.add(i + 8)), a1);
+                a2 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 16)), _mm256_loadu_ps(pb.add(i + 16)), a2);
+                a3 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 24)), _mm256_loadu_ps(pb.add(i + 24)), a3);
+                i += 32;
+            }
+            while i + 8 <= n {
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), a0);
+                i += 8;
+            }
+            hsum(_mm256_add_ps(_mm256_add_ps(a0, a1), _mm256_add_ps(a2, a3)))
+        };
+        for k in i..n {
+            sum += a[k] * b[k];
+        }
+        sum
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn max(x: &[f32]) -> f32 {
+        let n = x.len();
+        let mut i = 0;
+        // SAFETY: as in `axpy`.
+        let mut m = unsafe {
+            let px = x.as_ptr();
+            let (mut m0, mut m1) = (_mm256_set1_ps(f32::NEG_INFINITY), _mm256_set1_ps(f32::NEG_INFINITY));
+            while i + 16 <= n {
+                m0 = _mm256_max_ps(m0, _mm256_loadu_ps(px.add(i)));
+                m1 = _mm256_max_ps(m1, _mm256_loadu_ps(px.add(i + 8)));
+                i += 16;
+            }
+            while i + 8 <= n {
+                m0 = _mm256_max_ps(m0, _mm256_loadu_ps(px.add(i)));
+                i += 8;
+            }
+            hmax(_mm256_max_ps(m0, m1))
+        };
+        for &v in &x[i..] {
+            m = m.max(v);
+        }
+        m
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn exp_sum(x: &mut [f32], shift: f32) -> f32 {
+        let n = x.len();
+        let mut i = 0;
+        // SAFETY: as in `axpy`.
+        let mut sum = unsafe {
+            let px = x.as_mut_ptr();
+            let (vs, mut acc0, mut acc1) = (_mm256_set1_ps(shift), _mm256_setzero_ps(), _mm256_setzero_ps());
+            while i + 16 <= n {
+                let e0 = exp_neg(_mm256_sub_ps(_mm256_loadu_ps(px.add(i)), vs));
+                let e1 = exp_neg(_mm256_sub_ps(_mm256_loadu_ps(px.add(i + 8)), vs));
+                _mm256_storeu_ps(px.add(i), e0);
+                _mm256_storeu_ps(px.add(i + 8), e1);
+                acc0 = _mm256_add_ps(acc0, e0);
+                acc1 = _mm256_add_ps(acc1, e1);
+                i += 16;
+            }
+            while i + 8 <= n {
+                let e = exp_neg(_mm256_sub_ps(_mm256_loadu_ps(px.add(i)), vs));
+                _mm256_storeu_ps(px.add(i), e);
+                acc0 = _mm256_add_ps(acc0, e);
+                i += 8;
+            }
+            hsum(_mm256_add_ps(acc0, acc1))
+        };
+        for v in &mut x[i..] {
+            *v = super::exp_neg(*v - shift);
+            sum += *v;
+        }
+        sum
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32) {
+        let n = x.len();
+        let mut i = 0;
+        // SAFETY: as in `axpy`.
+        unsafe {
+            let (lo, hi) = (_mm256_set1_epi32(row as u32 as i32), _mm256_set1_epi32((row >> 32) as u32 as i32));
+            let (golden, thr, vscale) = (_mm256_set1_epi32(0x9E37_79B9u32 as i32), _mm256_set1_epi32(threshold as i32), _mm256_set1_ps(scale));
+            let mut j = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            while i + 8 <= n {
+                let h = fmix32(_mm256_xor_si256(lo, fmix32(_mm256_xor_si256(_mm256_mullo_epi32(j, golden), hi))));
+                // h ≥ threshold (unsigned) ⇔ max(h, threshold) = h
+                let kept = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_max_epu32(h, thr), h));
+                let px = x.as_mut_ptr().add(i);
+                _mm256_storeu_ps(px, _mm256_mul_ps(_mm256_loadu_ps(px), _mm256_and_ps(kept, vscale)));
+                j = _mm256_add_epi32(j, _mm256_set1_epi32(8));
+                i += 8;
+            }
+        }
+        for (k, v) in x.iter_mut().enumerate().skip(i) {
+            *v *= super::keep(row, k, threshold, scale);
+        }
+    }
+
+
+    /// [`super::Prims::mul_t`]: four query rows × 8 keys per step, in registers. (Pointer
+    /// arithmetic in the loops: no index or overflow checks in the hot path.)
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]) {
+        assert!(x.len() >= super::QB * hd && mt.len() >= hd * n && out.len() >= super::QB * n, "mul_t operand sizes");
+        let (px, pm, po) = (x.as_ptr(), mt.as_ptr(), out.as_mut_ptr());
+        let mut j = 0;
+        // SAFETY: every pointer stays inside its slice: e < hd, r < QB, j + 8 ≤ n.
+        unsafe {
+            while j + 8 <= n {
+                let (mut a0, mut a1, mut a2, mut a3) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+                let (mut kp, mut xp) = (pm.add(j), px);
+                for _ in 0..hd {
+                    let k = _mm256_loadu_ps(kp);
+                    a0 = _mm256_fmadd_ps(_mm256_broadcast_ss(&*xp), k, a0);
+                    a1 = _mm256_fmadd_ps(_mm256_broadcast_ss(&*xp.add(hd)), k, a1);
+                    a2 = _mm256_fmadd_ps(_mm256_broadcast_ss(&*xp.add(2 * hd)), k, a2);
+                    a3 = _mm256_fmadd_ps(_mm256_broadcast_ss(&*xp.add(3 * hd)), k, a3);
+                    kp = kp.add(n);
+                    xp = xp.add(1);
+                }
+                let o = po.add(j);
+                _mm256_storeu_ps(o, a0);
+                _mm256_storeu_ps(o.add(n), a1);
+                _mm256_storeu_ps(o.add(2 * n), a2);
+                _mm256_storeu_ps(o.add(3 * n), a3);
+                j += 8;
+            }
+        }
+        for jj in j..n {
+            for r in 0..super::QB {
+                out[r * n + jj] = (0..hd).map(|e| x[r * hd + e] * mt[e * n + jj]).sum();
+            }
+        }
+    }
+
+    /// [`super::Prims::dots_t`]: eight of the `hd` rows per pass over `row`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]) {
+        let n = row.len();
+        assert!(mt.len() >= hd * n && out.len() >= hd, "dots_t operand sizes");
+        let (pr, pm) = (row.as_ptr(), mt.as_ptr());
+        let mut e0 = 0;
+        while e0 + 8 <= hd {
+            let mut j = 0;
+            // SAFETY: rows e0..e0 + 8 ≤ hd of `mt`, columns j + 8 ≤ n.
+            let acc = unsafe {
+                let b = pm.add(e0 * n);
+                let z = _mm256_setzero_ps();
+                let (mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7) = (z, z, z, z, z, z, z, z);
+                while j + 8 <= n {
+                    let p = _mm256_loadu_ps(pr.add(j));
+                    let m = b.add(j);
+                    a0 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m), a0);
+                    a1 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(n)), a1);
+                    a2 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(2 * n)), a2);
+                    a3 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(3 * n)), a3);
+                    a4 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(4 * n)), a4);
+                    a5 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(5 * n)), a5);
+                    a6 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(6 * n)), a6);
+                    a7 = _mm256_fmadd_ps(p, _mm256_loadu_ps(m.add(7 * n)), a7);
+                    j += 8;
+                }
+                [a0, a1, a2, a3, a4, a5, a6, a7]
+            };
+            for (k, a) in acc.iter().enumerate() {
+                let e = e0 + k;
+                out[e] = hsum(*a) + (j..n).map(|jj| row[jj] * mt[e * n + jj]).sum::<f32>();
+            }
+            e0 += 8;
+        }
+        for e in e0..hd {
+            out[e] = dot(row, &mt[e * n..(e + 1) * n]);
+        }
+    }
+
+    /// [`super::Prims::update_t`]: the four rows loaded once per 8 keys.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize) {
+        assert!(mt.len() >= hd * n && rows.len() >= super::QB * n && coef.len() >= super::QB * hd, "update_t operand sizes");
+        let (pm, pr, pc) = (mt.as_mut_ptr(), rows.as_ptr(), coef.as_ptr());
+        let mut j = 0;
+        // SAFETY: j + 8 ≤ n; rows r < QB of `rows` and `coef`, e < hd of `mt`.
+        unsafe {
+            while j + 8 <= n {
+                let r = pr.add(j);
+                let (r0, r1, r2, r3) = (_mm256_loadu_ps(r), _mm256_loadu_ps(r.add(n)), _mm256_loadu_ps(r.add(2 * n)), _mm256_loadu_ps(r.add(3 * n)));
+                let (mut p, mut c) = (pm.add(j), pc);
+                for _ in 0..hd {
+                    let mut a = _mm256_loadu_ps(p);
+                    a = _mm256_fmadd_ps(r0, _mm256_broadcast_ss(&*c), a);
+                    a = _mm256_fmadd_ps(r1, _mm256_broadcast_ss(&*c.add(hd)), a);
+                    a = _mm256_fmadd_ps(r2, _mm256_broadcast_ss(&*c.add(2 * hd)), a);
+                    a = _mm256_fmadd_ps(r3, _mm256_broadcast_ss(&*c.add(3 * hd)), a);
+                    _mm256_storeu_ps(p, a);
+                    p = p.add(n);
+                    c = c.add(1);
+                }
+                j += 8;
+            }
+        }
+        for jj in j..n {
+            for e in 0..hd {
+                mt[e * n + jj] += (0..super::QB).map(|r| rows[r * n + jj] * coef[r * hd + e]).sum::<f32>();
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Prims for Avx2 {
+    // SAFETY (every method): `Avx2` is only used inside functions compiled for AVX2 + FMA,
+    // called after detecting them (`multiversion!`).
+    #[inline(always)]
+    fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
+        unsafe { avx2::axpy(a, x, y) }
+    }
+    #[inline(always)]
+    fn dot(a: &[f32], b: &[f32]) -> f32 {
+        unsafe { avx2::dot(a, b) }
+    }
+    #[inline(always)]
+    fn max(x: &[f32]) -> f32 {
+        unsafe { avx2::max(x) }
+    }
+    #[inline(always)]
+    fn exp_sum(x: &mut [f32], shift: f32) -> f32 {
+        unsafe { avx2::exp_sum(x, shift) }
+    }
+    #[inline(always)]
+    fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32) {
+        unsafe { avx2::keep_mul(x, row, threshold, scale) }
+    }
+    #[inline(always)]
+    fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]) {
+        unsafe { avx2::mul_t(x, hd, mt, n, out) }
+    }
+    #[inline(always)]
+    fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]) {
+        unsafe { avx2::dots_t(row, mt, hd, out) }
+    }
+    #[inline(always)]
+    fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize) {
+        unsafe { avx2::update_t(mt, rows, coef, hd, n) }
+    }
+}
+
+/// Rows `i0..i0 + rows` of `src [n, hd]`, zero-padded to [`QB`] rows, into `dst [QB, hd]`.
+#[inline(always)]
+fn block_rows(src: &[f32], hd: usize, i0: usize, rows: usize, dst: &mut [f32]) {
+    dst.fill(0.0);
+    dst[..rows * hd].copy_from_slice(&src[i0 * hd..(i0 + rows) * hd]);
+}
+
+/// One head's forward: context rows `[n, hd]` and log-sum-exps `[n]`.
+#[inline(always)]
+fn forward_head<P: Prims>(head: &Head, s: &AttentionShape, mask: &Masking, bh: usize) -> (Vec<f32>, Vec<f32>) {
+    let (n, hd) = (s.tokens, s.head_dim());
+    let mut out = vec![0f32; n * hd];
+    let mut lse = vec![0f32; n];
+    let (mut sc, mut xq) = (vec![0f32; QB * n], vec![0f32; QB * hd]);
+    for i0 in (0..n).step_by(QB) {
+        let rows = QB.min(n - i0);
+        block_rows(&head.q, hd, i0, rows, &mut xq);
+        P::mul_t(&xq, hd, &head.kt, n, &mut sc);
+        for r in 0..rows {
+            let i = i0 + r;
+            let row = &mut sc[r * n..(r + 1) * n];
+            let m = P::max(row);
+            let l = P::exp_sum(row, m);
+            lse[i] = m + l.ln();
+            if mask.on {
+                P::keep_mul(row, row_hash(s, bh, i), mask.threshold, mask.scale);
+            }
+            let o = &mut out[i * hd..(i + 1) * hd];
+            P::dots_t(row, &head.vt, hd, o);
+            let inv = 1.0 / l;
+            o.iter_mut().for_each(|x| *x *= inv);
+        }
+    }
+    (out, lse)
+}
+
+/// One head's backward: `dq [n, hd]` (for the unscaled queries), `dkt`, `dvt [hd, n]`.
+#[inline(always)]
+fn backward_head<P: Prims>(head: &Head, dout: &[f32], out: &[f32], lse: &[f32], s: &AttentionShape, mask: &Masking, bh: usize) -> [Vec<f32>; 3] {
+    let (n, hd) = (s.tokens, s.head_dim());
+    let scale = 1.0 / (hd as f32).sqrt();
+    let (mut dq, mut dkt, mut dvt) = (vec![0f32; n * hd], vec![0f32; hd * n], vec![0f32; hd * n]);
+    let (mut p, mut ds, mut zrow) = (vec![0f32; QB * n], vec![0f32; QB * n], vec![0f32; n]);
+    let (mut xq, mut xd) = (vec![0f32; QB * hd], vec![0f32; QB * hd]);
+    for i0 in (0..n).step_by(QB) {
+        let rows = QB.min(n - i0);
+        block_rows(&head.q, hd, i0, rows, &mut xq);
+        block_rows(dout, hd, i0, rows, &mut xd);
+        // scores into `p`, dO·Vᵀ into `ds` (padded rows stay 0: their inputs are 0)
+        P::mul_t(&xq, hd, &head.kt, n, &mut p);
+        P::mul_t(&xd, hd, &head.vt, n, &mut ds);
+        // dS = P ⊙ (Z ⊙ dO·Vᵀ − D) into `ds`; P ⊙ Z (the weights applied to V) into `p`
+        for r in 0..rows {
+            let i = i0 + r;
+            let di = Portable::dot(&dout[i * hd..(i + 1) * hd], &out[i * hd..(i + 1) * hd]);
+            let (pr, dr) = (&mut p[r * n..(r + 1) * n], &mut ds[r * n..(r + 1) * n]);
+            P::exp_sum(pr, lse[i]);
+            if mask.on {
+                zrow.fill(1.0);
+                P::keep_mul(&mut zrow, row_hash(s, bh, i), mask.threshold, mask.scale);
+                for ((pj, dj), zj) in pr.iter_mut().zip(dr.iter_mut()).zip(&zrow) {
+                    *dj = *pj * (zj * *dj - di);
+                    *pj *= zj;
+                }
+            } else {
+                for (pj, dj) in pr.iter().zip(dr.iter_mut()) {
+                    *dj = *pj * (*dj - di);
+                }
+            }
+        }
+        P::update_t(&mut dvt, &p, &xd, hd, n);
+        P::update_t(&mut dkt, &ds, &xq, hd, n);
+        for r in 0..rows {
+            let dqi = &mut dq[(i0 + r) * hd..(i0 + r + 1) * hd];
+            P::dots_t(&ds[r * n..(r + 1) * n], &head.kt, hd, dqi);
+            dqi.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    [dq, dkt, dvt]
+}
+
+/// `fn $name(args) -> ret` running `$body::<Avx2>` compiled for AVX2 + FMA where the CPU has
+/// them, `$body::<Portable>` otherwise. The bodies are `#[inline(always)]`, so each copy is
+/// compiled with its instruction set.
+macro_rules! multiversion {
+    ($name:ident => $body:ident($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+        fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $body::<Avx2>($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: the CPU has the features the copy is compiled for.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body::<Portable>($($arg),*)
+        }
+    };
+}
+
+multiversion!(forward_head_best => forward_head(head: &Head, s: &AttentionShape, mask: &Masking, bh: usize) -> (Vec<f32>, Vec<f32>));
+multiversion!(backward_head_best => backward_head(head: &Head, dout: &[f32], out: &[f32], lse: &[f32], s: &AttentionShape, mask: &Masking, bh: usize) -> [Vec<f32>; 3]);
+
 /// Forward: context `[B·n, d]` and the saved row statistics.
 pub fn forward(qkv: &[f32], s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
     let (n, d, hd) = (s.tokens, s.width, s.head_dim());
     assert_eq!(qkv.len(), s.batch * n * 3 * d, "qkv size");
-    let scale = 1.0 / (hd as f32).sqrt();
     let mask = Masking::new(s.dropout);
     let per_head: Vec<(Vec<f32>, Vec<f32>)> = (0..s.batch * s.heads)
         .into_par_iter()
         .map(|bh| {
-            let (b, h) = (bh / s.heads, bh % s.heads);
-            let (q, k, v) = (gather(qkv, s, b, h, 0), gather(qkv, s, b, h, 1), gather(qkv, s, b, h, 2));
-            let mut out = vec![0f32; n * hd];
-            let mut lse = vec![0f32; n];
-            let mut row = vec![0f32; n];
-            for i in 0..n {
-                let qi = &q[i * hd..(i + 1) * hd];
-                let mut m = f32::NEG_INFINITY;
-                for (j, r) in row.iter_mut().enumerate() {
-                    let kj = &k[j * hd..(j + 1) * hd];
-                    let mut dot = 0.0;
-                    for e in 0..hd {
-                        dot += qi[e] * kj[e];
-                    }
-                    *r = dot * scale;
-                    m = m.max(*r);
-                }
-                let mut l = 0.0;
-                for r in row.iter_mut() {
-                    *r = (*r - m).exp();
-                    l += *r;
-                }
-                lse[i] = m + l.ln();
-                let inv = 1.0 / l;
-                let oi = &mut out[i * hd..(i + 1) * hd];
-                let rh = row_hash(s, bh, i);
-                for (j, &p) in row.iter().enumerate() {
-                    let a = if mask.on { p * inv * keep(rh, j, mask.threshold, mask.scale) } else { p * inv };
-                    if a != 0.0 {
-                        let vj = &v[j * hd..(j + 1) * hd];
-                        for e in 0..hd {
-                            oi[e] += a * vj[e];
-                        }
-                    }
-                }
-            }
-            (out, lse)
+            let head = gather_head(qkv, s, bh / s.heads, bh % s.heads);
+            forward_head_best(&head, s, &mask, bh)
         })
         .collect();
     let mut ctx = vec![0f32; s.batch * n * d];
@@ -148,13 +698,12 @@ pub fn forward(qkv: &[f32], s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
 pub fn backward(qkv: &[f32], dctx: &[f32], saved: &AttentionSaved, s: &AttentionShape) -> Vec<f32> {
     let (n, d, hd) = (s.tokens, s.width, s.head_dim());
     assert_eq!(dctx.len(), s.batch * n * d, "context gradient size");
-    let scale = 1.0 / (hd as f32).sqrt();
     let mask = Masking::new(s.dropout);
     let per_head: Vec<[Vec<f32>; 3]> = (0..s.batch * s.heads)
         .into_par_iter()
         .map(|bh| {
             let (b, h) = (bh / s.heads, bh % s.heads);
-            let (q, k, v) = (gather(qkv, s, b, h, 0), gather(qkv, s, b, h, 1), gather(qkv, s, b, h, 2));
+            let head = gather_head(qkv, s, b, h);
             let head_rows = |src: &[f32]| -> Vec<f32> {
                 let mut o = Vec::with_capacity(n * hd);
                 for t in 0..n {
@@ -164,49 +713,18 @@ pub fn backward(qkv: &[f32], dctx: &[f32], saved: &AttentionSaved, s: &Attention
             };
             let (dout, out) = (head_rows(dctx), head_rows(&saved.out));
             let lse = &saved.lse[bh * n..(bh + 1) * n];
-            let (mut dq, mut dk, mut dv) = (vec![0f32; n * hd], vec![0f32; n * hd], vec![0f32; n * hd]);
-            for i in 0..n {
-                let qi = &q[i * hd..(i + 1) * hd];
-                let doi = &dout[i * hd..(i + 1) * hd];
-                let di: f32 = doi.iter().zip(&out[i * hd..(i + 1) * hd]).map(|(a, b)| a * b).sum();
-                let rh = row_hash(s, bh, i);
-                let mut dqi = [0f32; 64];
-                let dqi = &mut dqi[..hd];
-                for j in 0..n {
-                    let kj = &k[j * hd..(j + 1) * hd];
-                    let vj = &v[j * hd..(j + 1) * hd];
-                    let mut dot = 0.0;
-                    let mut dov = 0.0;
-                    for e in 0..hd {
-                        dot += qi[e] * kj[e];
-                        dov += doi[e] * vj[e];
-                    }
-                    let p = (dot * scale - lse[i]).exp();
-                    let z = if mask.on { keep(rh, j, mask.threshold, mask.scale) } else { 1.0 };
-                    let a = p * z;
-                    let dvj = &mut dv[j * hd..(j + 1) * hd];
-                    for e in 0..hd {
-                        dvj[e] += a * doi[e];
-                    }
-                    let ds = p * (z * dov - di) * scale;
-                    let dkj = &mut dk[j * hd..(j + 1) * hd];
-                    for e in 0..hd {
-                        dqi[e] += ds * kj[e];
-                        dkj[e] += ds * qi[e];
-                    }
-                }
-                dq[i * hd..(i + 1) * hd].copy_from_slice(dqi);
-            }
-            [dq, dk, dv]
+            backward_head_best(&head, &dout, &out, lse, s, &mask, bh)
         })
         .collect();
     let mut dqkv = vec![0f32; s.batch * n * 3 * d];
-    for (bh, parts) in per_head.into_iter().enumerate() {
+    for (bh, [dq, dkt, dvt]) in per_head.into_iter().enumerate() {
         let (b, h) = (bh / s.heads, bh % s.heads);
-        for (part, g) in parts.iter().enumerate() {
-            for t in 0..n {
-                let base = (b * n + t) * 3 * d + part * d + h * hd;
-                dqkv[base..base + hd].copy_from_slice(&g[t * hd..(t + 1) * hd]);
+        for t in 0..n {
+            let base = (b * n + t) * 3 * d + h * hd;
+            dqkv[base..base + hd].copy_from_slice(&dq[t * hd..(t + 1) * hd]);
+            for e in 0..hd {
+                dqkv[base + d + e] = dkt[e * n + t];
+                dqkv[base + 2 * d + e] = dvt[e * n + t];
             }
         }
     }
@@ -216,6 +734,216 @@ pub fn backward(qkv: &[f32], dctx: &[f32], saved: &AttentionSaved, s: &Attention
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Gathers head `h` of part `part` (0 q, 1 k, 2 v) of sample `b` into `[n, hd]`.
+    fn gather(qkv: &[f32], s: &AttentionShape, b: usize, h: usize, part: usize) -> Vec<f32> {
+        let (n, d, hd) = (s.tokens, s.width, s.head_dim());
+        let mut out = Vec::with_capacity(n * hd);
+        for t in 0..n {
+            let base = (b * n + t) * 3 * d + part * d + h * hd;
+            out.extend_from_slice(&qkv[base..base + hd]);
+        }
+        out
+    }
+
+    /// The row-by-row scalar forward these kernels replaced (the reference of the fast path).
+    fn forward_rowwise(qkv: &[f32], s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
+        let (n, d, hd) = (s.tokens, s.width, s.head_dim());
+        assert_eq!(qkv.len(), s.batch * n * 3 * d, "qkv size");
+        let scale = 1.0 / (hd as f32).sqrt();
+        let mask = Masking::new(s.dropout);
+        let per_head: Vec<(Vec<f32>, Vec<f32>)> = (0..s.batch * s.heads)
+            .into_par_iter()
+            .map(|bh| {
+                let (b, h) = (bh / s.heads, bh % s.heads);
+                let (q, k, v) = (gather(qkv, s, b, h, 0), gather(qkv, s, b, h, 1), gather(qkv, s, b, h, 2));
+                let mut out = vec![0f32; n * hd];
+                let mut lse = vec![0f32; n];
+                let mut row = vec![0f32; n];
+                for i in 0..n {
+                    let qi = &q[i * hd..(i + 1) * hd];
+                    let mut m = f32::NEG_INFINITY;
+                    for (j, r) in row.iter_mut().enumerate() {
+                        let kj = &k[j * hd..(j + 1) * hd];
+                        let mut dot = 0.0;
+                        for e in 0..hd {
+                            dot += qi[e] * kj[e];
+                        }
+                        *r = dot * scale;
+                        m = m.max(*r);
+                    }
+                    let mut l = 0.0;
+                    for r in row.iter_mut() {
+                        *r = (*r - m).exp();
+                        l += *r;
+                    }
+                    lse[i] = m + l.ln();
+                    let inv = 1.0 / l;
+                    let oi = &mut out[i * hd..(i + 1) * hd];
+                    let rh = row_hash(s, bh, i);
+                    for (j, &p) in row.iter().enumerate() {
+                        let a = if mask.on { p * inv * keep(rh, j, mask.threshold, mask.scale) } else { p * inv };
+                        if a != 0.0 {
+                            let vj = &v[j * hd..(j + 1) * hd];
+                            for e in 0..hd {
+                                oi[e] += a * vj[e];
+                            }
+                        }
+                    }
+                }
+                (out, lse)
+            })
+            .collect();
+        let mut ctx = vec![0f32; s.batch * n * d];
+        let mut saved = AttentionSaved { lse: Vec::with_capacity(s.batch * s.heads * n), out: Vec::new() };
+        for (bh, (out, lse)) in per_head.into_iter().enumerate() {
+            let (b, h) = (bh / s.heads, bh % s.heads);
+            for t in 0..n {
+                ctx[(b * n + t) * d + h * hd..(b * n + t) * d + (h + 1) * hd].copy_from_slice(&out[t * hd..(t + 1) * hd]);
+            }
+            saved.lse.extend_from_slice(&lse);
+        }
+        saved.out = ctx.clone();
+        (ctx, saved)
+    }
+
+    /// The row-by-row scalar backward these kernels replaced.
+    fn backward_rowwise(qkv: &[f32], dctx: &[f32], saved: &AttentionSaved, s: &AttentionShape) -> Vec<f32> {
+        let (n, d, hd) = (s.tokens, s.width, s.head_dim());
+        assert_eq!(dctx.len(), s.batch * n * d, "context gradient size");
+        let scale = 1.0 / (hd as f32).sqrt();
+        let mask = Masking::new(s.dropout);
+        let per_head: Vec<[Vec<f32>; 3]> = (0..s.batch * s.heads)
+            .into_par_iter()
+            .map(|bh| {
+                let (b, h) = (bh / s.heads, bh % s.heads);
+                let (q, k, v) = (gather(qkv, s, b, h, 0), gather(qkv, s, b, h, 1), gather(qkv, s, b, h, 2));
+                let head_rows = |src: &[f32]| -> Vec<f32> {
+                    let mut o = Vec::with_capacity(n * hd);
+                    for t in 0..n {
+                        o.extend_from_slice(&src[(b * n + t) * d + h * hd..(b * n + t) * d + (h + 1) * hd]);
+                    }
+                    o
+                };
+                let (dout, out) = (head_rows(dctx), head_rows(&saved.out));
+                let lse = &saved.lse[bh * n..(bh + 1) * n];
+                let (mut dq, mut dk, mut dv) = (vec![0f32; n * hd], vec![0f32; n * hd], vec![0f32; n * hd]);
+                for i in 0..n {
+                    let qi = &q[i * hd..(i + 1) * hd];
+                    let doi = &dout[i * hd..(i + 1) * hd];
+                    let di: f32 = doi.iter().zip(&out[i * hd..(i + 1) * hd]).map(|(a, b)| a * b).sum();
+                    let rh = row_hash(s, bh, i);
+                    let mut dqi = [0f32; 64];
+                    let dqi = &mut dqi[..hd];
+                    for j in 0..n {
+                        let kj = &k[j * hd..(j + 1) * hd];
+                        let vj = &v[j * hd..(j + 1) * hd];
+                        let mut dot = 0.0;
+                        let mut dov = 0.0;
+                        for e in 0..hd {
+                            dot += qi[e] * kj[e];
+                            dov += doi[e] * vj[e];
+                        }
+                        let p = (dot * scale - lse[i]).exp();
+                        let z = if mask.on { keep(rh, j, mask.threshold, mask.scale) } else { 1.0 };
+                        let a = p * z;
+                        let dvj = &mut dv[j * hd..(j + 1) * hd];
+                        for e in 0..hd {
+                            dvj[e] += a * doi[e];
+                        }
+                        let ds = p * (z * dov - di) * scale;
+                        let dkj = &mut dk[j * hd..(j + 1) * hd];
+                        for e in 0..hd {
+                            dqi[e] += ds * kj[e];
+                            dkj[e] += ds * qi[e];
+                        }
+                    }
+                    dq[i * hd..(i + 1) * hd].copy_from_slice(dqi);
+                }
+                [dq, dk, dv]
+            })
+            .collect();
+        let mut dqkv = vec![0f32; s.batch * n * 3 * d];
+        for (bh, parts) in per_head.into_iter().enumerate() {
+            let (b, h) = (bh / s.heads, bh % s.heads);
+            for (part, g) in parts.iter().enumerate() {
+                for t in 0..n {
+                    let base = (b * n + t) * 3 * d + part * d + h * hd;
+                    dqkv[base..base + hd].copy_from_slice(&g[t * hd..(t + 1) * hd]);
+                }
+            }
+        }
+        dqkv
+    }
+
+    #[test]
+    fn blocked_kernels_equal_the_row_by_row_kernels_at_the_model_head_width() {
+        // 50 tokens: neither a multiple of the query block nor of the lanes
+        for dropout in [0.0, 0.1] {
+            let s = AttentionShape { batch: 2, tokens: 50, heads: 8, width: 64, dropout, seed: 11 };
+            let qkv = inputs(&s, 3);
+            let (ctx, saved) = forward(&qkv, &s);
+            let (ctx_ref, saved_ref) = forward_rowwise(&qkv, &s);
+            let close = |a: &[f32], b: &[f32], tol: f32, what: &str| {
+                let scale = b.iter().fold(0f32, |m, x| m.max(x.abs()));
+                let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+                assert!(d <= tol * scale, "dropout {dropout}, {what}: max |Δ| {d} (max |value| {scale})");
+            };
+            close(&ctx, &ctx_ref, 1e-5, "context");
+            close(&saved.lse, &saved_ref.lse, 1e-6, "log-sum-exp");
+            let dctx: Vec<f32> = (0..ctx.len()).map(|i| ((i * 13 % 7) as f32 - 3.0) / 4.0).collect();
+            close(&backward(&qkv, &dctx, &saved, &s), &backward_rowwise(&qkv, &dctx, &saved_ref, &s), 1e-5, "qkv gradient");
+        }
+    }
+
+    /// The AVX2 primitives against the portable ones on lengths around the vector widths.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_primitives_equal_the_portable_ones() {
+        if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+            eprintln!("no AVX2 + FMA here: nothing to compare");
+            return;
+        }
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn check(len: usize) {
+            let x: Vec<f32> = (0..len).map(|i| ((i * 37 % 101) as f32 - 50.0) / 7.0).collect();
+            let y: Vec<f32> = (0..len).map(|i| ((i * 53 % 97) as f32 - 48.0) / 9.0).collect();
+            let close = |a: f32, b: f32, what: &str| assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "len {len}, {what}: {a} vs {b}");
+            close(Avx2::dot(&x, &y), Portable::dot(&x, &y), "dot");
+            assert_eq!(Avx2::max(&x), Portable::max(&x), "len {len}, max");
+            let (mut ya, mut yp) = (y.clone(), y.clone());
+            Avx2::axpy(0.37, &x, &mut ya);
+            Portable::axpy(0.37, &x, &mut yp);
+            ya.iter().zip(&yp).for_each(|(a, b)| close(*a, *b, "axpy"));
+            let (mut ea, mut ep) = (x.clone(), x.clone());
+            let m = Portable::max(&x);
+            close(Avx2::exp_sum(&mut ea, m), Portable::exp_sum(&mut ep, m), "exp sum");
+            ea.iter().zip(&ep).for_each(|(a, b)| close(*a, *b, "exp"));
+            let mask = Masking::new(0.3);
+            let (mut ka, mut kp) = (vec![1.0f32; len], vec![1.0f32; len]);
+            Avx2::keep_mul(&mut ka, 0x1234_5678_9abc_def0, mask.threshold, mask.scale);
+            Portable::keep_mul(&mut kp, 0x1234_5678_9abc_def0, mask.threshold, mask.scale);
+            assert_eq!(ka, kp, "len {len}, keep mask");
+        }
+        for len in [0, 1, 7, 8, 9, 15, 16, 17, 31, 32, 33, 100, 2025] {
+            // SAFETY: the features were detected above.
+            unsafe { check(len) };
+        }
+    }
+
+    #[test]
+    fn the_polynomial_exp_is_within_3_ulp_of_exp_on_the_softmax_range() {
+        let mut worst = 0f32;
+        for i in 0..=200_000 {
+            let x = -87.0 * i as f32 / 200_000.0;
+            let b = x.exp();
+            let a = exp_neg(x);
+            worst = worst.max((a - b).abs() / (b * f32::EPSILON));
+        }
+        assert!(worst <= 3.0, "{worst} ulp");
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert!(exp_neg(-1000.0) > 0.0 && exp_neg(-1000.0) < 1e-37);
+    }
 
     fn inputs(s: &AttentionShape, seed: u64) -> Vec<f32> {
         (0..s.batch * s.tokens * 3 * s.width).map(|i| ((splitmix(seed ^ i as u64) >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 2.0).collect()
@@ -288,5 +1016,26 @@ mod tests {
         let s2 = AttentionShape { seed: 4, ..s };
         let same = (0..100).filter(|&j| keep(row_hash(&s, 0, 0), j, m.threshold, m.scale) == keep(row_hash(&s2, 0, 0), j, m.threshold, m.scale)).count();
         assert!(same < 100, "another seed gives another mask");
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn time_attention() {
+        for dropout in [0.0, 0.1] {
+            let s = AttentionShape { batch: 8, tokens: 2025, heads: 8, width: 64, dropout, seed: 1 };
+            let qkv: Vec<f32> = (0..s.batch * s.tokens * 3 * s.width).map(|i| ((i * 7919 % 1000) as f32 / 1000.0 - 0.5)).collect();
+            let t = std::time::Instant::now();
+            let (ctx, saved) = forward(&qkv, &s);
+            let tf = t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let g = backward(&qkv, &ctx, &saved, &s);
+            let tb = t.elapsed().as_secs_f64();
+            let flop = (s.batch * s.heads * s.tokens * s.tokens * 8 * 2) as f64;
+            eprintln!("dropout {dropout}: fwd {tf:.3}s {:.1} GFLOP/s, bwd {tb:.3}s {:.1} GFLOP/s {}", 2.0 * flop / tf / 1e9, 5.0 * flop / tb / 1e9, g[0]);
+        }
     }
 }

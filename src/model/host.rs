@@ -15,6 +15,7 @@ use burn::tensor::{Tensor, TensorData};
 
 use super::GoalPredictor;
 use super::attention::{self, AttentionShape};
+use super::profile::span;
 
 fn host<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
     t.to_data().convert::<f32>().try_into_vec::<f32>().expect("f32 tensor")
@@ -58,6 +59,7 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
     let g = (n as f64).sqrt().round() as usize;
     let tokens = tokens.require_grad();
     let mut acc = GradientsAccumulator::<GoalPredictor>::new();
+    let fwd = span("dense.fwd");
     // Forward, segment by segment; keep each segment's outputs (graph) and cut inputs (leaves).
     let z0 = model.condition(tokens.clone() + model.patch_embed.bias.val().unsqueeze::<3>(), goal, affinity);
     let width = z0.dims()[2];
@@ -68,7 +70,11 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
     for (i, layer) in model.encoder.layers.iter().enumerate() {
         let qkv = layer.qkv(z.clone());
         let s = shape(model, i, b, n, width, true, seed);
-        let (ctx, sv) = attention::forward(&host(&qkv), &s);
+        let qkv_host = host(&qkv);
+        let (ctx, sv) = {
+            let _t = span("attention.fwd");
+            attention::forward(&qkv_host, &s)
+        };
         let (zl, cl) = (leaf(host(&z), [b, n, width], &z), leaf(ctx, [b, n, width], &z));
         outs.push((z, qkv));
         saved.push(sv);
@@ -77,9 +83,14 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
     }
     let l = loss(model.decode(z, [b, g, g]));
     let loss_value = host(&l)[0] as f64;
+    drop(fwd);
     // Backward, last segment first.
-    let mut grads = l.backward();
+    let mut grads = {
+        let _t = span("dense.bwd");
+        l.backward()
+    };
     for i in (0..model.encoder.layers.len()).rev() {
+        let bwd = span("dense.bwd");
         let (zl, cl) = &cuts[i];
         let dz = zl.grad(&grads).map(|t| host(&t));
         let dctx = cl.grad(&grads).map(|t| host(&t));
@@ -87,14 +98,22 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
         let (z_s, qkv_s) = &outs[i];
         let s = shape(model, i, b, n, width, true, seed);
         let dctx = dctx.unwrap_or_else(|| vec![0.0; b * n * width]);
-        let dqkv = attention::backward(&host(qkv_s), &dctx, &saved[i], &s);
+        let qkv_host = host(qkv_s);
+        drop(bwd);
+        let dqkv = {
+            let _t = span("attention.bwd");
+            attention::backward(&qkv_host, &dctx, &saved[i], &s)
+        };
+        let bwd = span("dense.bwd");
         let device = z_s.device();
         let mut surrogate = (qkv_s.clone() * Tensor::<2>::from_data(TensorData::new(dqkv, [b * n, 3 * width]), &device)).sum();
         if let Some(dz) = dz {
             surrogate = surrogate + (z_s.clone() * Tensor::<3>::from_data(TensorData::new(dz, [b, n, width]), &device)).sum();
         }
         grads = surrogate.backward();
+        drop(bwd);
     }
+    let _t = span("dense.bwd");
     let dtokens = tokens.grad(&grads).map(|t| host(&t)).unwrap_or_else(|| vec![0.0; tokens.shape().num_elements()]);
     acc.accumulate(model, GradientsParams::from_grads(grads, model));
     StepGrads { loss: loss_value, grads: acc.grads(), dtokens }

@@ -12,6 +12,7 @@ pub mod attention;
 pub mod checkpoint;
 pub mod host;
 pub mod patch_kernel;
+pub mod profile;
 
 use burn::module::{Module, Param};
 use burn::nn::{Dropout, DropoutConfig};

@@ -309,7 +309,11 @@ impl PatchKernel {
         for &cls in &plan.used {
             scratch.table_used.extend_from_slice(&table[cls as usize * c..(cls as usize + 1) * c]);
         }
-        self.fold_into(&scratch.table_used, &mut scratch.folded);
+        {
+            let _t = super::profile::span("patch.fold");
+            self.fold_into(&scratch.table_used, &mut scratch.folded);
+        }
+        let _t = super::profile::span("patch.gather");
         self.accumulate(plan, tokens, scratch);
     }
 
@@ -371,6 +375,7 @@ impl PatchKernel {
     /// The weight gradient for the token gradient `dtok [B·n, D]` of the last [`Self::forward`]
     /// (same plan), into the kernel's gradient buffer; returns it.
     pub fn backward(&mut self, plan: &PatchPlan, dtok: &[f32]) -> &[f32] {
+        let scatter_time = super::profile::span("patch.bwd.scatter");
         let (pp, d, c) = (self.patch_area, self.dim, self.embed_dim());
         let k = plan.used.len();
         assert_eq!(dtok.len(), plan.tokens * d, "token gradient size");
@@ -394,6 +399,8 @@ impl PatchKernel {
         let scratch = &mut self.scratch;
         scratch.folded.resize(k * pp * d, 0.0);
         scratch.folded.par_chunks_mut(d).enumerate().for_each(|(r, g)| scatter(2 * pp + r, g));
+        drop(scatter_time);
+        let _t = super::profile::span("patch.bwd.gemm");
         // ∂W_classes = Eᵀ·G: every class row of W gets gradient, not only the used ones.
         let gc = &mut self.grad[2 * pp * d..];
         if k > 0 {
@@ -406,6 +413,7 @@ impl PatchKernel {
 
     /// One AdamW step with the gradient of the last [`Self::backward`].
     pub fn step(&mut self, lr: f64, opt: &AdamW) {
+        let _t = super::profile::span("adamw.patch");
         assert_eq!(self.grad.len(), self.weight.len(), "step before backward");
         let scale = match opt.clip_norm {
             Some(max) => {
