@@ -17,6 +17,7 @@ use rayon::prelude::*;
 mod common;
 
 fn main() {
+    ovexp::io::tune_allocator();
     let quick = common::quick();
     let vocab = Vocabulary::embedded();
     let dir = tempfile::tempdir().expect("temporary folder");

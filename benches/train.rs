@@ -194,55 +194,61 @@ fn phases(cfg: &ModelConfig, plan: &PatchPlan, kernel: &PatchKernel, model: &ove
     }
 }
 
-/// The CPU's measured FMA peak (FLOP/s over all threads): independent fused multiply-adds on
-/// 16-wide (AVX-512) or 8-wide (AVX2) registers, the ceiling the kernels' rates compare with.
+/// The CPU's measured FMA peak (FLOP/s over all threads): ten independent fused multiply-add
+/// chains on 8-wide (AVX2, what the host kernels use) and 16-wide (AVX-512) registers — the
+/// ceiling the phases' rates compare with.
 fn peak_flops(quick: bool) {
-    fn lane_loop(iters: usize) -> f32 {
-        let mut acc = [[0.5f32; 16]; 12];
-        let (a, c) = (std::hint::black_box(0.999_99f32), std::hint::black_box(1e-6f32));
-        for _ in 0..iters {
-            for v in acc.iter_mut() {
-                for x in v.iter_mut() {
-                    *x = x.mul_add(a, c);
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2(iters: usize) -> f32 {
+            let mut a = [_mm256_set1_ps(0.5); 10];
+            let (m, c) = (_mm256_set1_ps(0.999_99), _mm256_set1_ps(1e-6));
+            for _ in 0..iters {
+                for x in a.iter_mut() {
+                    *x = _mm256_fmadd_ps(*x, m, c);
                 }
             }
+            let mut out = [0f32; 8];
+            // SAFETY: `out` holds 8 floats.
+            unsafe { _mm256_storeu_ps(out.as_mut_ptr(), a.iter().fold(_mm256_setzero_ps(), |x, y| _mm256_add_ps(x, *y))) };
+            out.iter().sum()
         }
-        acc.iter().flatten().sum()
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    unsafe fn avx512(iters: usize) -> f32 {
-        lane_loop(iters)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn avx2(iters: usize) -> f32 {
-        lane_loop(iters)
-    }
-    let iters = if quick { 2_000_000 } else { 20_000_000 };
-    let run = |iters: usize| -> f32 {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has the features the function is compiled for.
-                return unsafe { avx512(iters) };
+        #[target_feature(enable = "avx512f")]
+        fn avx512(iters: usize) -> f32 {
+            let mut a = [_mm512_set1_ps(0.5); 10];
+            let (m, c) = (_mm512_set1_ps(0.999_99), _mm512_set1_ps(1e-6));
+            for _ in 0..iters {
+                for x in a.iter_mut() {
+                    *x = _mm512_fmadd_ps(*x, m, c);
+                }
             }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                return unsafe { avx2(iters) };
-            }
+            _mm512_reduce_add_ps(a.iter().fold(_mm512_setzero_ps(), |x, y| _mm512_add_ps(x, *y)))
         }
-        lane_loop(iters)
-    };
-    let threads = common::threads();
-    let t = Instant::now();
-    let sum: f32 = (0..threads).into_par_iter().map(|_| run(iters)).sum();
-    std::hint::black_box(sum);
-    let flops = threads as f64 * iters as f64 * 12.0 * 16.0 * 2.0 / t.elapsed().as_secs_f64();
-    common::figure("train.fma_peak", serde_json::json!({"what": "fp32 FMA, all threads"}), &[flops / 1e9], "GFLOP/s", threads, "cpu");
+        let iters = if quick { 5_000_000 } else { 50_000_000 };
+        let threads = common::threads();
+        let run = |isa: &str, lanes: usize, f: fn(usize) -> f32| {
+            let t = Instant::now();
+            std::hint::black_box((0..threads).into_par_iter().map(|_| f(iters)).sum::<f32>());
+            let flops = threads as f64 * iters as f64 * 10.0 * lanes as f64 * 2.0 / t.elapsed().as_secs_f64();
+            common::figure("train.fma_peak", serde_json::json!({"isa": isa, "what": "fp32 FMA, all threads"}), &[flops / 1e9], "GFLOP/s", threads, "cpu");
+        };
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the features were detected.
+            run("avx2", 8, |n| unsafe { avx2(n) });
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: as above.
+            run("avx512", 16, |n| unsafe { avx512(n) });
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = quick;
 }
 
 fn main() {
+    ovexp::io::tune_allocator();
     let quick = common::quick();
     // The quick start's maps (or OVEXP_BENCH_DATA); without them, a small dataset generated here.
     let root = std::env::var("OVEXP_BENCH_DATA").unwrap_or_else(|_| "datasets/synth/maps".into());

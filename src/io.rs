@@ -102,6 +102,24 @@ fn fault_point(path: &Path) {
     }
 }
 
+/// Makes the C allocator keep freed memory for reuse instead of handing it back to the OS
+/// (glibc only; a no-op elsewhere). A training step allocates and frees tensors of tens of MB;
+/// by default glibc maps each one fresh (`mmap`) and unmaps it on free, so every step pays
+/// for zeroing new pages: a third of the crop-720 step, measured. Allocations up to 32 MB (the
+/// largest threshold glibc accepts) then come from the heap, and the heap is never trimmed.
+/// Returns whether the settings took. Called first thing by the binaries and benches.
+pub fn tune_allocator() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallopt only changes allocator parameters; called before any threads start.
+        unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20) == 1 && libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX) == 1 }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
 /// Lower-case hex of `bytes` (digests, checksums).
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()

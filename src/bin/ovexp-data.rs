@@ -134,6 +134,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    ovexp::io::tune_allocator();
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,

@@ -126,6 +126,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    ovexp::io::tune_allocator();
     match Cli::parse().command {
         Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes, vocab } => {
             if let Some(t) = threads {

@@ -65,6 +65,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    ovexp::io::tune_allocator();
     let result = match Cli::parse().command {
         Command::Fit { config, data, out, max_steps, threads, resume, device, vocab } => load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, resume, device, &v)),
         Command::Export { config, data, out, steps, threads, vocab } => load_vocab(&vocab).and_then(|v| export(config, data, out, steps, threads, &v)),

@@ -220,58 +220,50 @@ mod avx2 {
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn hsum(v: __m256) -> f32 {
-        unsafe {
-            let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-            let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-            _mm_cvtss_f32(_mm_add_ss(s, _mm_shuffle_ps::<1>(s, s)))
-        }
+    pub fn hsum(v: __m256) -> f32 {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        _mm_cvtss_f32(_mm_add_ss(s, _mm_shuffle_ps::<1>(s, s)))
     }
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn hmax(v: __m256) -> f32 {
-        unsafe {
-            let s = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-            let s = _mm_max_ps(s, _mm_movehl_ps(s, s));
-            _mm_cvtss_f32(_mm_max_ss(s, _mm_shuffle_ps::<1>(s, s)))
-        }
+    pub fn hmax(v: __m256) -> f32 {
+        let s = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_max_ps(s, _mm_movehl_ps(s, s));
+        _mm_cvtss_f32(_mm_max_ss(s, _mm_shuffle_ps::<1>(s, s)))
     }
 
     /// [`super::exp_neg`] on eight lanes.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn exp_neg(x: __m256) -> __m256 {
-        unsafe {
-            let x = _mm256_max_ps(x, _mm256_set1_ps(-87.0));
-            let magic = _mm256_set1_ps(super::EXP_MAGIC);
-            let t = _mm256_fmadd_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E), magic);
-            let k = _mm256_sub_ps(t, magic);
-            let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_HI), x);
-            let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_LO), r);
-            let c = super::EXP_POLY;
-            let mut p = _mm256_fmadd_ps(_mm256_set1_ps(c[0]), r, _mm256_set1_ps(c[1]));
-            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[2]));
-            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[3]));
-            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[4]));
-            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[5]));
-            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[6]));
-            let ki = _mm256_sub_epi32(_mm256_castps_si256(t), _mm256_castps_si256(magic));
-            let pow = _mm256_slli_epi32::<23>(_mm256_add_epi32(ki, _mm256_set1_epi32(127)));
-            _mm256_mul_ps(p, _mm256_castsi256_ps(pow))
-        }
+    pub fn exp_neg(x: __m256) -> __m256 {
+        let x = _mm256_max_ps(x, _mm256_set1_ps(-87.0));
+        let magic = _mm256_set1_ps(super::EXP_MAGIC);
+        let t = _mm256_fmadd_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E), magic);
+        let k = _mm256_sub_ps(t, magic);
+        let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_HI), x);
+        let r = _mm256_fmadd_ps(k, _mm256_set1_ps(-super::LN2_LO), r);
+        let c = super::EXP_POLY;
+        let mut p = _mm256_fmadd_ps(_mm256_set1_ps(c[0]), r, _mm256_set1_ps(c[1]));
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[2]));
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[3]));
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[4]));
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[5]));
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c[6]));
+        let ki = _mm256_sub_epi32(_mm256_castps_si256(t), _mm256_castps_si256(magic));
+        let pow = _mm256_slli_epi32::<23>(_mm256_add_epi32(ki, _mm256_set1_epi32(127)));
+        _mm256_mul_ps(p, _mm256_castsi256_ps(pow))
     }
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn fmix32(h: __m256i) -> __m256i {
-        unsafe {
-            let h = _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h));
-            let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0x85EB_CA6Bu32 as i32));
-            let h = _mm256_xor_si256(h, _mm256_srli_epi32::<13>(h));
-            let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0xC2B2_AE35u32 as i32));
-            _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h))
-        }
+    pub fn fmix32(h: __m256i) -> __m256i {
+        let h = _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h));
+        let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0x85EB_CA6Bu32 as i32));
+        let h = _mm256_xor_si256(h, _mm256_srli_epi32::<13>(h));
+        let h = _mm256_mullo_epi32(h, _mm256_set1_epi32(0xC2B2_AE35u32 as i32));
+        _mm256_xor_si256(h, _mm256_srli_epi32::<16>(h))
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -487,7 +479,8 @@ mod avx2 {
             e0 += 8;
         }
         for e in e0..hd {
-            out[e] = dot(row, &mt[e * n..(e + 1) * n]);
+            // SAFETY: this function runs with AVX2 + FMA, as `dot` needs.
+            out[e] = unsafe { dot(row, &mt[e * n..(e + 1) * n]) };
         }
     }
 
@@ -1016,26 +1009,5 @@ mod tests {
         let s2 = AttentionShape { seed: 4, ..s };
         let same = (0..100).filter(|&j| keep(row_hash(&s, 0, 0), j, m.threshold, m.scale) == keep(row_hash(&s2, 0, 0), j, m.threshold, m.scale)).count();
         assert!(same < 100, "another seed gives another mask");
-    }
-}
-
-#[cfg(test)]
-mod timing {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn time_attention() {
-        for dropout in [0.0, 0.1] {
-            let s = AttentionShape { batch: 8, tokens: 2025, heads: 8, width: 64, dropout, seed: 1 };
-            let qkv: Vec<f32> = (0..s.batch * s.tokens * 3 * s.width).map(|i| ((i * 7919 % 1000) as f32 / 1000.0 - 0.5)).collect();
-            let t = std::time::Instant::now();
-            let (ctx, saved) = forward(&qkv, &s);
-            let tf = t.elapsed().as_secs_f64();
-            let t = std::time::Instant::now();
-            let g = backward(&qkv, &ctx, &saved, &s);
-            let tb = t.elapsed().as_secs_f64();
-            let flop = (s.batch * s.heads * s.tokens * s.tokens * 8 * 2) as f64;
-            eprintln!("dropout {dropout}: fwd {tf:.3}s {:.1} GFLOP/s, bwd {tb:.3}s {:.1} GFLOP/s {}", 2.0 * flop / tf / 1e9, 5.0 * flop / tb / 1e9, g[0]);
-        }
     }
 }

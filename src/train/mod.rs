@@ -688,17 +688,17 @@ fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &Embeddi
     crate::io::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))
 }
 
-/// Fault injection for the tests (debug builds only): `OVEXP_FAULT_LOADER_PANIC=E:B` makes the
+/// Fault injection for the tests, like [`crate::io`]'s: `OVEXP_FAULT_LOADER_PANIC=E:B` makes the
 /// loader thread panic before batch B of epoch E, as a bug in decoding would.
-#[cfg_attr(not(debug_assertions), allow(unused_variables))]
 fn loader_fault_point(epoch: usize, batch: usize) {
-    #[cfg(debug_assertions)]
-    if let Ok(v) = std::env::var("OVEXP_FAULT_LOADER_PANIC") {
+    if let Some(v) = LOADER_FAULT.get_or_init(|| std::env::var("OVEXP_FAULT_LOADER_PANIC").ok()) {
         if v.split_once(':').and_then(|(e, b)| Some((e.parse::<usize>().ok()?, b.parse::<usize>().ok()?))) == Some((epoch, batch)) {
             panic!("injected loader fault (OVEXP_FAULT_LOADER_PANIC={v})");
         }
     }
 }
+
+static LOADER_FAULT: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
 
 /// The metrics records of the epochs a resumed run already finished (before `start_epoch`); an
 /// unreadable file or line is an error, not a silently shorter history.

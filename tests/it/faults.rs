@@ -1,5 +1,5 @@
 //! Faults: a full or read-only output folder (a small tmpfs, mounted in a private user and mount
-//! namespace with `unshare -rm`) and a loader thread that panics (injected in debug builds) give
+//! namespace with `unshare -rm`) and a loader thread that panics (injected with OVEXP_FAULT_LOADER_PANIC) give
 //! a clear error naming the cause, exit code 1, and leave nothing recorded as complete that is not.
 
 use std::path::Path;
