@@ -272,23 +272,33 @@ fn gemm_matmul(dst: &mut [f32], lhs: &[f32], lhs_transposed: bool, rhs: &[f32], 
 
 mod wide {
     //! `dst [m, n] = lhs [m, k] · rhs [k, n]` for a small `lhs` and a wide `rhs` (`n` a multiple
-    //! of 16): each 16-column panel of `rhs` is read from memory once and multiplied by every
-    //! 4-row block of `lhs` in registers (8 AVX2 accumulators, 4 rows × 16 columns), panels
-    //! spread over the rayon threads. AVX2 + FMA only; [`matmul`] returns `false` where it does
-    //! not apply (other CPUs, other shapes), and the caller uses the general GEMM.
+    //! of 32): each panel of `rhs` (16 columns with AVX2, 32 with AVX-512) is read from memory
+    //! once and multiplied by every 4-row block of `lhs` in registers (8 accumulators: 4 rows ×
+    //! 2 vectors), panels spread over the rayon threads. [`matmul`] returns `false` where it does
+    //! not apply (CPUs without AVX2 + FMA, other shapes), and the caller uses the general GEMM.
 
     use rayon::prelude::*;
 
-    /// Columns per panel and rows per register tile.
-    const PANEL: usize = 16;
+    /// Rows per register tile.
     const ROWS: usize = 4;
-    /// Panels per rayon task.
-    const PANELS_PER_TASK: usize = 64;
+    /// Columns per rayon task (a multiple of every panel width).
+    const TASK_COLUMNS: usize = 1024;
 
     pub(super) fn matmul(dst: &mut [f32], lhs: &[f32], lhs_transposed: bool, rhs: &[f32], m: usize, k: usize, n: usize) -> bool {
         #[cfg(target_arch = "x86_64")]
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        matmul_isa(dst, lhs, lhs_transposed, rhs, m, k, n, avx512)
+    }
+
+    /// [`matmul`] with AVX-512 (if the CPU has it) or AVX2 + FMA (if it has those).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn matmul_isa(dst: &mut [f32], lhs: &[f32], lhs_transposed: bool, rhs: &[f32], m: usize, k: usize, n: usize, avx512: bool) -> bool {
+        #[cfg(target_arch = "x86_64")]
         {
-            if n % PANEL != 0 || n < PANEL * PANELS_PER_TASK || m == 0 || k == 0 || !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
+            let supported = if avx512 { std::arch::is_x86_feature_detected!("avx512f") } else { std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") };
+            if n % 32 != 0 || n < TASK_COLUMNS || m == 0 || k == 0 || !supported {
                 return false;
             }
             // `lhs` as row blocks of ROWS, zero-padded, each stored k-major: a[block][kk][r]
@@ -301,89 +311,104 @@ mod wide {
                 }
             }
             let dst = &mut dst[..m * n];
-            let tasks = n.div_ceil(PANEL * PANELS_PER_TASK);
-            // Each task owns a range of columns of every row of dst: hand out raw row pointers.
+            // Each task owns a range of columns of every row of dst: hand out the raw pointer.
             let dst_ptr = dst.as_mut_ptr() as usize;
-            (0..tasks).into_par_iter().for_each(|t| {
-                let (c0, c1) = (t * PANEL * PANELS_PER_TASK, ((t + 1) * PANEL * PANELS_PER_TASK).min(n));
-                // SAFETY: the CPU has AVX2 + FMA (checked above); tasks write disjoint column
-                // ranges [c0, c1) of dst, whose m·n elements the slice above holds.
-                unsafe { panels(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1) };
+            (0..n.div_ceil(TASK_COLUMNS)).into_par_iter().for_each(|t| {
+                let (c0, c1) = (t * TASK_COLUMNS, ((t + 1) * TASK_COLUMNS).min(n));
+                // SAFETY: the CPU has the features of the function called (checked above); tasks
+                // write disjoint column ranges [c0, c1) of dst, whose m·n elements it holds.
+                unsafe {
+                    if avx512 {
+                        panels_avx512(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1)
+                    } else {
+                        panels_avx2(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1)
+                    }
+                };
             });
             true
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = (dst, lhs, lhs_transposed, rhs, m, k, n);
+            let _ = (dst, lhs, lhs_transposed, rhs, m, k, n, avx512);
             false
         }
     }
 
-    /// Columns `c0..c1` (multiples of PANEL) of `dst [m, n]` from the packed `a` and `rhs`.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn panels(dst: *mut f32, a: &[f32], rhs: &[f32], m: usize, k: usize, n: usize, c0: usize, c1: usize) {
-        use std::arch::x86_64::*;
-        let blocks = m.div_ceil(ROWS);
-        assert!(a.len() >= blocks * k * ROWS && rhs.len() >= k * n, "wide matmul operand sizes");
-        // Panels are copied to a contiguous buffer first: rhs rows are n floats apart, and with n a
-        // power of two (P²·D) every row of a panel maps to the same cache set, so reading a panel
-        // in place evicts itself from L1 and L2 for every row block. The copy goes through a slab
-        // of SLAB columns read row by row (1 KB runs the memory system streams), held in L2.
-        const SLAB: usize = PANEL * 16;
-        let mut slab = vec![0f32; k * SLAB];
-        let mut packed = vec![0f32; k * PANEL];
-        let (pa, pb) = (a.as_ptr(), packed.as_ptr());
-        let mut c = c0;
-        while c + PANEL <= c1 {
-            let in_slab = (c - c0) % SLAB;
-            if in_slab == 0 {
-                let w = SLAB.min(c1 - c);
-                for kk in 0..k {
-                    slab[kk * SLAB..kk * SLAB + w].copy_from_slice(&rhs[kk * n + c..kk * n + c + w]);
-                }
-            }
-            for (kk, row) in packed.chunks_exact_mut(PANEL).enumerate() {
-                row.copy_from_slice(&slab[kk * SLAB + in_slab..kk * SLAB + in_slab + PANEL]);
-            }
-            for blk in 0..blocks {
-                // SAFETY: the packed panel has k·PANEL values; a's block blk has k·ROWS values.
-                unsafe {
-                    let z = _mm256_setzero_ps();
-                    let (mut s00, mut s01, mut s10, mut s11, mut s20, mut s21, mut s30, mut s31) = (z, z, z, z, z, z, z, z);
-                    let (mut bp, mut ap) = (pb, pa.wrapping_add(blk * k * ROWS));
-                    for _ in 0..k {
-                        let (b0, b1) = (_mm256_loadu_ps(bp), _mm256_loadu_ps(bp.wrapping_add(8)));
-                        let a0 = _mm256_broadcast_ss(&*ap);
-                        s00 = _mm256_fmadd_ps(a0, b0, s00);
-                        s01 = _mm256_fmadd_ps(a0, b1, s01);
-                        let a1 = _mm256_broadcast_ss(&*ap.wrapping_add(1));
-                        s10 = _mm256_fmadd_ps(a1, b0, s10);
-                        s11 = _mm256_fmadd_ps(a1, b1, s11);
-                        let a2 = _mm256_broadcast_ss(&*ap.wrapping_add(2));
-                        s20 = _mm256_fmadd_ps(a2, b0, s20);
-                        s21 = _mm256_fmadd_ps(a2, b1, s21);
-                        let a3 = _mm256_broadcast_ss(&*ap.wrapping_add(3));
-                        s30 = _mm256_fmadd_ps(a3, b0, s30);
-                        s31 = _mm256_fmadd_ps(a3, b1, s31);
-                        bp = bp.wrapping_add(PANEL);
-                        ap = ap.wrapping_add(ROWS);
-                    }
-                    let rows = [(s00, s01), (s10, s11), (s20, s21), (s30, s31)];
-                    for (r, (lo, hi)) in rows.into_iter().enumerate() {
-                        let i = blk * ROWS + r;
-                        if i < m {
-                            let d = dst.add(i * n + c);
-                            _mm256_storeu_ps(d, lo);
-                            _mm256_storeu_ps(d.add(8), hi);
+    /// `unsafe fn $name(dst, a, rhs, m, k, n, c0, c1)`: columns `c0..c1` (multiples of the
+    /// panel) of `dst [m, n]` from the packed `a` and `rhs`, for one vector width.
+    macro_rules! panels {
+        ($name:ident, $features:literal, $lanes:literal, $zero:ident, $load:ident, $set1:ident, $fma:ident, $store:ident) => {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn $name(dst: *mut f32, a: &[f32], rhs: &[f32], m: usize, k: usize, n: usize, c0: usize, c1: usize) {
+                use std::arch::x86_64::*;
+                const PANEL: usize = 2 * $lanes;
+                let blocks = m.div_ceil(ROWS);
+                assert!(a.len() >= blocks * k * ROWS && rhs.len() >= k * n, "wide matmul operand sizes");
+                // Panels are copied to a contiguous buffer first: rhs rows are n floats apart,
+                // and with n a power of two (P²·D) every row of a panel maps to the same cache
+                // set, so reading a panel in place evicts itself from L1 and L2 for every row
+                // block. The copy goes through a slab of SLAB columns read row by row (runs of
+                // 1–2 KB the memory system streams), held in L2.
+                const SLAB: usize = TASK_COLUMNS;
+                let mut slab = vec![0f32; k * SLAB];
+                let mut packed = vec![0f32; k * PANEL];
+                let (pa, pb) = (a.as_ptr(), packed.as_ptr());
+                let mut c = c0;
+                while c + PANEL <= c1 {
+                    let in_slab = (c - c0) % SLAB;
+                    if in_slab == 0 {
+                        let w = SLAB.min(c1 - c);
+                        for kk in 0..k {
+                            slab[kk * SLAB..kk * SLAB + w].copy_from_slice(&rhs[kk * n + c..kk * n + c + w]);
                         }
                     }
+                    for (kk, row) in packed.chunks_exact_mut(PANEL).enumerate() {
+                        row.copy_from_slice(&slab[kk * SLAB + in_slab..kk * SLAB + in_slab + PANEL]);
+                    }
+                    for blk in 0..blocks {
+                        // SAFETY: the packed panel has k·PANEL values; a's block blk has k·ROWS
+                        // values; row i < m, columns c..c + PANEL ≤ n of dst.
+                        unsafe {
+                            let z = $zero();
+                            let (mut s00, mut s01, mut s10, mut s11, mut s20, mut s21, mut s30, mut s31) = (z, z, z, z, z, z, z, z);
+                            let (mut bp, mut ap) = (pb, pa.wrapping_add(blk * k * ROWS));
+                            for _ in 0..k {
+                                let (b0, b1) = ($load(bp), $load(bp.wrapping_add($lanes)));
+                                let a0 = $set1(*ap);
+                                s00 = $fma(a0, b0, s00);
+                                s01 = $fma(a0, b1, s01);
+                                let a1 = $set1(*ap.wrapping_add(1));
+                                s10 = $fma(a1, b0, s10);
+                                s11 = $fma(a1, b1, s11);
+                                let a2 = $set1(*ap.wrapping_add(2));
+                                s20 = $fma(a2, b0, s20);
+                                s21 = $fma(a2, b1, s21);
+                                let a3 = $set1(*ap.wrapping_add(3));
+                                s30 = $fma(a3, b0, s30);
+                                s31 = $fma(a3, b1, s31);
+                                bp = bp.wrapping_add(PANEL);
+                                ap = ap.wrapping_add(ROWS);
+                            }
+                            for (r, (lo, hi)) in [(s00, s01), (s10, s11), (s20, s21), (s30, s31)].into_iter().enumerate() {
+                                let i = blk * ROWS + r;
+                                if i < m {
+                                    let d = dst.add(i * n + c);
+                                    $store(d, lo);
+                                    $store(d.add($lanes), hi);
+                                }
+                            }
+                        }
+                    }
+                    c += PANEL;
                 }
             }
-            c += PANEL;
-        }
+        };
     }
+
+    panels!(panels_avx2, "avx2,fma", 8, _mm256_setzero_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_fmadd_ps, _mm256_storeu_ps);
+    panels!(panels_avx512, "avx512f", 16, _mm512_setzero_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_fmadd_ps, _mm512_storeu_ps);
 }
 
 impl PatchKernel {
@@ -582,20 +607,19 @@ mod wide_tests {
     /// that is not a multiple of the register tile.
     #[test]
     fn the_wide_matmul_equals_the_general_gemm() {
-        let (k, n) = (37usize, 16 * 64 * 3);
+        let (k, n) = (37usize, 32 * 64 * 3);
         for m in [1usize, 5, 8] {
             let lhs: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 17) as f32 - 8.0) / 9.0).collect();
             let rhs: Vec<f32> = (0..k * n).map(|i| ((i * 13 % 11) as f32 - 5.0) / 7.0).collect();
-            for transposed in [false, true] {
+            for (transposed, avx512) in [(false, false), (true, false), (false, true), (true, true)] {
                 let (mut fast, mut reference) = (vec![f32::NAN; m * n], vec![0f32; m * n]);
-                let used = wide::matmul(&mut fast, &lhs, transposed, &rhs, m, k, n);
-                if !used {
-                    eprintln!("no AVX2 + FMA here: the wide path is not used");
-                    return;
+                if !wide::matmul_isa(&mut fast, &lhs, transposed, &rhs, m, k, n, avx512) {
+                    eprintln!("no {} here: that wide path is not compared", if avx512 { "AVX-512" } else { "AVX2 + FMA" });
+                    continue;
                 }
                 gemm_matmul(&mut reference, &lhs, transposed, &rhs, m, k, n);
                 let d = fast.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-                assert!(d < 1e-4, "m {m}, transposed {transposed}: max |Δ| {d}");
+                assert!(d < 1e-4, "m {m}, transposed {transposed}, AVX-512 {avx512}: max |Δ| {d}");
             }
         }
     }
