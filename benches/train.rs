@@ -226,7 +226,7 @@ fn peak_flops(quick: bool) {
             }
             _mm512_reduce_add_ps(a.iter().fold(_mm512_setzero_ps(), |x, y| _mm512_add_ps(x, *y)))
         }
-        let iters = if quick { 5_000_000 } else { 50_000_000 };
+        let iters = if quick { 20_000_000 } else { 100_000_000 };
         let threads = common::threads();
         let run = |isa: &str, lanes: usize, f: fn(usize) -> f32| {
             let t = Instant::now();
