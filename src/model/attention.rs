@@ -214,8 +214,9 @@ struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    //! AVX2 + FMA bodies of [`super::Prims`]. Every function here is `unsafe`: callable only
-    //! on a CPU with AVX2 and FMA, from code compiled for them (so that the intrinsics inline).
+    //! AVX2 + FMA bodies of [`super::Prims`]. Every function here is compiled for AVX2 + FMA:
+    //! call it only on a CPU that has them, from code compiled for them (so that it inlines).
+    //! Those that take slices are `unsafe` for their raw-pointer loops as well.
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx2,fma")]
@@ -664,7 +665,7 @@ multiversion!(backward_head_best => backward_head(head: &Head, dout: &[f32], out
 
 /// Forward: context `[B·n, d]` and the saved row statistics.
 pub fn forward(qkv: &[f32], s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
-    let (n, d, hd) = (s.tokens, s.width, s.head_dim());
+    let (n, d) = (s.tokens, s.width);
     assert_eq!(qkv.len(), s.batch * n * 3 * d, "qkv size");
     let mask = Masking::new(s.dropout);
     let per_head: Vec<(Vec<f32>, Vec<f32>)> = (0..s.batch * s.heads)
@@ -674,6 +675,13 @@ pub fn forward(qkv: &[f32], s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
             forward_head_best(&head, s, &mask, bh)
         })
         .collect();
+    assemble(per_head, s)
+}
+
+/// The context `[B·n, d]` (heads side by side) and the saved statistics from per-head
+/// `(rows [n, hd], log-sum-exps [n])` in `b·heads + h` order.
+fn assemble(per_head: Vec<(Vec<f32>, Vec<f32>)>, s: &AttentionShape) -> (Vec<f32>, AttentionSaved) {
+    let (n, d, hd) = (s.tokens, s.width, s.head_dim());
     let mut ctx = vec![0f32; s.batch * n * d];
     let mut saved = AttentionSaved { lse: Vec::with_capacity(s.batch * s.heads * n), out: Vec::new() };
     for (bh, (out, lse)) in per_head.into_iter().enumerate() {
@@ -787,17 +795,7 @@ mod tests {
                 (out, lse)
             })
             .collect();
-        let mut ctx = vec![0f32; s.batch * n * d];
-        let mut saved = AttentionSaved { lse: Vec::with_capacity(s.batch * s.heads * n), out: Vec::new() };
-        for (bh, (out, lse)) in per_head.into_iter().enumerate() {
-            let (b, h) = (bh / s.heads, bh % s.heads);
-            for t in 0..n {
-                ctx[(b * n + t) * d + h * hd..(b * n + t) * d + (h + 1) * hd].copy_from_slice(&out[t * hd..(t + 1) * hd]);
-            }
-            saved.lse.extend_from_slice(&lse);
-        }
-        saved.out = ctx.clone();
-        (ctx, saved)
+        assemble(per_head, s)
     }
 
     /// The row-by-row scalar backward these kernels replaced.
