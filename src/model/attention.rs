@@ -1,9 +1,10 @@
-//! Multi-head self-attention on the host, row by row, without the `[B, h, n, n]` matrix.
+//! Multi-head self-attention on the host, in blocks of query rows, without the `[B, h, n, n]`
+//! matrix.
 //!
 //! At the paper's crop (720 → n = 2025 tokens) burn materialises eight 2025² attention maps
 //! per sample, several times over through autodiff (scores, softmax, dropout mask, their
-//! gradients): ~40 s of a 44 s CPU step. This kernel computes one query row at a time
-//! (a row of scores fits in L1), keeps only the row's log-sum-exp for the backward pass,
+//! gradients): ~40 s of a 44 s CPU step. This kernel computes [`QB`] query rows at a time
+//! (their rows of scores stay in cache), keeps only each row's log-sum-exp for the backward pass,
 //! and recomputes probabilities there — the FlashAttention recurrence, specialised to the
 //! small head width of this model (d' / h = 8).
 //!
@@ -139,10 +140,6 @@ const EXP_POLY: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5
 /// intrinsics (the compiler does not vectorise the reductions by itself) and is only
 /// instantiated inside functions compiled for those features, on a CPU that has them.
 trait Prims {
-    /// `y += a·x`.
-    fn axpy(a: f32, x: &[f32], y: &mut [f32]);
-    /// `Σ a·b`.
-    fn dot(a: &[f32], b: &[f32]) -> f32;
     /// The largest element (−∞ for none).
     fn max(x: &[f32]) -> f32;
     /// `x ← e^(x − shift)` elementwise; returns `Σ x`.
@@ -150,44 +147,30 @@ trait Prims {
     /// `x[j] ← x[j] · keep(row, j)`: the dropout keep-mask of a query row.
     fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32);
     /// `out [QB, n] = x [QB, hd] · mt [hd, n]` (scores, dO·Vᵀ).
-    fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]) {
-        out[..QB * n].fill(0.0);
-        for r in 0..QB {
-            for e in 0..hd {
-                Self::axpy(x[r * hd + e], &mt[e * n..(e + 1) * n], &mut out[r * n..(r + 1) * n]);
-            }
-        }
-    }
+    fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]);
     /// `out [hd] = mt [hd, n] · row [n]` (P·V, dS·K).
-    fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]) {
-        let n = row.len();
-        for e in 0..hd {
-            out[e] = Self::dot(row, &mt[e * n..(e + 1) * n]);
-        }
-    }
+    fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]);
     /// `mt [hd, n] += coefᵀ [hd, QB] · rows [QB, n]` (dV, dK).
-    fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize) {
-        for e in 0..hd {
-            for r in 0..QB {
-                Self::axpy(coef[r * hd + e], &rows[r * n..(r + 1) * n], &mut mt[e * n..(e + 1) * n]);
-            }
-        }
+    fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize);
+}
+
+/// `y += a·x`.
+#[inline(always)]
+fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
     }
+}
+
+/// `Σ a·b`.
+#[inline(always)]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 struct Portable;
 
 impl Prims for Portable {
-    #[inline(always)]
-    fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
-        for (yi, xi) in y.iter_mut().zip(x) {
-            *yi += a * xi;
-        }
-    }
-    #[inline(always)]
-    fn dot(a: &[f32], b: &[f32]) -> f32 {
-        a.iter().zip(b).map(|(x, y)| x * y).sum()
-    }
     #[inline(always)]
     fn max(x: &[f32]) -> f32 {
         x.iter().copied().fold(f32::NEG_INFINITY, f32::max)
@@ -205,6 +188,30 @@ impl Prims for Portable {
     fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32) {
         for (j, v) in x.iter_mut().enumerate() {
             *v *= keep(row, j, threshold, scale);
+        }
+    }
+    #[inline(always)]
+    fn mul_t(x: &[f32], hd: usize, mt: &[f32], n: usize, out: &mut [f32]) {
+        out[..QB * n].fill(0.0);
+        for r in 0..QB {
+            for e in 0..hd {
+                axpy(x[r * hd + e], &mt[e * n..(e + 1) * n], &mut out[r * n..(r + 1) * n]);
+            }
+        }
+    }
+    #[inline(always)]
+    fn dots_t(row: &[f32], mt: &[f32], hd: usize, out: &mut [f32]) {
+        let n = row.len();
+        for e in 0..hd {
+            out[e] = dot(row, &mt[e * n..(e + 1) * n]);
+        }
+    }
+    #[inline(always)]
+    fn update_t(mt: &mut [f32], rows: &[f32], coef: &[f32], hd: usize, n: usize) {
+        for e in 0..hd {
+            for r in 0..QB {
+                axpy(coef[r * hd + e], &rows[r * n..(r + 1) * n], &mut mt[e * n..(e + 1) * n]);
+            }
         }
     }
 }
@@ -269,37 +276,11 @@ mod avx2 {
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
-        let n = x.len().min(y.len());
-        let (px, py) = (x.as_ptr(), y.as_mut_ptr());
-        let mut i = 0;
-        // SAFETY: loads/stores stay below n; AVX2/FMA are present (see the trait).
-        unsafe {
-            let va = _mm256_set1_ps(a);
-            while i + 16 <= n {
-                let v0 = _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i)), _mm256_loadu_ps(py.add(i)));
-                let v1 = _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i + 8)), _mm256_loadu_ps(py.add(i + 8)));
-                _mm256_storeu_ps(py.add(i), v0);
-                _mm256_storeu_ps(py.add(i + 8), v1);
-                i += 16;
-            }
-            while i + 8 <= n {
-                _mm256_storeu_ps(py.add(i), _mm256_fmadd_ps(va, _mm256_loadu_ps(px.add(i)), _mm256_loadu_ps(py.add(i))));
-                i += 8;
-            }
-        }
-        for k in i..n {
-            y[k] += a * x[k];
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
     pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
         let n = a.len().min(b.len());
         let (pa, pb) = (a.as_ptr(), b.as_ptr());
         let mut i = 0;
-        // SAFETY: as in `axpy`.
+        // SAFETY: loads stay below n; AVX2/FMA are present (see the module).
         let mut sum = unsafe {
             let (mut a0, mut a1, mut a2, mut a3) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
             while i + 32 <= n {
@@ -326,7 +307,7 @@ mod avx2 {
     pub unsafe fn max(x: &[f32]) -> f32 {
         let n = x.len();
         let mut i = 0;
-        // SAFETY: as in `axpy`.
+        // SAFETY: as in `dot`.
         let mut m = unsafe {
             let px = x.as_ptr();
             let (mut m0, mut m1) = (_mm256_set1_ps(f32::NEG_INFINITY), _mm256_set1_ps(f32::NEG_INFINITY));
@@ -352,7 +333,7 @@ mod avx2 {
     pub unsafe fn exp_sum(x: &mut [f32], shift: f32) -> f32 {
         let n = x.len();
         let mut i = 0;
-        // SAFETY: as in `axpy`.
+        // SAFETY: as in `dot`.
         let mut sum = unsafe {
             let px = x.as_mut_ptr();
             let (vs, mut acc0, mut acc1) = (_mm256_set1_ps(shift), _mm256_setzero_ps(), _mm256_setzero_ps());
@@ -385,7 +366,7 @@ mod avx2 {
     pub unsafe fn keep_mul(x: &mut [f32], row: u64, threshold: u32, scale: f32) {
         let n = x.len();
         let mut i = 0;
-        // SAFETY: as in `axpy`.
+        // SAFETY: as in `dot`.
         unsafe {
             let (lo, hi) = (_mm256_set1_epi32(row as u32 as i32), _mm256_set1_epi32((row >> 32) as u32 as i32));
             let (golden, thr, vscale) = (_mm256_set1_epi32(0x9E37_79B9u32 as i32), _mm256_set1_epi32(threshold as i32), _mm256_set1_ps(scale));
@@ -524,14 +505,6 @@ impl Prims for Avx2 {
     // SAFETY (every method): `Avx2` is only used inside functions compiled for AVX2 + FMA,
     // called after detecting them (`multiversion!`).
     #[inline(always)]
-    fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
-        unsafe { avx2::axpy(a, x, y) }
-    }
-    #[inline(always)]
-    fn dot(a: &[f32], b: &[f32]) -> f32 {
-        unsafe { avx2::dot(a, b) }
-    }
-    #[inline(always)]
     fn max(x: &[f32]) -> f32 {
         unsafe { avx2::max(x) }
     }
@@ -611,7 +584,7 @@ fn backward_head<P: Prims>(head: &Head, dout: &[f32], out: &[f32], lse: &[f32], 
         // dS = P ⊙ (Z ⊙ dO·Vᵀ − D) into `ds`; P ⊙ Z (the weights applied to V) into `p`
         for r in 0..rows {
             let i = i0 + r;
-            let di = Portable::dot(&dout[i * hd..(i + 1) * hd], &out[i * hd..(i + 1) * hd]);
+            let di = dot(&dout[i * hd..(i + 1) * hd], &out[i * hd..(i + 1) * hd]);
             let (pr, dr) = (&mut p[r * n..(r + 1) * n], &mut ds[r * n..(r + 1) * n]);
             P::exp_sum(pr, lse[i]);
             if mask.on {
@@ -900,12 +873,27 @@ mod tests {
             let x: Vec<f32> = (0..len).map(|i| ((i * 37 % 101) as f32 - 50.0) / 7.0).collect();
             let y: Vec<f32> = (0..len).map(|i| ((i * 53 % 97) as f32 - 48.0) / 9.0).collect();
             let close = |a: f32, b: f32, what: &str| assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "len {len}, {what}: {a} vs {b}");
-            close(Avx2::dot(&x, &y), Portable::dot(&x, &y), "dot");
+            // SAFETY: the caller runs this with AVX2 + FMA.
+            close(unsafe { avx2::dot(&x, &y) }, dot(&x, &y), "dot");
             assert_eq!(Avx2::max(&x), Portable::max(&x), "len {len}, max");
-            let (mut ya, mut yp) = (y.clone(), y.clone());
-            Avx2::axpy(0.37, &x, &mut ya);
-            Portable::axpy(0.37, &x, &mut yp);
-            ya.iter().zip(&yp).for_each(|(a, b)| close(*a, *b, "axpy"));
+            // the register-tiled products, on the head width of the model (8) and a narrower one
+            for hd in [8usize, 3] {
+                let xq: Vec<f32> = (0..QB * hd).map(|i| ((i * 29 % 13) as f32 - 6.0) / 5.0).collect();
+                let mt: Vec<f32> = (0..hd * len).map(|i| ((i * 41 % 23) as f32 - 11.0) / 8.0).collect();
+                let rows: Vec<f32> = (0..QB * len).map(|i| ((i * 17 % 19) as f32 - 9.0) / 6.0).collect();
+                let (mut oa, mut op) = (vec![f32::NAN; QB * len], vec![f32::NAN; QB * len]);
+                Avx2::mul_t(&xq, hd, &mt, len, &mut oa);
+                Portable::mul_t(&xq, hd, &mt, len, &mut op);
+                oa.iter().zip(&op).for_each(|(a, b)| close(*a, *b, "mul_t"));
+                let (mut da, mut dp) = (vec![0f32; hd], vec![0f32; hd]);
+                Avx2::dots_t(&x, &mt, hd, &mut da);
+                Portable::dots_t(&x, &mt, hd, &mut dp);
+                da.iter().zip(&dp).for_each(|(a, b)| close(*a, *b, "dots_t"));
+                let (mut ua, mut up) = (mt.clone(), mt.clone());
+                Avx2::update_t(&mut ua, &rows, &xq, hd, len);
+                Portable::update_t(&mut up, &rows, &xq, hd, len);
+                ua.iter().zip(&up).for_each(|(a, b)| close(*a, *b, "update_t"));
+            }
             let (mut ea, mut ep) = (x.clone(), x.clone());
             let m = Portable::max(&x);
             close(Avx2::exp_sum(&mut ea, m), Portable::exp_sum(&mut ep, m), "exp sum");
