@@ -349,23 +349,20 @@ mod wide {
                 // Panels are copied to a contiguous buffer first: rhs rows are n floats apart,
                 // and with n a power of two (P²·D) every row of a panel maps to the same cache
                 // set, so reading a panel in place evicts itself from L1 and L2 for every row
-                // block. The copy goes through a slab of SLAB columns read row by row (runs of
-                // 1–2 KB the memory system streams), held in L2.
-                const SLAB: usize = TASK_COLUMNS;
-                let mut slab = vec![0f32; k * SLAB];
+                // block. The copy goes through the task's columns of rhs, read once row by row
+                // (runs of up to 4 KB, one TLB miss per row) into `slab`, held in L2.
+                let w = c1 - c0;
+                let mut slab = Vec::with_capacity(k * w);
+                for kk in 0..k {
+                    slab.extend_from_slice(&rhs[kk * n + c0..kk * n + c1]);
+                }
                 let mut packed = vec![0f32; k * PANEL];
                 let (pa, pb) = (a.as_ptr(), packed.as_ptr());
                 let mut c = c0;
                 while c + PANEL <= c1 {
-                    let in_slab = (c - c0) % SLAB;
-                    if in_slab == 0 {
-                        let w = SLAB.min(c1 - c);
-                        for kk in 0..k {
-                            slab[kk * SLAB..kk * SLAB + w].copy_from_slice(&rhs[kk * n + c..kk * n + c + w]);
-                        }
-                    }
+                    let o = c - c0;
                     for (kk, row) in packed.chunks_exact_mut(PANEL).enumerate() {
-                        row.copy_from_slice(&slab[kk * SLAB + in_slab..kk * SLAB + in_slab + PANEL]);
+                        row.copy_from_slice(&slab[kk * w + o..kk * w + o + PANEL]);
                     }
                     for blk in 0..blocks {
                         // SAFETY: the packed panel has k·PANEL values; a's block blk has k·ROWS
@@ -604,11 +601,13 @@ mod wide_tests {
     use super::*;
 
     /// The wide path equals the general GEMM, plain and transposed `lhs`, with a row count
-    /// that is not a multiple of the register tile.
+    /// that is not a multiple of the register tile and a column count that is not a multiple
+    /// of the task width.
     #[test]
     fn the_wide_matmul_equals_the_general_gemm() {
-        let (k, n) = (37usize, 32 * 64 * 3);
-        for m in [1usize, 5, 8] {
+        let k = 37usize;
+        // whole 1024-column tasks, and a last task of 96 columns
+        for (m, n) in [(1usize, 32 * 64 * 3), (5, 32 * 64 * 3), (8, 32 * 64 * 3), (5, 1024 + 96)] {
             let lhs: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 17) as f32 - 8.0) / 9.0).collect();
             let rhs: Vec<f32> = (0..k * n).map(|i| ((i * 13 % 11) as f32 - 5.0) / 7.0).collect();
             for (transposed, avx512) in [(false, false), (true, false), (false, true), (true, true)] {
@@ -619,7 +618,7 @@ mod wide_tests {
                 }
                 gemm_matmul(&mut reference, &lhs, transposed, &rhs, m, k, n);
                 let d = fast.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-                assert!(d < 1e-4, "m {m}, transposed {transposed}, AVX-512 {avx512}: max |Δ| {d}");
+                assert!(d < 1e-4, "m {m}, n {n}, transposed {transposed}, AVX-512 {avx512}: max |Δ| {d}");
             }
         }
     }
