@@ -176,7 +176,7 @@ fn phases(cfg: &ModelConfig, plan: &PatchPlan, kernel: &PatchKernel, model: &ove
         ("dense.fwd (excl. attention)", get("dense.fwd") - get("attention.fwd"), None),
         ("attention.fwd", get("attention.fwd"), Some((2.0 * attn, "FLOP"))),
         ("attention.bwd", get("attention.bwd"), Some((5.0 * attn, "FLOP"))),
-        ("dense.bwd (excl. attention)", get("dense.bwd"), None),
+        ("dense.bwd (excl. attention)", get("dense.bwd") - get("attention.bwd"), None),
         ("patch.bwd.scatter", get("patch.bwd.scatter"), Some((2.0 * (entries as f64 + uniform as f64) * d, "FLOP"))),
         ("patch.bwd.gemm", get("patch.bwd.gemm"), Some((2.0 * c_dim as f64 * k_used * pp * d, "FLOP"))),
         // AdamW reads weight, gradient and both moments and writes weight and moments: 7 × 4 bytes

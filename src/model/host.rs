@@ -84,13 +84,10 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
     let l = loss(model.decode(z, [b, g, g]));
     let loss_value = host(&l)[0] as f64;
     drop(fwd);
-    // Backward, last segment first.
-    let mut grads = {
-        let _t = span("dense.bwd");
-        l.backward()
-    };
+    // Backward, last segment first (the span includes the attention's, as the forward's does).
+    let _bwd = span("dense.bwd");
+    let mut grads = l.backward();
     for i in (0..model.encoder.layers.len()).rev() {
-        let bwd = span("dense.bwd");
         let (zl, cl) = &cuts[i];
         let dz = zl.grad(&grads).map(|t| host(&t));
         let dctx = cl.grad(&grads).map(|t| host(&t));
@@ -99,21 +96,17 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
         let s = shape(model, i, b, n, width, true, seed);
         let dctx = dctx.unwrap_or_else(|| vec![0.0; b * n * width]);
         let qkv_host = host(qkv_s);
-        drop(bwd);
         let dqkv = {
             let _t = span("attention.bwd");
             attention::backward(&qkv_host, &dctx, &saved[i], &s)
         };
-        let bwd = span("dense.bwd");
         let device = z_s.device();
         let mut surrogate = (qkv_s.clone() * Tensor::<2>::from_data(TensorData::new(dqkv, [b * n, 3 * width]), &device)).sum();
         if let Some(dz) = dz {
             surrogate = surrogate + (z_s.clone() * Tensor::<3>::from_data(TensorData::new(dz, [b, n, width]), &device)).sum();
         }
         grads = surrogate.backward();
-        drop(bwd);
     }
-    let _t = span("dense.bwd");
     let dtokens = tokens.grad(&grads).map(|t| host(&t)).unwrap_or_else(|| vec![0.0; tokens.shape().num_elements()]);
     acc.accumulate(model, GradientsParams::from_grads(grads, model));
     StepGrads { loss: loss_value, grads: acc.grads(), dtokens }
