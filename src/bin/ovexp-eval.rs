@@ -125,6 +125,18 @@ enum Command {
     },
 }
 
+/// The vocabulary at `path`, or the embedded one; a file that does not load is reported
+/// (exit code 1).
+fn load_vocab(path: Option<&std::path::Path>) -> Result<ovexp::vocab::Vocabulary, ExitCode> {
+    match path {
+        None => Ok(ovexp::vocab::Vocabulary::embedded().clone()),
+        Some(p) => ovexp::vocab::Vocabulary::load(p).map_err(|e| {
+            eprintln!("ovexp-eval: error: {e}");
+            ExitCode::from(1)
+        }),
+    }
+}
+
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     match Cli::parse().command {
@@ -151,14 +163,11 @@ fn main() -> ExitCode {
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
             let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
-            let vocab = match vocab.as_deref().map(ovexp::vocab::Vocabulary::load).transpose() {
+            let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,
-                Err(e) => {
-                    eprintln!("ovexp-eval: error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
-            match ovexp::eval::run_checkpoints(&job, vocab.as_ref().unwrap_or_else(|| ovexp::vocab::Vocabulary::embedded())) {
+            match ovexp::eval::run_checkpoints(&job, &vocab) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));
                     println!(
@@ -190,14 +199,11 @@ fn main() -> ExitCode {
             };
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
             let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
-            let vocab = match vocab.as_deref().map(ovexp::vocab::Vocabulary::load).transpose() {
+            let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,
-                Err(e) => {
-                    eprintln!("ovexp-eval: error: {e}");
-                    return ExitCode::from(1);
-                }
+                Err(code) => return code,
             };
-            match ovexp::eval::watch::run_episode_job(&job, vocab.as_ref().unwrap_or_else(|| ovexp::vocab::Vocabulary::embedded())) {
+            match ovexp::eval::watch::run_episode_job(&job, &vocab) {
                 Ok(v) => {
                     let r = &v["result"];
                     println!(

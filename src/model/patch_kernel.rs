@@ -298,7 +298,7 @@ mod wide {
         #[cfg(target_arch = "x86_64")]
         {
             let supported = if avx512 { std::arch::is_x86_feature_detected!("avx512f") } else { std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") };
-            if n % 32 != 0 || n < TASK_COLUMNS || m == 0 || k == 0 || !supported {
+            if !n.is_multiple_of(32) || n < TASK_COLUMNS || m == 0 || k == 0 || !supported {
                 return false;
             }
             // `lhs` as row blocks of ROWS, zero-padded, each stored k-major: a[block][kk][r]

@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
+use ab_glyph::{Font, FontRef, GlyphId, PxScale, ScaleFont, point};
 
 use crate::Result;
 
@@ -55,22 +55,14 @@ impl Canvas {
     pub fn text(&mut self, x: i64, y: i64, s: &str, px: f32, c: [u8; 3]) -> i64 {
         let font = font().as_scaled(PxScale::from(px));
         let baseline = y as f32 + font.ascent();
-        let mut pen = x as f32;
-        let mut prev = None;
-        for ch in s.chars() {
-            let id = font.glyph_id(ch);
-            if let Some(p) = prev {
-                pen += font.kern(p, id);
-            }
-            let glyph = id.with_scale_and_position(px, point(pen, baseline));
-            if let Some(outline) = font.outline_glyph(glyph) {
+        let (glyphs, width) = layout(s, px);
+        for (id, pen) in glyphs {
+            if let Some(outline) = font.outline_glyph(id.with_scale_and_position(px, point(x as f32 + pen, baseline))) {
                 let b = outline.px_bounds();
                 outline.draw(|gx, gy, coverage| self.blend(b.min.x as i64 + gx as i64, b.min.y as i64 + gy as i64, c, coverage));
             }
-            pen += font.h_advance(id);
-            prev = Some(id);
         }
-        (pen - x as f32).ceil() as i64
+        width
     }
 
     /// Mixes `c` into one pixel with weight `alpha` (ignored outside the canvas).
@@ -134,18 +126,25 @@ fn hsv(h: f32, s: f32, v: f32) -> [u8; 3] {
 
 /// The advance width of `s` in pixels at `px` pixels per em, as [`Canvas::text`] draws it.
 pub fn text_width(s: &str, px: f32) -> i64 {
+    layout(s, px).1
+}
+
+/// The glyphs of `s` at `px` pixels per em with each one's pen position (kerned advances from
+/// 0), and the total advance rounded up.
+fn layout(s: &str, px: f32) -> (Vec<(GlyphId, f32)>, i64) {
     let font = font().as_scaled(PxScale::from(px));
-    let mut w = 0.0;
-    let mut prev = None;
+    let (mut pen, mut prev) = (0.0, None);
+    let mut glyphs = Vec::with_capacity(s.len());
     for ch in s.chars() {
         let id = font.glyph_id(ch);
         if let Some(p) = prev {
-            w += font.kern(p, id);
+            pen += font.kern(p, id);
         }
-        w += font.h_advance(id);
+        glyphs.push((id, pen));
+        pen += font.h_advance(id);
         prev = Some(id);
     }
-    w.ceil() as i64
+    (glyphs, pen.ceil() as i64)
 }
 
 /// The embedded font: DejaVu Sans cut to Latin-1 and a few symbols (`scripts/subset_font.sh`;
