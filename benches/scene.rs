@@ -13,7 +13,7 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let reps = if quick { 3 } else { 10 };
     let vocab = Vocabulary::embedded();
-    let size = ovexp::synth::HouseSize { width: 20.0, depth: 20.0, rooms: 14 };
+    let size = ovexp::synth::HouseSize { rooms: 14 };
     let house = ovexp::synth::generate_sized(0, 0, vocab, Some(size));
     let dir = tempfile::tempdir().expect("temporary folder");
     let path = house.write(dir.path()).expect("write house");

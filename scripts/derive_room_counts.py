@@ -6,7 +6,12 @@ are. Each region counts for its "Room Proposal". A tie of k types counts 1/k for
 count is rounded to an integer, and the output gives per type the mean count per scene and the
 fraction of scenes with 0, 1, 2, 3 and 4+ such rooms.
 
+With `--mixes` it writes instead datasets/vocab/hm3dsem_room_mixes.tsv, the joint distribution the
+house generator draws a house's rooms from: every distinct per-scene vector of rounded counts (one
+column per type) with the number of scenes that have it. No scene names or geometry are kept.
+
     python3 scripts/derive_room_counts.py [CSV] > datasets/vocab/hm3dsem_room_counts.tsv
+    python3 scripts/derive_room_counts.py --mixes [CSV] > datasets/vocab/hm3dsem_room_mixes.tsv
 """
 import collections
 import csv
@@ -28,7 +33,9 @@ TYPES = {
 
 
 def main():
-    path = sys.argv[1] if len(sys.argv) > 1 else "../shared/reference/hm3dsem/stats/Per_Scene_Region_Votes.csv"
+    args = [a for a in sys.argv[1:] if a != "--mixes"]
+    mixes = "--mixes" in sys.argv[1:]
+    path = args[0] if args else "../shared/reference/hm3dsem/stats/Per_Scene_Region_Votes.csv"
     rows = list(csv.reader(open(path, newline="")))
     counts = collections.defaultdict(lambda: collections.defaultdict(float))
     for r in rows[1:]:
@@ -39,6 +46,14 @@ def main():
         for n in names:
             counts[scene][TYPES[n]] += 1.0 / len(names)
     scenes = sorted(counts)
+    if mixes:
+        vectors = collections.Counter(tuple(round(counts[s][t]) for t in TYPES.values()) for s in scenes)
+        print(f"# Room mixes of HM3DSem scenes, from {path.split('/')[-1]} ({len(scenes)} scenes; ties split,")
+        print("# 'Unknown room' left out, per-scene counts rounded). Regenerate: python3 scripts/derive_room_counts.py --mixes")
+        print("\t".join(list(TYPES.values()) + ["scenes"]))
+        for v, n in sorted(vectors.items()):
+            print("\t".join(str(c) for c in v) + f"\t{n}")
+        return
     print(f"# Rooms per HM3DSem scene by type, from {path.split('/')[-1]} ({len(scenes)} scenes; ties split,")
     print("# 'Unknown room' left out, per-scene counts rounded). Regenerate: python3 scripts/derive_room_counts.py")
     print("room_type\tmean_per_scene\tp0\tp1\tp2\tp3\tp4plus")

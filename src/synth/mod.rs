@@ -30,19 +30,8 @@ use plan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
 /// The embedded per-room-type statistics.
 pub const ROOM_STATS_TSV: &str = include_str!("../../datasets/vocab/room_object_stats.tsv");
 
-/// Room types, with the weight of each among the rooms that are not pre-assigned.
-pub const ROOM_TYPES: [(&str, f32); 10] = [
-    ("bedroom", 3.0),
-    ("bathroom", 2.0),
-    ("office", 1.5),
-    ("dining_room", 1.0),
-    ("laundry", 0.8),
-    ("hallway", 1.0),
-    ("rec_room", 0.4),
-    ("garage", 0.3),
-    ("kitchen", 0.3),
-    ("living_room", 0.3),
-];
+/// Room types of the generated houses (HM3DSem's region types).
+pub use plan::MIX_TYPES as ROOM_TYPES;
 
 /// The six ObjectNav goal categories; every house holds each of them.
 pub const OBJECTNAV_GOALS: [&str; 6] = ["chair", "sofa", "bed", "toilet", "plant", "tv_monitor"];
@@ -136,11 +125,9 @@ pub fn house_split(index: usize) -> &'static str {
     if index % 5 == 4 { "val" } else { "train" }
 }
 
-/// Footprint and room count forced on a house (benchmarks, tests); `None` = sampled.
+/// Room count forced on a house (benchmarks, tests): the HM3DSem room mix closest to it.
 #[derive(Debug, Clone, Copy)]
 pub struct HouseSize {
-    pub width: f32,
-    pub depth: f32,
     pub rooms: usize,
 }
 
@@ -149,24 +136,13 @@ pub fn generate(seed: u64, index: usize, vocab: &Vocabulary) -> House {
     generate_sized(seed, index, vocab, None)
 }
 
-/// [`generate`] with an optional forced footprint (clamped to 6–25 m and 3–14 rooms).
+/// [`generate`] with an optional forced room count.
 pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<HouseSize>) -> House {
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64));
-    let n_rooms = rng.random_range(3..=14usize);
-    let area = n_rooms as f32 * rng.random_range(11.0..26.0f32);
-    let aspect = rng.random_range(1.0..1.7f32);
-    let mut w = (area * aspect).sqrt().clamp(6.0, 25.0);
-    let mut d = (area / w).clamp(6.0, 25.0);
-    if rng.random_bool(0.5) {
-        std::mem::swap(&mut w, &mut d);
-    }
-    let (w, d, n_rooms) = match size {
-        Some(s) => (s.width.clamp(6.0, 25.0), s.depth.clamp(6.0, 25.0), s.rooms.clamp(3, 14)),
-        None => (w, d, n_rooms),
-    };
-    let plan = make_plan(&mut rng, w, d, n_rooms);
+    let mix = plan::sample_mix(&mut rng, size.map(|s| s.rooms));
+    let plan = make_plan(&mut rng, &mix);
     let wall_height = rng.random_range(2.5..3.0f32);
-    let types = assign_room_types(&mut rng, &plan);
+    let types = plan.types.clone();
     let id = house_id(seed, index);
     let mut instances: Vec<InstanceInfo> = Vec::new();
     let mut colors = HashSet::new();
@@ -293,28 +269,6 @@ fn union(boxes: &[Aabb]) -> Aabb {
         }
     }
     u
-}
-
-fn assign_room_types(rng: &mut ChaCha8Rng, plan: &Plan) -> Vec<&'static str> {
-    let n = plan.rooms.len();
-    let mut by_area: Vec<usize> = (0..n).collect();
-    by_area.sort_by(|&a, &b| plan.rooms[b].area().total_cmp(&plan.rooms[a].area()).then(a.cmp(&b)));
-    let mut types = vec![""; n];
-    // largest → living room, then kitchen and bedroom; smallest → bathroom
-    let fixed = ["living_room", "kitchen", "bedroom"];
-    for (k, &r) in by_area.iter().take(fixed.len().min(n.saturating_sub(1))).enumerate() {
-        types[r] = fixed[k];
-    }
-    types[*by_area.last().expect("a plan has rooms")] = "bathroom";
-    let total: f32 = ROOM_TYPES.iter().map(|t| t.1).sum();
-    for ty in types.iter_mut().filter(|t| t.is_empty()) {
-        let mut x = rng.random_range(0.0..total);
-        *ty = ROOM_TYPES.iter().find(|(_, w)| {
-            x -= w;
-            x < 0.0
-        }).map(|t| t.0).unwrap_or("bedroom");
-    }
-    types
 }
 
 /// Chooses (room, category, raw name, mpcat40) for every object to place.
@@ -473,7 +427,7 @@ mod tests {
     #[test]
     fn room_stats_parse_and_cover_every_room_type() {
         let s = room_stats();
-        for (ty, _) in ROOM_TYPES {
+        for ty in ROOM_TYPES {
             assert!(s.get(ty).map(|v| !v.is_empty()).unwrap_or(false), "{ty}");
         }
         let v = Vocabulary::embedded();
@@ -492,8 +446,8 @@ mod tests {
         for i in 0..6 {
             let h = generate(3, i, v);
             let w = h.footprint.width().max(h.footprint.depth());
-            assert!((6.0..=25.0).contains(&w), "{w}");
-            assert!((3..=14).contains(&h.rooms.len()));
+            assert!((4.0..=plan::MAX_EXTENT).contains(&w), "{w}");
+            assert!((2..=30).contains(&h.rooms.len()));
             assert!((2.5..=3.0).contains(&h.wall_height));
             let cats = h.categories();
             for g in ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"] {
@@ -524,8 +478,8 @@ mod tests {
             }
             assert_no_floor_overlap(&h);
         }
-        let big = generate_sized(1, 0, v, Some(HouseSize { width: 25.0, depth: 25.0, rooms: 14 }));
-        assert_eq!(big.rooms.len(), 14);
+        let big = generate_sized(1, 0, v, Some(HouseSize { rooms: 14 }));
+        assert!(big.rooms.len() >= 14, "{} rooms", big.rooms.len());
         assert_no_floor_overlap(&big);
     }
 

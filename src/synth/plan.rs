@@ -1,16 +1,117 @@
-//! Floor plans: a rectangular footprint split recursively (BSP) into rooms, walls on the outline
-//! and on every split line, and doors that connect the two sides of every split (so every room
-//! is reachable), plus a few extra doors.
+//! Floor plans with room semantics, in the manner of ProcTHOR's floor-plan step.
+//!
+//! A house's rooms are a *mix* drawn from HM3DSem: the rounded room counts per type of one of its
+//! scenes (`datasets/vocab/hm3dsem_room_mixes.tsv`, derived by `scripts/derive_room_counts.py
+//! --mixes`), so a house has as many bedrooms, bathrooms and kitchens as a real one. The rooms are
+//! laid out in zones instead of a free split:
+//! - the **hub** (the living room, where the front door opens: [`Plan::entrance`]);
+//! - the **public column** beside it: further living rooms, rec room, dining room next to the
+//!   kitchen, then laundry and garage at the far end;
+//! - the **private wing** on the hub's other side: bedrooms (some with an en-suite bathroom),
+//!   bathrooms, offices and laundry on one or both sides of a corridor (the hallway) that opens
+//!   into the hub — or, in homes without a hallway, around the hub directly.
+//!
+//! The wing is usually shallower or deeper than the public part and the public column may be
+//! shorter than the hub, so footprints are L-, T- and cross-shaped as often as rectangular; the
+//! plan is then mirrored and rotated at random. Doors follow adjacency rules: public rooms open
+//! into each other and the hub (wide openings), the kitchen opens to the dining room, bathrooms
+//! open only to a hallway or their bedroom, the garage to the laundry or kitchen, every wing room
+//! to its corridor. A room the rules leave unreachable gets a door to a reachable neighbour.
+//! Coordinates are built on a 5 cm grid, so shared walls match exactly.
+
+use std::sync::OnceLock;
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-/// Smallest room side (m).
-pub const MIN_ROOM: f32 = 2.3;
+/// Smallest side of a room other than a corridor, bathroom or laundry (m).
+pub const MIN_ROOM: f32 = 2.4;
 /// Wall thickness (m); walls are centred on room boundaries.
 pub const WALL_THICKNESS: f32 = 0.1;
 /// Door opening height (m).
 pub const DOOR_HEIGHT: f32 = 2.1;
+/// Largest house extent (m) along either axis.
+pub const MAX_EXTENT: f32 = 25.0;
+
+/// The room types of a mix, in the column order of `hm3dsem_room_mixes.tsv`.
+pub const MIX_TYPES: [&str; 10] = ["bathroom", "bedroom", "dining_room", "garage", "hallway", "kitchen", "laundry", "living_room", "office", "rec_room"];
+
+/// Rooms of each type ([`MIX_TYPES`] order).
+pub type RoomMix = [usize; 10];
+
+/// The embedded HM3DSem room mixes.
+pub const ROOM_MIXES_TSV: &str = include_str!("../../datasets/vocab/hm3dsem_room_mixes.tsv");
+
+/// HM3DSem's room mixes with the number of scenes that have each.
+pub fn room_mixes() -> &'static [(RoomMix, u32)] {
+    static M: OnceLock<Vec<(RoomMix, u32)>> = OnceLock::new();
+    M.get_or_init(|| parse_mixes(ROOM_MIXES_TSV).expect("embedded room mixes are valid (tested)"))
+}
+
+fn parse_mixes(text: &str) -> std::result::Result<Vec<(RoomMix, u32)>, String> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split('\t').collect();
+        if f.len() != 11 {
+            return Err(format!("line {}: expected 11 fields", i + 1));
+        }
+        if i > 0 && f[0] == MIX_TYPES[0] {
+            if f[..10] != MIX_TYPES {
+                return Err(format!("line {}: columns must be {MIX_TYPES:?}", i + 1));
+            }
+            continue;
+        }
+        let mut mix = [0usize; 10];
+        for (k, m) in mix.iter_mut().enumerate() {
+            *m = f[k].parse().map_err(|_| format!("line {}: bad count {:?}", i + 1, f[k]))?;
+        }
+        let n = f[10].parse().map_err(|_| format!("line {}: bad scene count", i + 1))?;
+        out.push((mix, n));
+    }
+    if out.is_empty() {
+        return Err("no mixes".into());
+    }
+    Ok(out)
+}
+
+fn mix_index(ty: &str) -> usize {
+    MIX_TYPES.iter().position(|t| *t == ty).expect("a mix type")
+}
+
+/// Draws a house's room mix: an HM3DSem scene's, weighted by how many scenes share it, with at
+/// least one bedroom and one bathroom (where the ObjectNav bed and toilet belong). With `rooms`,
+/// the mix whose total is closest to it (ties at random).
+pub fn sample_mix(rng: &mut ChaCha8Rng, rooms: Option<usize>) -> RoomMix {
+    let mixes = room_mixes();
+    let mut mix = match rooms {
+        None => {
+            let total: u32 = mixes.iter().map(|m| m.1).sum();
+            let mut x = rng.random_range(0..total);
+            mixes.iter().find(|m| {
+                if x < m.1 {
+                    true
+                } else {
+                    x -= m.1;
+                    false
+                }
+            }).expect("x < total").0
+        }
+        Some(n) => {
+            let dist = |m: &RoomMix| (m.iter().sum::<usize>() as i64 - n as i64).abs();
+            let best = mixes.iter().map(|m| dist(&m.0)).min().expect("mixes are not empty");
+            let close: Vec<&RoomMix> = mixes.iter().filter(|m| dist(&m.0) == best).map(|m| &m.0).collect();
+            *close[rng.random_range(0..close.len())]
+        }
+    };
+    for ty in ["bedroom", "bathroom"] {
+        let k = mix_index(ty);
+        mix[k] = mix[k].max(1);
+    }
+    mix
+}
 
 /// An axis-aligned rectangle in the floor plane: `x` and `z` world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -62,7 +163,7 @@ pub struct Wall {
     pub room: usize,
 }
 
-/// A door between two rooms.
+/// A door (or a wide open passage) between two rooms.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Door {
     pub rooms: [usize; 2],
@@ -76,154 +177,543 @@ pub struct Door {
 /// A floor plan.
 #[derive(Debug, Clone)]
 pub struct Plan {
+    /// Bounding rectangle of the rooms (the house itself may be L- or T-shaped inside it).
     pub footprint: Rect,
     pub rooms: Vec<Rect>,
+    /// Room type of each room ([`MIX_TYPES`]).
+    pub types: Vec<&'static str>,
+    /// The hub room, where the front door would open (no exterior opening is cut: the agent
+    /// never leaves the house).
+    pub entrance: usize,
     pub walls: Vec<Wall>,
     pub doors: Vec<Door>,
 }
 
-struct Node {
-    rect: Rect,
-    children: Option<(usize, usize)>,
-    /// (split perpendicular to x?, position)
-    split: Option<(bool, f32)>,
+/// Grid unit of the layout (m).
+const U: f32 = 0.05;
+
+fn q(m: f32) -> i32 {
+    (m / U).round() as i32
 }
 
-/// Makes a plan with about `rooms` rooms (fewer if the footprint cannot hold them).
-pub fn make_plan(rng: &mut ChaCha8Rng, width: f32, depth: f32, rooms: usize) -> Plan {
-    let footprint = Rect { x0: 0.0, z0: 0.0, x1: width, z1: depth };
-    let mut nodes = vec![Node { rect: footprint, children: None, split: None }];
-    let mut leaves = vec![0usize];
-    while leaves.len() < rooms {
-        // split the largest leaf that can be split
-        let mut order: Vec<usize> = (0..leaves.len()).collect();
-        order.sort_by(|&a, &b| nodes[leaves[b]].rect.area().total_cmp(&nodes[leaves[a]].rect.area()).then(a.cmp(&b)));
-        let Some(pos) = order.into_iter().find(|&i| {
-            let r = nodes[leaves[i]].rect;
-            r.width().max(r.depth()) >= 2.0 * MIN_ROOM
-        }) else {
-            break;
-        };
-        let id = leaves.remove(pos);
-        let r = nodes[id].rect;
-        let cut_x = r.width() >= r.depth(); // cut perpendicular to x (a wall along z)
-        let len = if cut_x { r.width() } else { r.depth() };
-        let lo = MIN_ROOM.max(0.35 * len);
-        let hi = (len - MIN_ROOM).min(0.65 * len);
-        let at = if hi > lo { rng.random_range(lo..hi) } else { 0.5 * len };
-        let (a, b) = if cut_x {
-            (Rect { x1: r.x0 + at, ..r }, Rect { x0: r.x0 + at, ..r })
-        } else {
-            (Rect { z1: r.z0 + at, ..r }, Rect { z0: r.z0 + at, ..r })
-        };
-        let (ia, ib) = (nodes.len(), nodes.len() + 1);
-        nodes.push(Node { rect: a, children: None, split: None });
-        nodes.push(Node { rect: b, children: None, split: None });
-        nodes[id].children = Some((ia, ib));
-        nodes[id].split = Some((cut_x, if cut_x { r.x0 + at } else { r.z0 + at }));
-        leaves.insert(pos, ia);
-        leaves.insert(pos + 1, ib);
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct IRect {
+    x0: i32,
+    z0: i32,
+    x1: i32,
+    z1: i32,
+}
+
+/// How two rooms the rules link are joined.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Link {
+    Door,
+    Open,
+}
+
+#[derive(Default)]
+struct Layout {
+    rooms: Vec<IRect>,
+    types: Vec<&'static str>,
+    links: Vec<(usize, usize, Link)>,
+    hub: usize,
+}
+
+impl Layout {
+    fn add(&mut self, ty: &'static str, r: IRect) -> usize {
+        self.rooms.push(r);
+        self.types.push(ty);
+        self.rooms.len() - 1
     }
-    let room_of_node: std::collections::HashMap<usize, usize> = leaves.iter().enumerate().map(|(i, &n)| (n, i)).collect();
-    let rooms: Vec<Rect> = leaves.iter().map(|&n| nodes[n].rect).collect();
-    let mut walls = Vec::new();
-    // Outline.
-    let first_touching = |along_x: bool, at: f32| {
-        rooms
+    fn extent(&self) -> (i32, i32) {
+        let x = self.rooms.iter().map(|r| r.x1).max().unwrap_or(0) - self.rooms.iter().map(|r| r.x0).min().unwrap_or(0);
+        let z = self.rooms.iter().map(|r| r.z1).max().unwrap_or(0) - self.rooms.iter().map(|r| r.z0).min().unwrap_or(0);
+        (x, z)
+    }
+}
+
+/// Typical floor area of a room type (m²): mean and spread.
+fn typical_area(ty: &str) -> (f32, f32) {
+    match ty {
+        "bedroom" => (12.5, 3.0),
+        "bathroom" => (5.0, 1.2),
+        "kitchen" => (11.0, 3.0),
+        "living_room" => (22.0, 5.0),
+        "dining_room" => (12.0, 3.0),
+        "office" => (9.0, 2.0),
+        "laundry" => (5.0, 1.2),
+        "rec_room" => (20.0, 5.0),
+        "garage" => (24.0, 5.0),
+        _ => (8.0, 2.0), // hallway used as a hub or foyer
+    }
+}
+
+fn area(rng: &mut ChaCha8Rng, ty: &str, scale: f32) -> f32 {
+    let (m, s) = typical_area(ty);
+    (m + rng.random_range(-s..s)) * scale
+}
+
+/// Smallest side along a row for a room type (m).
+fn min_len(ty: &str) -> f32 {
+    match ty {
+        "bathroom" | "laundry" => 1.8,
+        _ => MIN_ROOM,
+    }
+}
+
+/// Makes a plan for a room mix (see the module doc). Rooms that do not fit within
+/// [`MAX_EXTENT`] even at smaller sizes are left out, the most numerous private type first.
+pub fn make_plan(rng: &mut ChaCha8Rng, mix: &RoomMix) -> Plan {
+    let mut mix = *mix;
+    let mut scale = 1.0f32;
+    let limit = q(MAX_EXTENT);
+    let layout = loop {
+        let l = layout(rng, &mix, scale);
+        let (x, z) = l.extent();
+        if x <= limit && z <= limit {
+            break l;
+        }
+        if scale > 0.65 {
+            scale *= 0.85;
+            continue;
+        }
+        // drop a room: the most numerous of bedroom, bathroom, office, hallway (keeping one of each)
+        let k = ["bedroom", "bathroom", "office", "hallway", "rec_room", "living_room", "kitchen"]
             .iter()
-            .position(|r| if along_x { (r.z0 - at).abs() < 1e-4 || (r.z1 - at).abs() < 1e-4 } else { (r.x0 - at).abs() < 1e-4 || (r.x1 - at).abs() < 1e-4 })
-            .unwrap_or(0)
+            .map(|t| mix_index(t))
+            .filter(|&k| mix[k] > 1 || (mix[k] == 1 && !matches!(MIX_TYPES[k], "bedroom" | "bathroom")))
+            .max_by_key(|&k| (mix[k], std::cmp::Reverse(k)));
+        match k {
+            Some(k) => mix[k] -= 1,
+            None => break l, // a minimal mix always fits; kept for safety
+        }
     };
-    for (along_x, at, from, to) in [(true, 0.0, 0.0, width), (true, depth, 0.0, width), (false, 0.0, 0.0, depth), (false, width, 0.0, depth)] {
-        walls.push(Wall { along_x, at, from, to, openings: vec![], room: first_touching(along_x, at) });
+    finish(rng, layout)
+}
+
+/// One row entry of the private wing: a room and its en-suite bathrooms, along the row.
+struct Unit {
+    rooms: Vec<(&'static str, f32)>,
+}
+
+impl Unit {
+    /// Index of the unit's own room (its en-suites flank it).
+    fn main(&self) -> usize {
+        if self.rooms.len() == 3 { 1 } else { 0 }
     }
-    let mut doors = Vec::new();
-    for n in 0..nodes.len() {
-        let (Some((ca, cb)), Some((cut_x, at))) = (nodes[n].children, nodes[n].split) else { continue };
-        let r = nodes[n].rect;
-        let along_x = !cut_x;
-        let (from, to) = if along_x { (r.x0, r.x1) } else { (r.z0, r.z1) };
-        let side = |root: usize, low_side: bool| -> Vec<usize> {
-            leaves_under(&nodes, root)
-                .into_iter()
-                .filter(|&l| {
-                    let q = nodes[l].rect;
-                    let edge = match (along_x, low_side) {
-                        (true, true) => q.z1,
-                        (true, false) => q.z0,
-                        (false, true) => q.x1,
-                        (false, false) => q.x0,
-                    };
-                    (edge - at).abs() < 1e-4
-                })
-                .collect()
-        };
-        let a_side = side(ca, true);
-        let b_side = side(cb, false);
-        let mut pairs = Vec::new();
-        for &la in &a_side {
-            for &lb in &b_side {
-                let (qa, qb) = (nodes[la].rect, nodes[lb].rect);
-                let (lo, hi) = if along_x { (qa.x0.max(qb.x0), qa.x1.min(qb.x1)) } else { (qa.z0.max(qb.z0), qa.z1.min(qb.z1)) };
-                if hi - lo >= 1.5 {
-                    pairs.push((room_of_node[&la], room_of_node[&lb], lo, hi));
+    fn len(&self) -> f32 {
+        self.rooms.iter().map(|r| r.1).sum()
+    }
+}
+
+fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
+    let mut left = *mix;
+    let mut take = |ty: &str| {
+        let k = mix_index(ty);
+        if left[k] > 0 {
+            left[k] -= 1;
+            true
+        } else {
+            false
+        }
+    };
+    let hub_ty: &'static str = ["living_room", "rec_room", "hallway", "kitchen"].into_iter().find(|t| take(t)).unwrap_or("living_room");
+    let count = |left: &RoomMix, ty: &str| left[mix_index(ty)];
+    // Public column, hub side first: extra hallways as an entry hall, living rooms, rec rooms,
+    // dining rooms (the last one beside the first kitchen), kitchens, laundry and garage.
+    let mut column: Vec<&'static str> = Vec::new();
+    let hallways = count(&left, "hallway");
+    for _ in 2..hallways {
+        column.push("hallway");
+    }
+    for ty in ["living_room", "rec_room", "dining_room", "kitchen"] {
+        column.extend(std::iter::repeat_n(ty, count(&left, ty)));
+    }
+    let garages = count(&left, "garage");
+    let mut laundries = count(&left, "laundry");
+    if garages > 0 && laundries > 0 {
+        column.push("laundry");
+        laundries -= 1;
+    }
+    column.extend(std::iter::repeat_n("garage", garages));
+    // Private wing units.
+    let mut corridor = hallways.min(2);
+    let d_row = rng.random_range(3.0..4.0f32) * scale.sqrt();
+    let row_len = |rng: &mut ChaCha8Rng, ty: &'static str| (ty, (area(rng, ty, scale) / d_row).max(min_len(ty)));
+    let mut units: Vec<Unit> = Vec::new();
+    let bedrooms = count(&left, "bedroom");
+    for _ in 0..bedrooms {
+        let u = vec![row_len(rng, "bedroom")];
+        units.push(Unit { rooms: u });
+    }
+    let mut bathrooms = count(&left, "bathroom");
+    let mut singles: Vec<&'static str> = Vec::new();
+    singles.extend(std::iter::repeat_n("office", count(&left, "office")));
+    singles.extend(std::iter::repeat_n("laundry", laundries));
+    // Bathrooms: en-suite with a bedroom, or off the corridor (the first one always, where there is one).
+    if corridor > 0 && bathrooms > 0 {
+        singles.push("bathroom");
+        bathrooms -= 1;
+    }
+    // At most two en-suites per bedroom, one on each side of it; more bathrooms need a hallway.
+    let mut b = 0;
+    while bathrooms > 0 {
+        let k = b % bedrooms.max(1);
+        let room_left = k < units.len() && units[k].rooms.len() < 3;
+        if room_left && (corridor == 0 || rng.random_bool(0.6)) {
+            let bath = row_len(rng, "bathroom");
+            let at = if units[k].rooms.len() == 2 { 0 } else { 1 };
+            units[k].rooms.insert(at, bath);
+        } else {
+            corridor = corridor.max(1);
+            singles.push("bathroom");
+        }
+        b += 1;
+        bathrooms -= 1;
+    }
+    for ty in singles {
+        units.push(Unit { rooms: vec![row_len(rng, ty)] });
+    }
+    for i in (1..units.len()).rev() {
+        let j = rng.random_range(0..=i);
+        units.swap(i, j);
+    }
+    // Public sizes.
+    let wa = rng.random_range(3.2..4.4f32) * scale.sqrt();
+    let col_len: Vec<f32> = column.iter().map(|ty| (area(rng, ty, scale) / wa).max(min_len(ty))).collect();
+    let d_a: f32 = col_len.iter().sum();
+    let hub_area = area(rng, hub_ty, scale);
+    // Hub-only homes (no hallway): wing rooms along the hub's side and top; too many → a corridor.
+    let wc = rng.random_range(1.2..1.6f32);
+    let hub_mode_fits = |d: f32, wb: f32| {
+        let mut side = 0.0;
+        let mut top = 0.0;
+        for u in &units {
+            if side + u.len() <= d + 0.01 {
+                side += u.len();
+            } else if top + u.len().min(wb) <= wb + 0.01 {
+                top += u.len().min(wb);
+            } else {
+                return false;
+            }
+        }
+        true
+    };
+    let hub_is_hall = hub_ty == "hallway";
+    let hub_w = |d: f32| if hub_is_hall { (hub_area / d).clamp(1.6, 2.2) } else { (hub_area / d).clamp(3.2, 7.0) };
+    if corridor == 0 && !units.is_empty() {
+        let d = d_a.max(4.0).max(hub_area.sqrt());
+        if !hub_mode_fits(d.max(units.iter().map(Unit::len).fold(0.0, f32::max)), hub_w(d)) {
+            corridor = 1; // a home this size has a hallway
+        }
+    }
+    // Wing rows (corridor mode): greedy balance into one or two rows.
+    let mut rows: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    let mut lens = [0f32; 2];
+    if corridor > 0 {
+        let two = units.len() >= 3;
+        for (i, u) in units.iter().enumerate() {
+            let r = if two && lens[1] < lens[0] { 1 } else { 0 };
+            rows[r].push(i);
+            lens[r] += u.len();
+        }
+    }
+    let wing_depth = if corridor > 0 { d_row + wc + if rows[1].is_empty() { 0.0 } else { d_row } } else { d_row };
+    let mut d = d_a.max(4.0).max(if corridor > 0 { wing_depth } else { 0.0 });
+    if corridor == 0 {
+        d = d.max(hub_area.sqrt()).max(units.iter().map(Unit::len).fold(0.0, f32::max));
+    }
+    let wb = hub_w(d);
+    let mut l = Layout::default();
+    let (di, wai, wbi) = (q(d), q(wa), q(wb));
+    let xa = if column.is_empty() { 0 } else { wai };
+    let xb = xa + wbi;
+    l.hub = l.add(hub_ty, IRect { x0: xa, z0: 0, x1: xb, z1: di });
+    // Public column: stretched to the hub's depth unless that would bloat it, then aligned top or bottom.
+    if !column.is_empty() {
+        let stretch = if d / d_a.max(1e-3) <= 1.3 { d / d_a } else { 1.0 };
+        let span = if stretch > 1.0 { di } else { q(d_a).min(di) };
+        let z_start = if span < di && rng.random_bool(0.5) { di - span } else { 0 };
+        let mut z = z_start;
+        let mut prev: Option<usize> = None;
+        let total: f32 = col_len.iter().sum();
+        let mut acc = 0.0f32;
+        for (k, ty) in column.iter().enumerate() {
+            acc += col_len[k];
+            let z1 = if k + 1 == column.len() { z_start + span } else { z_start + (span as f32 * acc / total).round() as i32 };
+            let r = l.add(ty, IRect { x0: 0, z0: z, x1: wai, z1 });
+            // public rooms open into the hub; service rooms only into their neighbours
+            match *ty {
+                "garage" | "laundry" => {}
+                "kitchen" => l.links.push((l.hub, r, Link::Door)),
+                _ => l.links.push((l.hub, r, Link::Open)),
+            }
+            if let Some(p) = prev {
+                let pair = (l.types[p], *ty);
+                let link = match pair {
+                    ("dining_room", "kitchen") => Some(Link::Open),
+                    ("kitchen", "laundry") | ("laundry", "garage") | ("kitchen", "garage") | ("garage", "garage") => Some(Link::Door),
+                    _ => None,
+                };
+                if let Some(link) = link {
+                    l.links.push((p, r, link));
                 }
             }
+            prev = Some(r);
+            z = z1;
         }
-        let wall_index = walls.len();
-        walls.push(Wall { along_x, at, from, to, openings: vec![], room: room_of_node[&a_side.first().copied().unwrap_or_else(|| leaves_under(&nodes, ca)[0])] });
-        if pairs.is_empty() {
-            continue; // cannot happen with MIN_ROOM ≥ 1.5 m, kept for safety
-        }
-        let main = rng.random_range(0..pairs.len());
-        for (i, &(ra, rb, lo, hi)) in pairs.iter().enumerate() {
-            if i != main && !rng.random_bool(0.2) {
-                continue;
-            }
-            let w = rng.random_range(0.85..1.05f32).min(hi - lo - 0.3);
-            let margin = ((hi - lo - w) / 2.0).min(0.35) * 0.9;
-            let c = rng.random_range(lo + margin + w / 2.0..=hi - margin - w / 2.0);
-            walls[wall_index].openings.push((c - w / 2.0, c + w / 2.0));
-            let center = if along_x { [c, at] } else { [at, c] };
-            doors.push(Door { rooms: [ra, rb], center, width: w, wall: wall_index });
-        }
-        walls[wall_index].openings.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
-    Plan { footprint, rooms, walls, doors }
+    let dri = q(d_row);
+    if corridor > 0 {
+        let wci = q(wc);
+        let wing = q(wing_depth);
+        let z0 = match rng.random_range(0..3) {
+            0 => 0,
+            1 => di - wing,
+            _ => (di - wing) / 2,
+        }
+        .max(0);
+        let (row_a, cz0, row_b) = (z0, z0 + dri, z0 + dri + wci);
+        let row_i = |row: &Vec<usize>| row.iter().flat_map(|&u| units[u].rooms.iter().map(|r| q(r.1))).sum::<i32>();
+        let lc = row_i(&rows[0]).max(row_i(&rows[1])).max(q(wc + 1.0));
+        // Row rooms' x ranges first: the corridor is cut only where no room would be left with
+        // less than a door's width of wall on either piece.
+        let mut spans: Vec<Vec<(i32, i32)>> = Vec::new();
+        for row in &rows {
+            let mut x = xb;
+            for &u in row {
+                let mut v = Vec::new();
+                for &(_, len) in &units[u].rooms {
+                    v.push((x, x + q(len)));
+                    x += q(len);
+                }
+                spans.push(v);
+            }
+        }
+        let door_w = q(1.35);
+        let cut = (corridor == 2 && lc >= q(5.0))
+            .then(|| {
+                spans
+                    .iter()
+                    .flatten()
+                    .map(|s| s.1)
+                    .filter(|&c| c > xb + lc * 3 / 10 && c < xb + lc * 7 / 10)
+                    .filter(|&c| spans.iter().flatten().all(|&(a, b)| !(a < c && c < b) || (c - a).max(b - c) >= door_w))
+                    .min_by_key(|&c| (c - (xb + lc / 2)).abs())
+            })
+            .flatten();
+        let mut halls = Vec::new();
+        match cut {
+            Some(cut) => {
+                halls.push(l.add("hallway", IRect { x0: xb, z0: cz0, x1: cut, z1: cz0 + wci }));
+                halls.push(l.add("hallway", IRect { x0: cut, z0: cz0, x1: xb + lc, z1: cz0 + wci }));
+                l.links.push((halls[0], halls[1], Link::Open));
+            }
+            None => halls.push(l.add("hallway", IRect { x0: xb, z0: cz0, x1: xb + lc, z1: cz0 + wci })),
+        }
+        l.links.push((l.hub, halls[0], Link::Open));
+        let mut span = spans.iter();
+        for (r, row) in rows.iter().enumerate() {
+            let (z_lo, z_hi) = if r == 0 { (row_a, row_a + dri) } else { (row_b, row_b + dri) };
+            for &u in row {
+                let xs = span.next().expect("one span list per unit");
+                let mut ids = Vec::new();
+                for (k, (&(ty, _), &(x0, x1))) in units[u].rooms.iter().zip(xs).enumerate() {
+                    ids.push(l.add(ty, IRect { x0, z0: z_lo, x1, z1: z_hi }));
+                    if k == units[u].main() {
+                        // door to the corridor piece it shares the most wall with
+                        let hall = *halls.iter().max_by_key(|&&h| overlap(l.rooms[h].x0, l.rooms[h].x1, x0, x1)).expect("a corridor");
+                        l.links.push((hall, *ids.last().expect("just added"), Link::Door));
+                    }
+                }
+                link_unit(&mut l, &ids, units[u].main());
+            }
+        }
+    } else {
+        // around the hub: its free side, then above it
+        let (mut side, mut top) = (0i32, 0i32);
+        let z_off = if rng.random_bool(0.5) { 0 } else { di - q(units.iter().map(Unit::len).sum::<f32>()).min(di) };
+        for u in &units {
+            let len = q(u.len());
+            let (mut ids, mut cursor) = (Vec::new(), 0);
+            let along_side = side + len <= di;
+            for (k, &(ty, rl)) in u.rooms.iter().enumerate() {
+                let li = if along_side { q(rl) } else { (q(rl) as f32 * (wbi as f32 / len.max(wbi) as f32)) as i32 }.max(q(min_len(ty)));
+                let rect = if along_side {
+                    let z = z_off + side + cursor;
+                    IRect { x0: xb, z0: z, x1: xb + dri, z1: z + li }
+                } else {
+                    IRect { x0: xa + top + cursor, z0: -dri, x1: xa + top + cursor + li, z1: 0 }
+                };
+                cursor += li;
+                ids.push(l.add(ty, rect));
+                if k == u.main() {
+                    l.links.push((l.hub, *ids.last().expect("just added"), Link::Door));
+                }
+            }
+            link_unit(&mut l, &ids, u.main());
+            if along_side {
+                side += cursor;
+            } else {
+                top += cursor;
+            }
+        }
+        // rounded lengths may run past the hub: it grows to the wing's end
+        let hub = l.hub;
+        l.rooms[hub].z1 = l.rooms[hub].z1.max(z_off + side);
+    }
+    l
 }
 
-fn leaves_under(nodes: &[Node], root: usize) -> Vec<usize> {
+/// En-suite doors: every room of a unit opens to its main room.
+fn link_unit(l: &mut Layout, ids: &[usize], main: usize) {
+    for (k, &id) in ids.iter().enumerate() {
+        if k != main {
+            l.links.push((ids[main], id, Link::Door));
+        }
+    }
+}
+
+fn overlap(a0: i32, a1: i32, b0: i32, b1: i32) -> i32 {
+    (a1.min(b1) - a0.max(b0)).max(0)
+}
+
+/// A boundary segment shared by two rooms: `along_x` at `at`, from `lo` to `hi` (grid units).
+struct Shared {
+    a: usize,
+    b: usize,
+    along_x: bool,
+    at: i32,
+    lo: i32,
+    hi: i32,
+}
+
+fn shared_edges(rooms: &[IRect]) -> Vec<Shared> {
     let mut out = Vec::new();
-    let mut stack = vec![root];
-    while let Some(n) = stack.pop() {
-        match nodes[n].children {
-            Some((a, b)) => {
-                stack.push(b);
-                stack.push(a);
+    for a in 0..rooms.len() {
+        for b in a + 1..rooms.len() {
+            let (p, r) = (rooms[a], rooms[b]);
+            for (at_p, at_r, along_x) in [(p.x1, r.x0, false), (p.x0, r.x1, false), (p.z1, r.z0, true), (p.z0, r.z1, true)] {
+                if at_p != at_r {
+                    continue;
+                }
+                let (lo, hi) = if along_x { (p.x0.max(r.x0), p.x1.min(r.x1)) } else { (p.z0.max(r.z0), p.z1.min(r.z1)) };
+                if hi > lo {
+                    out.push(Shared { a, b, along_x, at: at_p, lo, hi });
+                }
             }
-            None => out.push(n),
         }
     }
     out
 }
 
-/// True if every room is reachable from room 0 through doors.
-pub fn rooms_connected(plan: &Plan) -> bool {
-    let n = plan.rooms.len();
+/// Mirrors and rotates the layout at random, builds walls and cuts the doors.
+fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
+    let (mx, mz, swap) = (rng.random_bool(0.5), rng.random_bool(0.5), rng.random_bool(0.5));
+    for r in &mut l.rooms {
+        if mx {
+            (r.x0, r.x1) = (-r.x1, -r.x0);
+        }
+        if mz {
+            (r.z0, r.z1) = (-r.z1, -r.z0);
+        }
+        if swap {
+            *r = IRect { x0: r.z0, z0: r.x0, x1: r.z1, z1: r.x1 };
+        }
+    }
+    let (ox, oz) = (l.rooms.iter().map(|r| r.x0).min().unwrap_or(0), l.rooms.iter().map(|r| r.z0).min().unwrap_or(0));
+    for r in &mut l.rooms {
+        *r = IRect { x0: r.x0 - ox, z0: r.z0 - oz, x1: r.x1 - ox, z1: r.z1 - oz };
+    }
+    let shared = shared_edges(&l.rooms);
+    let f = |v: i32| v as f32 * U;
+    let mut walls: Vec<Wall> = shared
+        .iter()
+        .map(|s| Wall { along_x: s.along_x, at: f(s.at), from: f(s.lo), to: f(s.hi), openings: vec![], room: s.a })
+        .collect();
+    // Exterior walls: every room edge less the parts it shares.
+    for (i, r) in l.rooms.iter().enumerate() {
+        for (along_x, at, lo, hi) in [(true, r.z0, r.x0, r.x1), (true, r.z1, r.x0, r.x1), (false, r.x0, r.z0, r.z1), (false, r.x1, r.z0, r.z1)] {
+            let mut cover: Vec<(i32, i32)> =
+                shared.iter().filter(|s| (s.a == i || s.b == i) && s.along_x == along_x && s.at == at).map(|s| (s.lo, s.hi)).collect();
+            cover.sort();
+            let mut cursor = lo;
+            for (a, b) in cover.into_iter().chain(std::iter::once((hi, hi))) {
+                if a > cursor {
+                    walls.push(Wall { along_x, at: f(at), from: f(cursor), to: f(a), openings: vec![], room: i });
+                }
+                cursor = cursor.max(b);
+            }
+        }
+    }
+    // Doors: the rules' links, then whatever keeps every room reachable.
+    let seg = |a: usize, b: usize| shared.iter().position(|s| (s.a, s.b) == (a.min(b), a.max(b)));
+    let fits = |k: usize, link: Link| f(shared[k].hi - shared[k].lo) >= if link == Link::Door { 1.35 } else { 1.0 };
+    let mut links: Vec<(usize, usize, Link)> = l.links.iter().copied().filter(|&(a, b, link)| seg(a, b).is_some_and(|k| fits(k, link))).collect();
+    let n = l.rooms.len();
+    loop {
+        let reach = reachable(n, l.hub, &links);
+        if reach.iter().all(|&r| r) {
+            break;
+        }
+        let extra = shared
+            .iter()
+            .filter(|s| reach[s.a] != reach[s.b] && f(s.hi - s.lo) >= 1.35)
+            .max_by_key(|s| (l.types[s.a] == "hallway" || l.types[s.b] == "hallway", s.hi - s.lo));
+        match extra {
+            Some(s) => links.push((s.a, s.b, Link::Door)),
+            None => break, // cannot happen: the layout's rooms touch along ≥ 1.8 m (tested)
+        }
+    }
+    let mut doors = Vec::new();
+    for &(a, b, link) in &links {
+        let k = seg(a, b).expect("links were filtered to shared walls");
+        let s = &shared[k];
+        let len = f(s.hi - s.lo);
+        let (w, margin) = match link {
+            Link::Door => (rng.random_range(0.85..1.05f32).min(len - 0.5), 0.25),
+            Link::Open => (rng.random_range(1.4..2.4f32).min(len - 0.2), 0.1),
+        };
+        let (lo, hi) = (f(s.lo) + margin + w / 2.0, f(s.hi) - margin - w / 2.0);
+        let c = if hi > lo { rng.random_range(lo..=hi) } else { 0.5 * (lo + hi) };
+        walls[k].openings.push((c - w / 2.0, c + w / 2.0));
+        let center = if s.along_x { [c, f(s.at)] } else { [f(s.at), c] };
+        doors.push(Door { rooms: [a, b], center, width: w, wall: k });
+    }
+    for w in &mut walls {
+        w.openings.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let rooms: Vec<Rect> = l.rooms.iter().map(|r| Rect { x0: f(r.x0), z0: f(r.z0), x1: f(r.x1), z1: f(r.z1) }).collect();
+    let footprint = Rect {
+        x0: 0.0,
+        z0: 0.0,
+        x1: rooms.iter().map(|r| r.x1).fold(0.0, f32::max),
+        z1: rooms.iter().map(|r| r.z1).fold(0.0, f32::max),
+    };
+    Plan { footprint, rooms, types: l.types, entrance: l.hub, walls, doors }
+}
+
+fn reachable(n: usize, from: usize, links: &[(usize, usize, Link)]) -> Vec<bool> {
     let mut seen = vec![false; n];
-    let mut stack = vec![0usize];
-    seen[0] = true;
+    let mut stack = vec![from];
+    seen[from] = true;
     while let Some(r) = stack.pop() {
-        for d in &plan.doors {
-            for (a, b) in [(d.rooms[0], d.rooms[1]), (d.rooms[1], d.rooms[0])] {
-                if a == r && !seen[b] {
-                    seen[b] = true;
-                    stack.push(b);
+        for &(a, b, _) in links {
+            for (p, q) in [(a, b), (b, a)] {
+                if p == r && !seen[q] {
+                    seen[q] = true;
+                    stack.push(q);
                 }
             }
         }
     }
-    seen.into_iter().all(|s| s)
+    seen
+}
+
+/// True if every room is reachable from room 0 through doors.
+pub fn rooms_connected(plan: &Plan) -> bool {
+    let links: Vec<(usize, usize, Link)> = plan.doors.iter().map(|d| (d.rooms[0], d.rooms[1], Link::Door)).collect();
+    reachable(plan.rooms.len(), 0, &links).into_iter().all(|s| s)
 }
 
 #[cfg(test)]
@@ -231,20 +721,82 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    #[test]
-    fn every_plan_is_connected_with_rooms_of_minimum_size() {
-        for seed in 0..200u64 {
+    fn plans(n: u64) -> impl Iterator<Item = (u64, Plan)> {
+        (0..n).map(|seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let (w, d) = (rng.random_range(6.0..25.0f32), rng.random_range(6.0..25.0f32));
-            let n = rng.random_range(3..=14);
-            let plan = make_plan(&mut rng, w, d, n);
-            assert!(plan.rooms.len() >= 3.min(n), "seed {seed}: {} rooms", plan.rooms.len());
+            let mix = sample_mix(&mut rng, None);
+            (seed, make_plan(&mut rng, &mix))
+        })
+    }
+
+    #[test]
+    fn the_embedded_mixes_parse_and_malformed_ones_are_refused() {
+        let m = room_mixes();
+        assert!(m.len() > 100);
+        assert_eq!(m.iter().map(|x| x.1).sum::<u32>(), 181, "one mix per HM3DSem scene with region votes");
+        assert!(parse_mixes("1\t2\n").is_err());
+        assert!(parse_mixes("bathroom\tbedroom\tdining_room\tgarage\thallway\tkitchen\tlaundry\toffice\tliving_room\trec_room\tscenes\n").is_err());
+    }
+
+    #[test]
+    fn every_plan_is_connected_without_overlaps_and_within_the_size_limit() {
+        for (seed, plan) in plans(300) {
             assert!(rooms_connected(&plan), "seed {seed}");
-            let area: f32 = plan.rooms.iter().map(Rect::area).sum();
-            assert!((area - w * d).abs() < 1e-2 * w * d, "rooms tile the footprint");
-            for r in &plan.rooms {
-                assert!(r.width() >= MIN_ROOM - 1e-3 && r.depth() >= MIN_ROOM - 1e-3, "seed {seed}: {r:?}");
+            assert!(plan.footprint.width() <= MAX_EXTENT + 1e-3 && plan.footprint.depth() <= MAX_EXTENT + 1e-3, "seed {seed}");
+            for (i, a) in plan.rooms.iter().enumerate() {
+                assert!(a.width().min(a.depth()) >= 1.2 - 1e-3, "seed {seed}: room {i} {a:?}");
+                for b in &plan.rooms[i + 1..] {
+                    assert!(!a.overlaps(b), "seed {seed}: {a:?} overlaps {b:?}");
+                }
+            }
+            for d in &plan.doors {
+                assert!(d.width >= 0.8, "seed {seed}: door {d:?}");
             }
         }
+    }
+
+    #[test]
+    fn doors_follow_the_adjacency_rules() {
+        let (mut kitchens_with_dining, mut kitchen_dining_open, mut non_rect) = (0usize, 0usize, 0usize);
+        for (seed, plan) in plans(300) {
+            let ty = |r: usize| plan.types[r];
+            for (r, t) in plan.types.iter().enumerate() {
+                let others: Vec<&str> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| ty(d.rooms[0] + d.rooms[1] - r)).collect();
+                if *t == "bathroom" {
+                    assert!(!others.is_empty() && others.iter().all(|o| matches!(*o, "hallway" | "bedroom")), "seed {seed}: bathroom {r} opens to {others:?}");
+                }
+                if *t == "garage" {
+                    assert!(others.iter().all(|o| matches!(*o, "laundry" | "kitchen" | "garage" | "hallway" | "living_room" | "rec_room" | "dining_room")), "seed {seed}: {others:?}");
+                }
+            }
+            if plan.types.contains(&"kitchen") && plan.types.contains(&"dining_room") {
+                kitchens_with_dining += 1;
+                kitchen_dining_open += plan.doors.iter().any(|d| {
+                    let mut t = [ty(d.rooms[0]), ty(d.rooms[1])];
+                    t.sort();
+                    t == ["dining_room", "kitchen"]
+                }) as usize;
+            }
+            let area: f32 = plan.rooms.iter().map(Rect::area).sum();
+            non_rect += (area < plan.footprint.area() - 0.5) as usize;
+            assert!(matches!(plan.types[plan.entrance], "living_room" | "rec_room" | "hallway" | "kitchen"));
+        }
+        assert!(kitchens_with_dining > 10 && kitchen_dining_open == kitchens_with_dining, "{kitchen_dining_open} of {kitchens_with_dining} houses");
+        assert!(non_rect >= 60, "only {non_rect} of 300 footprints are L-, T- or otherwise non-rectangular");
+    }
+
+    #[test]
+    fn mixes_follow_hm3dsem_with_a_bedroom_and_a_bathroom() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut bed = 0usize;
+        for _ in 0..2000 {
+            let m = sample_mix(&mut rng, None);
+            assert!(m[mix_index("bedroom")] >= 1 && m[mix_index("bathroom")] >= 1);
+            bed += m[mix_index("bedroom")];
+        }
+        let mean = bed as f32 / 2000.0;
+        assert!((2.7..3.4).contains(&mean), "bedrooms per house {mean} (HM3DSem 3.03)");
+        let m = sample_mix(&mut rng, Some(14));
+        assert_eq!(m.iter().sum::<usize>(), 14);
     }
 }
