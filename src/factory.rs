@@ -277,6 +277,13 @@ fn vocab_info(vocab: &Vocabulary) -> VocabInfo {
     }
 }
 
+/// The manifest's `generator`: the crate version, the explorer version and, for procedural
+/// houses, the house generator version (merge refuses parts that differ).
+fn generator_name(procedural: bool) -> String {
+    let houses = if procedural { format!(", house generator {}", crate::synth::GENERATOR_VERSION) } else { String::new() };
+    format!("ovexp {} (explorer {}{houses})", env!("CARGO_PKG_VERSION"), crate::plan::EXPLORER_VERSION)
+}
+
 /// `ovexp-data generate`.
 pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport> {
     let t0 = Instant::now();
@@ -287,7 +294,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     // The folder's config must match (a different config means a different dataset).
     let cfg_path = job.out.join("config.json");
     let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?;
-    let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses, "explorer_version": crate::plan::EXPLORER_VERSION});
+    let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses, "explorer_version": crate::plan::EXPLORER_VERSION, "house_generator_version": job.scenes.is_none().then_some(crate::synth::GENERATOR_VERSION)});
     if cfg_path.exists() {
         let old: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, e.to_string()))?;
         let old_explorer = old.get("explorer_version").and_then(|v| v.as_u64()).unwrap_or(1);
@@ -299,6 +306,18 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
                     crate::plan::EXPLORER_VERSION
                 ),
             ));
+        }
+        if job.scenes.is_none() {
+            let old_houses = old.get("house_generator_version").and_then(|v| v.as_u64()).unwrap_or(1);
+            if old_houses != crate::synth::GENERATOR_VERSION as u64 {
+                return Err(Error::format(
+                    &cfg_path,
+                    format!(
+                        "this folder's procedural houses were made by house generator version {old_houses}, this build makes version {}: old and new houses must not be mixed in one dataset; use a new --out",
+                        crate::synth::GENERATOR_VERSION
+                    ),
+                ));
+            }
         }
         if old != identity {
             return Err(Error::format(&cfg_path, "this folder was generated with different settings (config, vocabulary or scenes); use a new --out or the same options"));
@@ -366,7 +385,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     let mut manifest = Manifest {
         format: MANIFEST_FORMAT.into(),
         format_version: MANIFEST_VERSION,
-        generator: concat!("ovexp ", env!("CARGO_PKG_VERSION")).into(),
+        generator: generator_name(job.scenes.is_none()),
         config: serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?,
         vocab: vocab_info(vocab),
         part: job.part.map(|(k, n)| format!("{k}/{n}")),
@@ -529,6 +548,12 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
         if let Some(base) = &merged {
             if base.config != m.config || base.vocab != m.vocab {
                 return Err(Error::format(p.join("manifest.json"), "made with a different config or vocabulary than the first part"));
+            }
+            if base.generator != m.generator {
+                return Err(Error::format(
+                    p.join("manifest.json"),
+                    format!("made by {:?}, the first part by {:?}: parts of other explorer or house-generator versions cannot be merged", m.generator, base.generator),
+                ));
             }
         }
         for s in &m.scenes {

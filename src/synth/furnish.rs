@@ -1,9 +1,14 @@
 //! Furniture: what each category looks like (size, mounting) and where it goes in a room.
 //!
 //! Sizes and mounting heights are typical real-world values (beds ~0.5 m high, tables 0.75 m,
-//! wall TVs centred at ~1.2 m, ceiling lamps under the ceiling). Floor furniture never overlaps,
-//! keeps door openings clear, and is only accepted if every door of the room stays connected for
-//! a 0.18 m-radius agent and the new object can still be walked up to.
+//! wall TVs centred at ~1.2 m, ceiling lamps under the ceiling). Pieces are placed in functional
+//! groups first, oriented to a wall and to each other as in ProcTHOR's asset groups: a bed with its
+//! headboard to the wall, nightstands flanking it, lamps on them and pillows at its head; a dining
+//! table with chairs around it facing it; a sofa with the TV on the opposite wall; a desk with its
+//! chair; kitchen, bathroom and laundry fixtures side by side along the walls. Small objects go on
+//! the receptacles real homes put them on (books on shelves, lamps on nightstands, towels on towel
+//! bars). Floor furniture never overlaps, keeps door openings clear, and is only accepted if every
+//! door of the room stays connected with 0.6 m lanes and every piece can still be walked up to.
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -145,6 +150,8 @@ pub fn shape_for(name: &str, mpcat40: &str) -> Shape {
 pub struct Request {
     /// Index into the caller's list of wanted objects.
     pub tag: usize,
+    /// Category name: furniture groups and receptacles are chosen by it.
+    pub name: String,
     pub shape: Shape,
 }
 
@@ -155,7 +162,6 @@ pub struct Placement {
     pub boxes: Vec<Aabb>,
 }
 
-/// An agent's radius for reachability checks (ObjectNav HM3D, m).
 /// Clearance of the lanes kept free between doors and to every footprint: the agent radius (0.18 m) plus
 /// a margin, so passages are at least 0.6 m wide (a lane barely wider than the agent, which a
 /// 0.25 m-step, 30°-turn agent cannot follow, trapped explorers in a tenth of the episodes).
@@ -169,91 +175,556 @@ pub struct RoomSpace<'a> {
     pub height: f32,
     /// Door openings of this room as points on its boundary (x, z) with widths.
     pub doors: &'a [([f32; 2], f32)],
+    /// Room type (`bedroom`, `kitchen`, …): which furniture groups it gets.
+    pub kind: &'a str,
 }
 
 struct Footprint {
     rect: Rect,
     top: f32,
     support: bool,
+    /// Category of the piece (receptacle preferences), empty for pieces placed earlier.
+    name: String,
     /// occupied rectangles on top (for surface objects)
     on_top: Vec<Rect>,
 }
 
-/// Places `requests` in `room` (largest floor items first), around the boxes in `existing`
-/// (furniture placed earlier). Objects that do not fit are left out.
+/// A wall of the room's interior: 0 = the `z0` wall, 1 = `z1`, 2 = `x0`, 3 = `x1`.
+type Side = usize;
+
+/// A rectangle given in a wall's frame (`u` along the wall from its low end, `v` from the wall
+/// into the room) in world coordinates.
+fn wall_rect(r: &Rect, side: Side, u0: f32, v0: f32, u1: f32, v1: f32) -> Rect {
+    match side {
+        0 => Rect { x0: r.x0 + u0, z0: r.z0 + v0, x1: r.x0 + u1, z1: r.z0 + v1 },
+        1 => Rect { x0: r.x0 + u0, z0: r.z1 - v1, x1: r.x0 + u1, z1: r.z1 - v0 },
+        2 => Rect { x0: r.x0 + v0, z0: r.z0 + u0, x1: r.x0 + v1, z1: r.z0 + u1 },
+        _ => Rect { x0: r.x1 - v1, z0: r.z0 + u0, x1: r.x1 - v0, z1: r.z0 + u1 },
+    }
+}
+
+fn wall_len(r: &Rect, side: Side) -> f32 {
+    if side < 2 { r.width() } else { r.depth() }
+}
+
+/// Surfaces a small object is put on first, by category (then any support).
+fn receptacles(name: &str) -> &'static [&'static str] {
+    match name {
+        "book" => &["shelf", "rack", "desk", "nightstand"],
+        "lamp" | "table lamp" => &["nightstand", "desk", "dresser", "table"],
+        "pillow" | "cushion" | "blanket" => &["bed", "sofa"],
+        "kitchen appliance" | "appliance" | "plate" | "cup" | "bowl" | "bottle" | "can" | "container" => {
+            &["kitchen cabinet", "kitchen lower cabinet", "table"]
+        }
+        "cosmetics" | "bathroom accessory" | "toilet paper" => &["bathroom cabinet", "cabinet"],
+        "vase" | "flower vase" | "candle" | "ornament" | "decoration" | "flowerpot" => &["table", "shelf", "dresser", "cabinet"],
+        _ => &[],
+    }
+}
+
+/// The state of a room being furnished.
+struct Furnishing<'r, 'a> {
+    room: &'r RoomSpace<'a>,
+    keep_out: Vec<Rect>,
+    floor: Vec<Footprint>,
+    wall_items: Vec<(Side, f32, f32, f32, f32)>, // (side, lo, hi, y0, y1)
+    ceiling: Vec<Rect>,
+    /// Everything placed so far, for 3D clearance of wall, ceiling and surface items.
+    solids: Vec<Aabb>,
+}
+
+/// A floor piece of a group: footprint, height, form and the side of a chair's backrest.
+struct Piece {
+    req: usize,
+    rect: Rect,
+    h: f32,
+    form: Form,
+    back: Side,
+}
+
+impl<'r, 'a> Furnishing<'r, 'a> {
+    fn new(room: &'r RoomSpace<'a>, existing: &[Aabb]) -> Self {
+        let r = room.interior;
+        // Door keep-out zones: the opening plus 0.1 m each side, 0.8 m deep into the room.
+        let keep_out = room
+            .doors
+            .iter()
+            .map(|&([x, z], w)| {
+                let h = w / 2.0 + 0.1;
+                let (dx0, dx1, dz0, dz1) = (x - r.x0, r.x1 - x, z - r.z0, r.z1 - z);
+                let m = dx0.abs().min(dx1.abs()).min(dz0.abs()).min(dz1.abs());
+                if m == dz0.abs() {
+                    Rect { x0: x - h, z0: r.z0 - 0.2, x1: x + h, z1: r.z0 + 0.8 }
+                } else if m == dz1.abs() {
+                    Rect { x0: x - h, z0: r.z1 - 0.8, x1: x + h, z1: r.z1 + 0.2 }
+                } else if m == dx0.abs() {
+                    Rect { x0: r.x0 - 0.2, z0: z - h, x1: r.x0 + 0.8, z1: z + h }
+                } else {
+                    Rect { x0: r.x1 - 0.8, z0: z - h, x1: r.x1 + 0.2, z1: z + h }
+                }
+            })
+            .collect();
+        let floor = existing
+            .iter()
+            .filter(|b| b.min[1] <= 0.01)
+            .map(|b| Footprint {
+                rect: Rect { x0: b.min[0], z0: b.min[2], x1: b.max[0], z1: b.max[2] },
+                top: b.max[1],
+                support: false,
+                name: String::new(),
+                on_top: vec![],
+            })
+            .collect();
+        Furnishing { room, keep_out, floor, wall_items: vec![], ceiling: vec![], solids: existing.to_vec() }
+    }
+
+    /// Inside the room, clear of doors and 5 cm clear of the floor pieces placed so far.
+    fn floor_free(&self, rect: &Rect) -> bool {
+        let r = self.room.interior;
+        let grown = rect.shrink(-0.05);
+        rect.x0 >= r.x0 && rect.x1 <= r.x1 && rect.z0 >= r.z0 && rect.z1 <= r.z1
+            && !self.keep_out.iter().any(|k| k.overlaps(rect))
+            && !self.floor.iter().any(|f| f.rect.overlaps(&grown))
+    }
+
+    /// Places all `pieces` at once if each is free and the room stays navigable.
+    fn try_pieces(&mut self, reqs: &[Request], pieces: &[Piece]) -> bool {
+        if !pieces.iter().all(|p| self.floor_free(&p.rect)) {
+            return false;
+        }
+        for p in pieces {
+            let s = &reqs[p.req].shape;
+            self.floor.push(Footprint { rect: p.rect, top: p.h, support: s.support, name: reqs[p.req].name.clone(), on_top: vec![] });
+        }
+        if room_navigable(self.room, &self.floor) {
+            return true;
+        }
+        self.floor.truncate(self.floor.len() - pieces.len());
+        false
+    }
+
+    fn commit(&mut self, out: &mut Vec<Placement>, reqs: &[Request], pieces: &[Piece]) {
+        for p in pieces {
+            let boxes = shape_boxes(p.form, p.rect, 0.0, p.h, p.back);
+            self.solids.extend(boxes.iter().copied());
+            out.push(Placement { tag: reqs[p.req].tag, boxes });
+        }
+    }
+
+    /// A wall item on `side` spanning `a..a + w` along it, centred at height `center`.
+    fn try_wall(&mut self, side: Side, a: f32, w: f32, d: f32, h: f32, center: f32) -> Option<Aabb> {
+        let r = self.room.interior;
+        let y0 = (center - h / 2.0).max(0.05);
+        let y1 = (y0 + h).min(self.room.height - 0.05);
+        let (lo, hi) = if side < 2 { (r.x0, r.x1) } else { (r.z0, r.z1) };
+        let (a, b) = (lo + a, lo + a + w);
+        if a < lo + 0.1 || b > hi - 0.1 {
+            return None;
+        }
+        // keep clear of door openings on this side
+        let blocked_by_door = self.room.doors.iter().any(|&([x, z], dw)| {
+            let on_side = match side {
+                0 => (z - r.z0).abs() < 0.2,
+                1 => (z - r.z1).abs() < 0.2,
+                2 => (x - r.x0).abs() < 0.2,
+                _ => (x - r.x1).abs() < 0.2,
+            };
+            let c = if side < 2 { x } else { z };
+            on_side && a < c + dw / 2.0 + 0.15 && c - dw / 2.0 - 0.15 < b
+        });
+        if blocked_by_door || self.wall_items.iter().any(|&(s, l, hh, u0, u1)| s == side && a < hh + 0.05 && l - 0.05 < b && y0 < u1 && u0 < y1) {
+            return None;
+        }
+        let bx = match side {
+            0 => Aabb { min: [a, y0, r.z0 + 0.005], max: [b, y1, r.z0 + 0.005 + d] },
+            1 => Aabb { min: [a, y0, r.z1 - 0.005 - d], max: [b, y1, r.z1 - 0.005] },
+            2 => Aabb { min: [r.x0 + 0.005, y0, a], max: [r.x0 + 0.005 + d, y1, b] },
+            _ => Aabb { min: [r.x1 - 0.005 - d, y0, a], max: [r.x1 - 0.005, y1, b] },
+        };
+        if hits(&self.solids, &bx) {
+            return None;
+        }
+        self.wall_items.push((side, a, b, y0, y1));
+        self.solids.push(bx);
+        Some(bx)
+    }
+
+    /// A small object on top of floor piece `f` (at a random free spot).
+    fn try_on(&mut self, rng: &mut ChaCha8Rng, f: usize, w: f32, d: f32, h: f32) -> Option<Aabb> {
+        let (ww, dd) = if rng.random_bool(0.5) { (w, d) } else { (d, w) };
+        let fp = &self.floor[f];
+        let rect = random_rect(rng, &fp.rect.shrink(0.03), ww, dd)?;
+        self.put_on(f, rect, h)
+    }
+
+    fn put_on(&mut self, f: usize, rect: Rect, h: f32) -> Option<Aabb> {
+        let fp = &self.floor[f];
+        let y = fp.top + 0.005;
+        let b = Aabb { min: [rect.x0, y, rect.z0], max: [rect.x1, y + h, rect.z1] };
+        if fp.on_top.iter().any(|o| o.overlaps(&rect)) || hits(&self.solids, &b) {
+            return None;
+        }
+        self.floor[f].on_top.push(rect);
+        self.solids.push(b);
+        Some(b)
+    }
+}
+
+/// Jittered size of a request (w, d, h).
+fn sized(rng: &mut ChaCha8Rng, s: &Shape) -> (f32, f32, f32) {
+    let [w0, d0, h0] = s.size;
+    let jitter = rng.random_range(0.85..1.15f32);
+    (w0 * jitter, d0 * jitter, h0 * rng.random_range(0.92..1.08f32))
+}
+
+/// Places `requests` in `room` around the boxes in `existing` (furniture placed earlier): first
+/// the functional groups the room type calls for — bed with nightstands, lamps on them and pillows
+/// at its head; dining table with chairs around it facing it; sofa facing a wall TV; desk with its
+/// chair; kitchen, bathroom and laundry fixtures in runs along the walls — then every other object
+/// on its own (largest floor items first), small objects on the receptacles they belong on.
+/// Objects that do not fit are left out.
 pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], requests: &[Request]) -> Vec<Placement> {
-    let mut order: Vec<&Request> = requests.iter().collect();
+    let mut st = Furnishing::new(room, existing);
+    let mut out = Vec::new();
+    let mut used = vec![false; requests.len()];
+    let pick = |used: &mut Vec<bool>, names: &[&str], max: usize| -> Vec<usize> {
+        let v: Vec<usize> = (0..requests.len()).filter(|&i| !used[i] && names.contains(&requests[i].name.as_str())).take(max).collect();
+        for &i in &v {
+            used[i] = true;
+        }
+        v
+    };
+    let release = |used: &mut Vec<bool>, out: &[Placement], ids: &[usize]| {
+        for &i in ids {
+            if !out.iter().any(|p| p.tag == requests[i].tag) {
+                used[i] = false;
+            }
+        }
+    };
+    for bed in pick(&mut used, &["bed"], 2) {
+        let ns = pick(&mut used, &["nightstand"], 2);
+        let lamps = pick(&mut used, &["lamp", "table lamp"], ns.len());
+        let pillows = pick(&mut used, &["pillow", "cushion"], 3);
+        bed_group(rng, &mut st, &mut out, requests, bed, &ns, &lamps, &pillows);
+        release(&mut used, &out, &[&[bed][..], &ns, &lamps, &pillows].concat());
+    }
+    if matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
+        let table = pick(&mut used, &["table"], 1);
+        if let Some(&t) = table.first() {
+            let cap = if room.kind == "dining_room" { 8 } else { 4 };
+            let chairs = pick(&mut used, &["chair"], cap);
+            if !chairs.is_empty() {
+                dining_group(rng, &mut st, &mut out, requests, t, &chairs);
+            }
+            release(&mut used, &out, &[&table[..], &chairs].concat());
+        }
+    }
+    if let Some(&sofa) = pick(&mut used, &["sofa"], 1).first() {
+        let tv: Vec<usize> = pick(&mut used, &["tv_monitor"], 1).into_iter().filter(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. })).collect();
+        lounge_group(rng, &mut st, &mut out, requests, sofa, tv.first().copied());
+        release(&mut used, &out, &[&[sofa][..], &tv].concat());
+        for i in 0..requests.len() {
+            if requests[i].name == "tv_monitor" && !out.iter().any(|p| p.tag == requests[i].tag) {
+                used[i] = false;
+            }
+        }
+    }
+    if let Some(&desk) = pick(&mut used, &["desk"], 1).first() {
+        let chair = pick(&mut used, &["chair"], 1);
+        desk_group(rng, &mut st, &mut out, requests, desk, chair.first().copied());
+        release(&mut used, &out, &[&[desk][..], &chair].concat());
+    }
+    if matches!(room.kind, "kitchen" | "bathroom" | "laundry") {
+        let run: Vec<usize> = (0..requests.len()).filter(|&i| !used[i] && requests[i].shape.mount == BACKED).collect();
+        for &i in &run {
+            used[i] = true;
+        }
+        wall_run(rng, &mut st, &mut out, requests, &run);
+        release(&mut used, &out, &run);
+    }
+    // Towels hang from towel bars where there are some.
+    let singles: Vec<usize> = (0..requests.len()).filter(|&i| !used[i]).collect();
     let rank = |r: &Request| match r.shape.mount {
         Mount::Floor { .. } => 0,
-        Mount::Wall { .. } => 1,
-        Mount::Ceiling => 2,
-        Mount::Surface => 3,
+        Mount::Wall { .. } => if r.name == "towel" { 2 } else { 1 },
+        Mount::Ceiling => 3,
+        Mount::Surface => 4,
     };
-    order.sort_by(|a, b| {
+    let mut order: Vec<usize> = singles;
+    order.sort_by(|&a, &b| {
+        let (a, b) = (&requests[a], &requests[b]);
         rank(a).cmp(&rank(b)).then((b.shape.size[0] * b.shape.size[1]).total_cmp(&(a.shape.size[0] * a.shape.size[1]))).then(a.tag.cmp(&b.tag))
     });
+    let mut bars: Vec<Aabb> = Vec::new();
     let r = room.interior;
-    // Door keep-out zones: the opening plus 0.1 m each side, 0.8 m deep into the room.
-    let keep_out: Vec<Rect> = room
-        .doors
-        .iter()
-        .map(|&([x, z], w)| {
-            let h = w / 2.0 + 0.1;
-            let (dx0, dx1, dz0, dz1) = (x - r.x0, r.x1 - x, z - r.z0, r.z1 - z);
-            let m = dx0.abs().min(dx1.abs()).min(dz0.abs()).min(dz1.abs());
-            if m == dz0.abs() {
-                Rect { x0: x - h, z0: r.z0 - 0.2, x1: x + h, z1: r.z0 + 0.8 }
-            } else if m == dz1.abs() {
-                Rect { x0: x - h, z0: r.z1 - 0.8, x1: x + h, z1: r.z1 + 0.2 }
-            } else if m == dx0.abs() {
-                Rect { x0: r.x0 - 0.2, z0: z - h, x1: r.x0 + 0.8, z1: z + h }
-            } else {
-                Rect { x0: r.x1 - 0.8, z0: z - h, x1: r.x1 + 0.2, z1: z + h }
-            }
-        })
-        .collect();
-    let mut floor: Vec<Footprint> = existing
-        .iter()
-        .filter(|b| b.min[1] <= 0.01)
-        .map(|b| Footprint { rect: Rect { x0: b.min[0], z0: b.min[2], x1: b.max[0], z1: b.max[2] }, top: b.max[1], support: false, on_top: vec![] })
-        .collect();
-    let mut wall_items: Vec<(usize, f32, f32, f32, f32)> = Vec::new(); // (side, lo, hi, y0, y1)
-    let mut ceiling: Vec<Rect> = Vec::new();
-    // Everything placed so far, for 3D clearance of wall, ceiling and surface items.
-    let mut solids: Vec<Aabb> = existing.to_vec();
-    let mut out = Vec::new();
-    for req in order {
-        let [w0, d0, h0] = req.shape.size;
-        let jitter = rng.random_range(0.85..1.15f32);
-        let (w, d, h) = (w0 * jitter, d0 * jitter, h0 * rng.random_range(0.92..1.08f32));
+    for i in order {
+        let req = &requests[i];
+        let (w, d, h) = sized(rng, &req.shape);
         let placed = match req.shape.mount {
-            Mount::Floor { wall } => place_floor(rng, room, &keep_out, &mut floor, w, d, h, wall, req.shape.support)
-                .map(|rect| shape_boxes(req.shape.form, rect, 0.0, h)),
-            Mount::Wall { center } => place_wall(rng, room, &mut wall_items, &solids, w, d, h, center).map(|b| vec![b]),
+            Mount::Floor { wall } => place_floor(rng, &mut st, req, w, d, h, wall).map(|rect| shape_boxes(req.shape.form, rect, 0.0, h, 1)),
+            Mount::Wall { center } => {
+                let hung = (req.name == "towel").then(|| bars.pop()).flatten().and_then(|bar| hang_towel(&mut st, &bar, w, h));
+                hung.or_else(|| {
+                    (0..30).find_map(|_| {
+                        let side = rng.random_range(0..4usize);
+                        let len = wall_len(&r, side);
+                        if len < w + 0.2 {
+                            return None;
+                        }
+                        st.try_wall(side, rng.random_range(0.1..=len - w - 0.1), w, d, h, center)
+                    })
+                })
+                .map(|b| {
+                    if req.name == "towel bar" {
+                        bars.push(b);
+                    }
+                    vec![b]
+                })
+            }
             Mount::Ceiling => {
                 let mut found = None;
                 for _ in 0..20 {
                     let Some(rect) = random_rect(rng, &r.shrink(0.3), w, d) else { break };
                     let b = Aabb { min: [rect.x0, room.height - h, rect.z0], max: [rect.x1, room.height - 0.005, rect.z1] };
-                    if ceiling.iter().all(|c| !c.overlaps(&rect)) && !hits(&solids, &b) {
-                        ceiling.push(rect);
+                    if st.ceiling.iter().all(|c| !c.overlaps(&rect)) && !hits(&st.solids, &b) {
+                        st.ceiling.push(rect);
+                        st.solids.push(b);
                         found = Some(vec![b]);
                         break;
                     }
                 }
                 found
             }
-            Mount::Surface => place_on_surface(rng, &mut floor, &solids, w, d, h).or_else(|| {
-                place_floor(rng, room, &keep_out, &mut floor, w, d, h, true, false).map(|rect| vec![Aabb { min: [rect.x0, 0.0, rect.z0], max: [rect.x1, h, rect.z1] }])
+            Mount::Surface => place_on_surface(rng, &mut st, &req.name, w, d, h).map(|b| vec![b]).or_else(|| {
+                place_floor(rng, &mut st, req, w, d, h, true).map(|rect| {
+                    let b = Aabb { min: [rect.x0, 0.0, rect.z0], max: [rect.x1, h, rect.z1] };
+                    st.solids.push(b);
+                    vec![b]
+                })
             }),
         };
         if let Some(boxes) = placed {
-            solids.extend(boxes.iter().copied());
+            if matches!(req.shape.mount, Mount::Floor { .. }) {
+                st.solids.extend(boxes.iter().copied());
+            }
             out.push(Placement { tag: req.tag, boxes });
         }
     }
     out.sort_by_key(|p| p.tag);
     out
+}
+
+/// A towel hanging below a towel bar, against the same wall.
+fn hang_towel(st: &mut Furnishing, bar: &Aabb, w: f32, h: f32) -> Option<Aabb> {
+    let along_x = bar.max[0] - bar.min[0] > bar.max[2] - bar.min[2];
+    let (lo, hi) = if along_x { (bar.min[0], bar.max[0]) } else { (bar.min[2], bar.max[2]) };
+    let w = w.min(hi - lo - 0.05);
+    let c = 0.5 * (lo + hi);
+    let (y1, y0) = (bar.min[1] - 0.005, (bar.min[1] - 0.005 - h.min(0.7)).max(0.3));
+    let b = if along_x {
+        Aabb { min: [c - w / 2.0, y0, bar.min[2]], max: [c + w / 2.0, y1, bar.max[2]] }
+    } else {
+        Aabb { min: [bar.min[0], y0, c - w / 2.0], max: [bar.max[0], y1, c + w / 2.0] }
+    };
+    if w < 0.2 || hits(&st.solids, &b) {
+        return None;
+    }
+    st.solids.push(b);
+    Some(b)
+}
+
+/// Bed with its headboard against a wall, nightstands flanking it against the same wall, a lamp
+/// on each nightstand and pillows at the head of the bed.
+#[allow(clippy::too_many_arguments)]
+fn bed_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], bed: usize, ns: &[usize], lamps: &[usize], pillows: &[usize]) {
+    let r = st.room.interior;
+    let (bw, bl, bh) = sized(rng, &reqs[bed].shape);
+    let nsz: Vec<(f32, f32, f32)> = ns.iter().map(|&i| sized(rng, &reqs[i].shape)).collect();
+    for attempt in 0..60 {
+        // late attempts drop the nightstands: a bed alone fits more rooms
+        let k = if attempt < 40 { ns.len() } else { 0 };
+        let side = rng.random_range(0..4usize);
+        let len = wall_len(&r, side);
+        let left = if k > 0 { nsz[0].0 + 0.05 } else { 0.0 };
+        let right = if k > 1 { nsz[1].0 + 0.05 } else { 0.0 };
+        if len < bw + left + right + 0.1 {
+            continue;
+        }
+        let a = rng.random_range(0.05 + left..=len - bw - right - 0.05);
+        let mut pieces = vec![Piece { req: bed, rect: wall_rect(&r, side, a, 0.02, a + bw, 0.02 + bl), h: bh, form: reqs[bed].shape.form, back: side }];
+        for j in 0..k {
+            let (w, d, h) = nsz[j];
+            let u0 = if j == 0 { a - 0.05 - w } else { a + bw + 0.05 };
+            pieces.push(Piece { req: ns[j], rect: wall_rect(&r, side, u0, 0.02, u0 + w, 0.02 + d), h, form: Form::Block, back: side });
+        }
+        if !st.try_pieces(reqs, &pieces) {
+            continue;
+        }
+        st.commit(out, reqs, &pieces);
+        let base = st.floor.len() - pieces.len();
+        for (j, &lamp) in lamps.iter().enumerate().take(k) {
+            let (w, d, h) = sized(rng, &reqs[lamp].shape);
+            let f = &st.floor[base + 1 + j].rect;
+            let (cx, cz) = (0.5 * (f.x0 + f.x1), 0.5 * (f.z0 + f.z1));
+            let (w, d) = (w.min(f.width() - 0.06), d.min(f.depth() - 0.06));
+            let rect = Rect { x0: cx - w / 2.0, z0: cz - d / 2.0, x1: cx + w / 2.0, z1: cz + d / 2.0 };
+            if let Some(b) = st.put_on(base + 1 + j, rect, h) {
+                out.push(Placement { tag: reqs[lamp].tag, boxes: vec![b] });
+            }
+        }
+        // pillows side by side along the headboard
+        let n = pillows.len().min(((bw - 0.1) / 0.55).floor().max(0.0) as usize);
+        for (j, &p) in pillows.iter().enumerate().take(n) {
+            let (_, _, h) = sized(rng, &reqs[p].shape);
+            let slot = (bw - 0.1) / n as f32;
+            let u0 = a + 0.05 + j as f32 * slot + 0.03;
+            let rect = wall_rect(&r, side, u0, 0.1, u0 + slot - 0.06, 0.45);
+            if let Some(b) = st.put_on(base, rect, h) {
+                out.push(Placement { tag: reqs[p].tag, boxes: vec![b] });
+            }
+        }
+        return;
+    }
+}
+
+/// A table standing free with chairs on its long sides (and ends), each facing it.
+fn dining_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], table: usize, chairs: &[usize]) {
+    let r = st.room.interior;
+    let (tw, td, th) = sized(rng, &reqs[table].shape);
+    let (cw, cd, ch) = sized(rng, &reqs[chairs[0]].shape);
+    let gap = 0.08;
+    for attempt in 0..60 {
+        // fewer chairs on late attempts, never fewer than two
+        let n = if attempt < 30 { chairs.len() } else { chairs.len().min(2) };
+        let along_x = rng.random_bool(0.5);
+        let (w, d) = if along_x { (tw, td) } else { (td, tw) };
+        let margin = cd + gap + 0.05;
+        let Some(t) = random_rect(rng, &r.shrink(margin), w, d) else { continue };
+        let mut pieces = vec![Piece { req: table, rect: t, h: th, form: reqs[table].shape.form, back: 0 }];
+        // slots: long sides first, then the ends
+        let per_side = ((if along_x { w } else { d }) / (cw + 0.1)).floor().max(1.0) as usize;
+        let mut slots: Vec<(Side, usize, usize)> = Vec::new();
+        for k in 0..per_side {
+            slots.push((if along_x { 0 } else { 2 }, k, per_side));
+            slots.push((if along_x { 1 } else { 3 }, k, per_side));
+        }
+        slots.push((if along_x { 2 } else { 0 }, 0, 1));
+        slots.push((if along_x { 3 } else { 1 }, 0, 1));
+        for (j, &(side, k, of)) in slots.iter().take(n).enumerate() {
+            // the chair's backrest is on the side away from the table
+            let rect = match side {
+                0 | 1 => {
+                    let slot = t.width() / of as f32;
+                    let x0 = t.x0 + k as f32 * slot + (slot - cw) / 2.0;
+                    if side == 0 { Rect { x0, z0: t.z0 - gap - cd, x1: x0 + cw, z1: t.z0 - gap } } else { Rect { x0, z0: t.z1 + gap, x1: x0 + cw, z1: t.z1 + gap + cd } }
+                }
+                _ => {
+                    let slot = t.depth() / of as f32;
+                    let z0 = t.z0 + k as f32 * slot + (slot - cw) / 2.0;
+                    if side == 2 { Rect { x0: t.x0 - gap - cd, z0, x1: t.x0 - gap, z1: z0 + cw } } else { Rect { x0: t.x1 + gap, z0, x1: t.x1 + gap + cd, z1: z0 + cw } }
+                }
+            };
+            pieces.push(Piece { req: chairs[j], rect, h: ch, form: Form::Chair, back: side });
+        }
+        if st.try_pieces(reqs, &pieces) {
+            st.commit(out, reqs, &pieces);
+            return;
+        }
+    }
+}
+
+/// A sofa against a wall with the TV on the opposite wall facing it.
+fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], sofa: usize, tv: Option<usize>) {
+    let r = st.room.interior;
+    let (sw, sd, sh) = sized(rng, &reqs[sofa].shape);
+    let tv_size = tv.map(|t| sized(rng, &reqs[t].shape));
+    for attempt in 0..50 {
+        let side = rng.random_range(0..4usize);
+        let len = wall_len(&r, side);
+        if len < sw + 0.1 {
+            continue;
+        }
+        let a = rng.random_range(0.05..=len - sw - 0.05);
+        let piece = [Piece { req: sofa, rect: wall_rect(&r, side, a, 0.02, a + sw, 0.02 + sd), h: sh, form: reqs[sofa].shape.form, back: side }];
+        // the TV must fit on the opposite wall in front of the sofa (late attempts: the sofa alone)
+        let (Some(t), Some((w, d, h))) = (tv, tv_size) else {
+            if st.try_pieces(reqs, &piece) {
+                st.commit(out, reqs, &piece);
+                return;
+            }
+            continue;
+        };
+        if !st.try_pieces(reqs, &piece) {
+            continue;
+        }
+        let Mount::Wall { center } = reqs[t].shape.mount else { unreachable!("filtered to wall TVs") };
+        let c = a + sw / 2.0;
+        let found = [0.0f32, 0.3, -0.3, 0.6, -0.6].iter().find_map(|off| st.try_wall(side ^ 1, c + off - w / 2.0, w, d, h, center));
+        match found {
+            Some(b) => {
+                st.commit(out, reqs, &piece);
+                out.push(Placement { tag: reqs[t].tag, boxes: vec![b] });
+                return;
+            }
+            None if attempt >= 35 => {
+                st.commit(out, reqs, &piece);
+                return;
+            }
+            None => {
+                st.floor.pop();
+            }
+        }
+    }
+}
+
+/// A desk against a wall with its chair in front of it, facing it.
+fn desk_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], desk: usize, chair: Option<usize>) {
+    let r = st.room.interior;
+    let (dw, dd, dh) = sized(rng, &reqs[desk].shape);
+    let csz = chair.map(|c| sized(rng, &reqs[c].shape));
+    for attempt in 0..50 {
+        let side = rng.random_range(0..4usize);
+        let len = wall_len(&r, side);
+        if len < dw + 0.1 {
+            continue;
+        }
+        let a = rng.random_range(0.05..=len - dw - 0.05);
+        let mut pieces = vec![Piece { req: desk, rect: wall_rect(&r, side, a, 0.02, a + dw, 0.02 + dd), h: dh, form: reqs[desk].shape.form, back: side }];
+        if let (Some(c), Some((cw, cd, ch)), true) = (chair, csz, attempt < 35) {
+            let u0 = a + (dw - cw) / 2.0;
+            pieces.push(Piece { req: c, rect: wall_rect(&r, side, u0, 0.02 + dd + 0.1, u0 + cw, 0.02 + dd + 0.1 + cd), h: ch, form: Form::Chair, back: side ^ 1 });
+        }
+        if st.try_pieces(reqs, &pieces) {
+            st.commit(out, reqs, &pieces);
+            return;
+        }
+    }
+}
+
+/// Wall-backed fixtures side by side along the walls, one wall after another.
+fn wall_run(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], items: &[usize]) {
+    let r = st.room.interior;
+    let mut sides = [0usize, 1, 2, 3];
+    for i in (1..4).rev() {
+        sides.swap(i, rng.random_range(0..=i));
+    }
+    let sizes: Vec<(f32, f32, f32)> = items.iter().map(|&i| sized(rng, &reqs[i].shape)).collect();
+    let mut k = 0;
+    for side in sides {
+        let len = wall_len(&r, side);
+        let mut u = 0.05;
+        while k < items.len() && u + sizes[k].0 <= len - 0.05 {
+            let (w, d, h) = sizes[k];
+            let piece = [Piece { req: items[k], rect: wall_rect(&r, side, u, 0.02, u + w, 0.02 + d), h, form: reqs[items[k]].shape.form, back: side }];
+            if st.try_pieces(reqs, &piece) {
+                st.commit(out, reqs, &piece);
+                u += w + 0.01;
+                k += 1;
+            } else {
+                u += 0.1;
+            }
+        }
+    }
 }
 
 /// True if `b` intersects any of `solids` (open boxes: touching is fine).
@@ -270,42 +741,19 @@ fn random_rect(rng: &mut ChaCha8Rng, area: &Rect, w: f32, d: f32) -> Option<Rect
     Some(Rect { x0: x, z0: z, x1: x + w, z1: z + d })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn place_floor(
-    rng: &mut ChaCha8Rng,
-    room: &RoomSpace,
-    keep_out: &[Rect],
-    floor: &mut Vec<Footprint>,
-    w: f32,
-    d: f32,
-    h: f32,
-    backed: bool,
-    support: bool,
-) -> Option<Rect> {
-    let r = room.interior;
+/// A piece on its own: backed against a random wall or free-standing.
+fn place_floor(rng: &mut ChaCha8Rng, st: &mut Furnishing, req: &Request, w: f32, d: f32, h: f32, backed: bool) -> Option<Rect> {
+    let r = st.room.interior;
     for _ in 0..40 {
         let rect = if backed {
             // back against a random wall; depth axis perpendicular to it
             let side = rng.random_range(0..4);
-            let gap = 0.02;
-            match side {
-                0 | 1 => {
-                    if r.width() < w + 0.1 {
-                        continue;
-                    }
-                    let x = rng.random_range(r.x0 + 0.05..=r.x1 - w - 0.05);
-                    let z = if side == 0 { r.z0 + gap } else { r.z1 - gap - d };
-                    Rect { x0: x, z0: z, x1: x + w, z1: z + d }
-                }
-                _ => {
-                    if r.depth() < w + 0.1 {
-                        continue;
-                    }
-                    let z = rng.random_range(r.z0 + 0.05..=r.z1 - w - 0.05);
-                    let x = if side == 2 { r.x0 + gap } else { r.x1 - gap - d };
-                    Rect { x0: x, z0: z, x1: x + d, z1: z + w }
-                }
+            let len = wall_len(&r, side);
+            if len < w + 0.1 {
+                continue;
             }
+            let a = rng.random_range(0.05..=len - w - 0.05);
+            wall_rect(&r, side, a, 0.02, a + w, 0.02 + d)
         } else {
             let (ww, dd) = if rng.random_bool(0.5) { (w, d) } else { (d, w) };
             match random_rect(rng, &r.shrink(0.45), ww, dd) {
@@ -313,18 +761,10 @@ fn place_floor(
                 None => continue,
             }
         };
-        if !(rect.x0 >= r.x0 && rect.x1 <= r.x1 && rect.z0 >= r.z0 && rect.z1 <= r.z1) {
-            continue;
-        }
-        let grown = rect.shrink(-0.05);
-        if keep_out.iter().any(|k| k.overlaps(&rect)) || floor.iter().any(|f| f.rect.overlaps(&grown)) {
-            continue;
-        }
-        floor.push(Footprint { rect, top: h, support, on_top: vec![] });
-        if room_navigable(room, floor) {
+        let piece = Piece { req: 0, rect, h, form: req.shape.form, back: 1 };
+        if st.try_pieces(std::slice::from_ref(req), std::slice::from_ref(&piece)) {
             return Some(rect);
         }
-        floor.pop();
     }
     None
 }
@@ -409,78 +849,29 @@ fn room_navigable(room: &RoomSpace, floor: &[Footprint]) -> bool {
     })
 }
 
-fn place_wall(
-    rng: &mut ChaCha8Rng,
-    room: &RoomSpace,
-    items: &mut Vec<(usize, f32, f32, f32, f32)>,
-    solids: &[Aabb],
-    w: f32,
-    d: f32,
-    h: f32,
-    center: f32,
-) -> Option<Aabb> {
-    let r = room.interior;
-    let y0 = (center - h / 2.0).max(0.05);
-    let y1 = (y0 + h).min(room.height - 0.05);
-    for _ in 0..30 {
-        let side = rng.random_range(0..4usize);
-        let (lo, hi) = if side < 2 { (r.x0, r.x1) } else { (r.z0, r.z1) };
-        if hi - lo < w + 0.2 {
-            continue;
+
+/// A small object on a support: the receptacles its category belongs on first, then any.
+fn place_on_surface(rng: &mut ChaCha8Rng, st: &mut Furnishing, name: &str, w: f32, d: f32, h: f32) -> Option<Aabb> {
+    let prefer = receptacles(name);
+    let preferred: Vec<usize> = (0..st.floor.len()).filter(|&i| st.floor[i].support && prefer.contains(&st.floor[i].name.as_str())).collect();
+    let any: Vec<usize> = (0..st.floor.len()).filter(|&i| st.floor[i].support).collect();
+    for candidates in [preferred, any] {
+        for _ in 0..12 {
+            if candidates.is_empty() {
+                break;
+            }
+            let f = candidates[rng.random_range(0..candidates.len())];
+            if let Some(b) = st.try_on(rng, f, w, d, h) {
+                return Some(b);
+            }
         }
-        let a = rng.random_range(lo + 0.1..=hi - w - 0.1);
-        let b = a + w;
-        // keep clear of door openings on this side
-        let blocked_by_door = room.doors.iter().any(|&([x, z], dw)| {
-            let on_side = match side {
-                0 => (z - r.z0).abs() < 0.2,
-                1 => (z - r.z1).abs() < 0.2,
-                2 => (x - r.x0).abs() < 0.2,
-                _ => (x - r.x1).abs() < 0.2,
-            };
-            let c = if side < 2 { x } else { z };
-            on_side && a < c + dw / 2.0 + 0.15 && c - dw / 2.0 - 0.15 < b
-        });
-        if blocked_by_door || items.iter().any(|&(s, l, hh, u0, u1)| s == side && a < hh + 0.05 && l - 0.05 < b && y0 < u1 && u0 < y1) {
-            continue;
-        }
-        let bx = match side {
-            0 => Aabb { min: [a, y0, r.z0 + 0.005], max: [b, y1, r.z0 + 0.005 + d] },
-            1 => Aabb { min: [a, y0, r.z1 - 0.005 - d], max: [b, y1, r.z1 - 0.005] },
-            2 => Aabb { min: [r.x0 + 0.005, y0, a], max: [r.x0 + 0.005 + d, y1, b] },
-            _ => Aabb { min: [r.x1 - 0.005 - d, y0, a], max: [r.x1 - 0.005, y1, b] },
-        };
-        if hits(solids, &bx) {
-            continue;
-        }
-        items.push((side, a, b, y0, y1));
-        return Some(bx);
     }
     None
 }
 
-fn place_on_surface(rng: &mut ChaCha8Rng, floor: &mut [Footprint], solids: &[Aabb], w: f32, d: f32, h: f32) -> Option<Vec<Aabb>> {
-    let candidates: Vec<usize> = (0..floor.len()).filter(|&i| floor[i].support).collect();
-    for _ in 0..12 {
-        if candidates.is_empty() {
-            return None;
-        }
-        let f = &mut floor[candidates[rng.random_range(0..candidates.len())]];
-        let (ww, dd) = if rng.random_bool(0.5) { (w, d) } else { (d, w) };
-        let Some(rect) = random_rect(rng, &f.rect.shrink(0.03), ww, dd) else { continue };
-        let y = f.top + 0.005;
-        let b = Aabb { min: [rect.x0, y, rect.z0], max: [rect.x1, y + h, rect.z1] };
-        if f.on_top.iter().any(|o| o.overlaps(&rect)) || hits(solids, &b) {
-            continue;
-        }
-        f.on_top.push(rect);
-        return Some(vec![b]);
-    }
-    None
-}
-
-/// The boxes of a piece of furniture with footprint `r` from height `y0` to `y0 + h`.
-fn shape_boxes(form: Form, r: Rect, y0: f32, h: f32) -> Vec<Aabb> {
+/// The boxes of a piece of furniture with footprint `r` from height `y0` to `y0 + h`; a chair's
+/// backrest runs along side `back` of its footprint (0 = z0, 1 = z1, 2 = x0, 3 = x1).
+fn shape_boxes(form: Form, r: Rect, y0: f32, h: f32, back: Side) -> Vec<Aabb> {
     let b = |x0: f32, z0: f32, x1: f32, z1: f32, ya: f32, yb: f32| Aabb { min: [x0, y0 + ya, z0], max: [x1, y0 + yb, z1] };
     let leg = 0.05f32;
     let legs = |top: f32| {
@@ -502,8 +893,12 @@ fn shape_boxes(form: Form, r: Rect, y0: f32, h: f32) -> Vec<Aabb> {
             let seat = 0.47f32.min(h * 0.55);
             let mut v = legs(seat - 0.05);
             v.push(b(r.x0, r.z0, r.x1, r.z1, seat - 0.05, seat));
-            // backrest along the z1 side
-            v.push(b(r.x0, r.z1 - 0.06, r.x1, r.z1, seat, h));
+            v.push(match back {
+                0 => b(r.x0, r.z0, r.x1, r.z0 + 0.06, seat, h),
+                1 => b(r.x0, r.z1 - 0.06, r.x1, r.z1, seat, h),
+                2 => b(r.x0, r.z0, r.x0 + 0.06, r.z1, seat, h),
+                _ => b(r.x1 - 0.06, r.z0, r.x1, r.z1, seat, h),
+            });
             v
         }
     }

@@ -27,6 +27,11 @@ use crate::{Error, Result};
 use furnish::{Placement, Request, RoomSpace, shape_for};
 use plan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
 
+/// Version of the house generator: 1 = BSP floor plans with independently scattered furniture;
+/// 2 = HM3DSem room mixes, zoned plans with adjacency rules, furniture groups. Datasets record
+/// it, and `generate` and `merge` refuse to mix houses of two versions.
+pub const GENERATOR_VERSION: u32 = 2;
+
 /// The embedded per-room-type statistics.
 pub const ROOM_STATS_TSV: &str = include_str!("../../datasets/vocab/room_object_stats.tsv");
 
@@ -101,6 +106,8 @@ pub struct InstanceInfo {
 /// A generated house (the content of `<id>.layout.json`, plus its geometry).
 #[derive(Debug, Clone, Serialize)]
 pub struct House {
+    /// [`GENERATOR_VERSION`] of the generator that made it.
+    pub generator_version: u32,
     pub id: String,
     pub folder: String,
     pub split: String,
@@ -177,14 +184,14 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
     let wanted = choose_contents(&mut rng, &types, &plan, vocab);
     let room_doors: Vec<Vec<([f32; 2], f32)>> =
         (0..plan.rooms.len()).map(|r| plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect()).collect();
-    let space = |r: usize| RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &room_doors[r] };
+    let space = |r: usize| RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &room_doors[r], kind: types[r] };
     for r in 0..plan.rooms.len() {
         let room = space(r);
         let mine: Vec<&(usize, String, String, String)> = wanted.iter().filter(|w| w.0 == r).collect();
         let requests: Vec<Request> = mine
             .iter()
             .enumerate()
-            .map(|(i, (_, cat, _, mp))| Request { tag: i, shape: shape_for(cat, mp) })
+            .map(|(i, (_, cat, _, mp))| Request { tag: i, name: cat.clone(), shape: shape_for(cat, mp) })
             .collect();
         for Placement { tag, boxes } in furnish::furnish(&mut rng, &room, &[], &requests) {
             let (_, cat, raw, _) = mine[tag];
@@ -201,13 +208,13 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         let Some((_, c)) = vocab.find(goal) else { continue };
         let raw = c.raw_names.first().map(|r| r.0.clone()).unwrap_or_else(|| goal.to_string());
         let mp = c.mpcat40.clone();
-        'rooms: for scale in [0.85f32, 0.7, 0.6] {
+        'rooms: for scale in [1.0f32, 0.85, 0.7, 0.6] {
             for &r in &by_area {
                 let room = space(r);
                 let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).map(|i| i.bounds).collect();
                 let mut shape = shape_for(goal, &mp);
                 shape.size = shape.size.map(|v| v * scale);
-                if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, shape }]).pop() {
+                if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, name: goal.to_string(), shape }]).pop() {
                     add_instance(&mut instances, &mut colors, &mut rng, &raw, Some(goal.to_string()), r, p.boxes);
                     break 'rooms;
                 }
@@ -215,6 +222,7 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         }
     }
     House {
+        generator_version: GENERATOR_VERSION,
         folder: format!("{index:05}-{id}"),
         split: house_split(index).to_string(),
         id,
@@ -312,20 +320,34 @@ fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vo
             }
         }
     }
+    // A dining room has its table and at least two chairs (the group the furnisher sets around it).
+    for (r, ty) in types.iter().enumerate() {
+        if *ty != "dining_room" {
+            continue;
+        }
+        for (cat, need) in [("table", 1), ("chair", 2)] {
+            let have = out.iter().filter(|o| o.0 == r && o.1 == cat).count();
+            for _ in have..need {
+                if let Some((raw, mp)) = pick_raw(rng, cat) {
+                    out.push((r, cat.to_string(), raw, mp));
+                }
+            }
+        }
+    }
     // Every house holds the six ObjectNav goals, in a room where they belong.
-    let home = [
-        ("bed", "bedroom"),
-        ("toilet", "bathroom"),
-        ("sofa", "living_room"),
-        ("tv_monitor", "living_room"),
-        ("chair", "dining_room"),
-        ("plant", "living_room"),
+    let home: [(&str, &[&str]); 6] = [
+        ("bed", &["bedroom"]),
+        ("toilet", &["bathroom"]),
+        ("sofa", &["living_room", "rec_room", "office", "bedroom"]),
+        ("tv_monitor", &["living_room", "rec_room", "bedroom", "office"]),
+        ("chair", &["dining_room", "kitchen", "office", "bedroom"]),
+        ("plant", &["living_room", "rec_room", "office", "hallway", "bedroom"]),
     ];
-    for (goal, room_type) in home {
+    for (goal, room_types) in home {
         if out.iter().any(|o| o.1 == goal) {
             continue;
         }
-        let r = types.iter().position(|t| *t == room_type).or_else(|| types.iter().position(|t| *t == "living_room")).unwrap_or(0);
+        let r = room_types.iter().find_map(|want| types.iter().position(|t| t == want)).unwrap_or(0);
         if let Some((raw, mp)) = pick_raw(rng, goal) {
             out.push((r, goal.to_string(), raw, mp));
         }

@@ -209,6 +209,9 @@ struct IRect {
 enum Link {
     Door,
     Open,
+    /// A door to an en-suite bathroom, cut at the end of the wall nearest the bedroom's own door
+    /// (so the far wall stays free for the bed).
+    EnSuite,
 }
 
 #[derive(Default)]
@@ -257,6 +260,7 @@ fn area(rng: &mut ChaCha8Rng, ty: &str, scale: f32) -> f32 {
 fn min_len(ty: &str) -> f32 {
     match ty {
         "bathroom" | "laundry" => 1.8,
+        "bedroom" => 2.9, // a bed and a lane beside it
         _ => MIN_ROOM,
     }
 }
@@ -329,6 +333,12 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
     for ty in ["living_room", "rec_room", "dining_room", "kitchen"] {
         column.extend(std::iter::repeat_n(ty, count(&left, ty)));
     }
+    // a home office sits off the living area as often as in the bedroom wing
+    let mut offices = count(&left, "office");
+    while offices > 0 && rng.random_bool(0.5) {
+        column.push("office");
+        offices -= 1;
+    }
     let garages = count(&left, "garage");
     let mut laundries = count(&left, "laundry");
     if garages > 0 && laundries > 0 {
@@ -348,7 +358,7 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
     }
     let mut bathrooms = count(&left, "bathroom");
     let mut singles: Vec<&'static str> = Vec::new();
-    singles.extend(std::iter::repeat_n("office", count(&left, "office")));
+    singles.extend(std::iter::repeat_n("office", offices));
     singles.extend(std::iter::repeat_n("laundry", laundries));
     // Bathrooms: en-suite with a bedroom, or off the corridor (the first one always, where there is one).
     if corridor > 0 && bathrooms > 0 {
@@ -387,15 +397,19 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
     let wc = rng.random_range(1.2..1.6f32);
     let hub_mode_fits = |d: f32, wb: f32| {
         let mut side = 0.0;
-        let mut top = 0.0;
-        for u in &units {
+        let mut ends = [0.0f32; 2];
+        'units: for u in &units {
             if side + u.len() <= d + 0.01 {
                 side += u.len();
-            } else if top + u.len().min(wb) <= wb + 0.01 {
-                top += u.len().min(wb);
-            } else {
-                return false;
+                continue;
             }
+            for e in &mut ends {
+                if *e + u.len().min(wb) <= wb + 0.01 {
+                    *e += u.len().min(wb);
+                    continue 'units;
+                }
+            }
+            return false;
         }
         true
     };
@@ -530,37 +544,44 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
             }
         }
     } else {
-        // around the hub: its free side, then above it
-        let (mut side, mut top) = (0i32, 0i32);
+        // around the hub: along its free side, then above and below it
         let z_off = if rng.random_bool(0.5) { 0 } else { di - q(units.iter().map(Unit::len).sum::<f32>()).min(di) };
+        let mut side = 0i32;
+        let mut rest = Vec::new();
         for u in &units {
-            let len = q(u.len());
-            let (mut ids, mut cursor) = (Vec::new(), 0);
-            let along_side = side + len <= di;
-            for (k, &(ty, rl)) in u.rooms.iter().enumerate() {
-                let li = if along_side { q(rl) } else { (q(rl) as f32 * (wbi as f32 / len.max(wbi) as f32)) as i32 }.max(q(min_len(ty)));
-                let rect = if along_side {
-                    let z = z_off + side + cursor;
-                    IRect { x0: xb, z0: z, x1: xb + dri, z1: z + li }
-                } else {
-                    IRect { x0: xa + top + cursor, z0: -dri, x1: xa + top + cursor + li, z1: 0 }
-                };
-                cursor += li;
-                ids.push(l.add(ty, rect));
-                if k == u.main() {
-                    l.links.push((l.hub, *ids.last().expect("just added"), Link::Door));
-                }
+            if side + q(u.len()) > di {
+                rest.push(u);
+                continue;
             }
+            let mut ids = Vec::new();
+            for &(ty, rl) in &u.rooms {
+                let z = z_off + side;
+                ids.push(l.add(ty, IRect { x0: xb, z0: z, x1: xb + dri, z1: z + q(rl) }));
+                side += q(rl);
+            }
+            l.links.push((l.hub, ids[u.main()], Link::Door));
             link_unit(&mut l, &ids, u.main());
-            if along_side {
-                side += cursor;
-            } else {
-                top += cursor;
-            }
         }
         // rounded lengths may run past the hub: it grows to the wing's end
         let hub = l.hub;
         l.rooms[hub].z1 = l.rooms[hub].z1.max(z_off + side);
+        let (hz0, hz1) = (l.rooms[hub].z0, l.rooms[hub].z1);
+        let mut ends = [0i32; 2];
+        for u in rest {
+            let len = q(u.len());
+            // squeezed to the hub's width, each room keeping its minimum
+            let e = if ends[0] + len.min(wbi) <= wbi || ends[0] <= ends[1] { 0 } else { 1 };
+            let mut ids = Vec::new();
+            for &(ty, rl) in &u.rooms {
+                let li = ((q(rl) as f32 * (wbi as f32 / len.max(wbi) as f32)) as i32).max(q(min_len(ty)));
+                let x0 = xa + ends[e];
+                let (z0, z1) = if e == 0 { (hz0 - dri, hz0) } else { (hz1, hz1 + dri) };
+                ids.push(l.add(ty, IRect { x0, z0, x1: x0 + li, z1 }));
+                ends[e] += li;
+            }
+            l.links.push((l.hub, ids[u.main()], Link::Door));
+            link_unit(&mut l, &ids, u.main());
+        }
     }
     l
 }
@@ -569,7 +590,7 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
 fn link_unit(l: &mut Layout, ids: &[usize], main: usize) {
     for (k, &id) in ids.iter().enumerate() {
         if k != main {
-            l.links.push((ids[main], id, Link::Door));
+            l.links.push((ids[main], id, Link::EnSuite));
         }
     }
 }
@@ -648,7 +669,7 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
     }
     // Doors: the rules' links, then whatever keeps every room reachable.
     let seg = |a: usize, b: usize| shared.iter().position(|s| (s.a, s.b) == (a.min(b), a.max(b)));
-    let fits = |k: usize, link: Link| f(shared[k].hi - shared[k].lo) >= if link == Link::Door { 1.35 } else { 1.0 };
+    let fits = |k: usize, link: Link| f(shared[k].hi - shared[k].lo) >= if link == Link::Open { 1.0 } else { 1.35 };
     let mut links: Vec<(usize, usize, Link)> = l.links.iter().copied().filter(|&(a, b, link)| seg(a, b).is_some_and(|k| fits(k, link))).collect();
     let n = l.rooms.len();
     loop {
@@ -671,11 +692,17 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         let s = &shared[k];
         let len = f(s.hi - s.lo);
         let (w, margin) = match link {
-            Link::Door => (rng.random_range(0.85..1.05f32).min(len - 0.5), 0.25),
+            Link::Door | Link::EnSuite => (rng.random_range(0.85..1.05f32).min(len - 0.5), 0.25),
             Link::Open => (rng.random_range(1.4..2.4f32).min(len - 0.2), 0.1),
         };
         let (lo, hi) = (f(s.lo) + margin + w / 2.0, f(s.hi) - margin - w / 2.0);
-        let c = if hi > lo { rng.random_range(lo..=hi) } else { 0.5 * (lo + hi) };
+        let mut c = if hi > lo { rng.random_range(lo..=hi) } else { 0.5 * (lo + hi) };
+        if link == Link::EnSuite {
+            if let Some(entry) = doors.iter().find(|d: &&Door| d.rooms.contains(&a)) {
+                let e = if s.along_x { entry.center[0] } else { entry.center[1] };
+                c = if (e - lo).abs() <= (e - hi).abs() { lo } else { hi };
+            }
+        }
         walls[k].openings.push((c - w / 2.0, c + w / 2.0));
         let center = if s.along_x { [c, f(s.at)] } else { [f(s.at), c] };
         doors.push(Door { rooms: [a, b], center, width: w, wall: k });

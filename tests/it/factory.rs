@@ -314,3 +314,32 @@ fn a_folder_generated_by_another_explorer_version_is_refused_on_resume() {
     std::fs::write(&cfg, &text).unwrap();
     generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
 }
+
+#[test]
+fn a_folder_of_procedural_houses_from_another_generator_version_is_refused_on_resume_and_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    let cfg = dir.path().join("config.json");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let current = format!("\"house_generator_version\": {}", ovexp::synth::GENERATOR_VERSION);
+    assert!(text.contains(&current), "config.json records the house generator version");
+    // A folder of version-1 houses (no version recorded) and one of a future version.
+    for old in [text.replace(&format!(",\n  {current}"), "").replace(&format!("{current},\n  "), ""), text.replace(&current, "\"house_generator_version\": 99")] {
+        assert_ne!(old, text);
+        std::fs::write(&cfg, &old).unwrap();
+        let e = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
+        assert!(e.contains("config.json") && e.contains("house generator version") && e.contains("new --out"), "{e}");
+    }
+    std::fs::write(&cfg, &text).unwrap();
+    // merge: a part whose manifest names another generator is refused, naming it
+    let other = tempfile::tempdir().unwrap();
+    generate(&job(other.path(), 1), Vocabulary::embedded()).unwrap();
+    let m = other.path().join("manifest.json");
+    let mt = std::fs::read_to_string(&m).unwrap();
+    let version = format!("house generator {}", ovexp::synth::GENERATOR_VERSION);
+    assert!(mt.contains(&version), "the manifest names the house generator");
+    std::fs::write(&m, mt.replace(&version, "house generator 1")).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let e = ovexp::factory::merge(&[dir.path().to_path_buf(), other.path().to_path_buf()], &out.path().join("m")).unwrap_err().to_string();
+    assert!(e.contains("manifest.json") && e.contains("cannot be merged"), "{e}");
+}
