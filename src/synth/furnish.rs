@@ -311,14 +311,21 @@ impl<'r, 'a> Furnishing<'r, 'a> {
         }
     }
 
-    /// A wall item on `side` spanning `a..a + w` along it, centred at height `center`.
-    fn try_wall(&mut self, side: Side, a: f32, w: f32, d: f32, h: f32, center: f32) -> Option<Aabb> {
+    /// A wall item on `side` spanning `a..a + w` along it, centred at height `center`. With
+    /// `front > 0` the floor that deep in front of it must be free and is kept free (a TV or
+    /// other goal is not hung behind a bed or a shelf, where no one could walk up to it).
+    #[allow(clippy::too_many_arguments)]
+    fn try_wall(&mut self, side: Side, a: f32, w: f32, d: f32, h: f32, center: f32, front: f32) -> Option<Aabb> {
         let r = self.room.interior;
+        let strip = wall_rect(&r, side, a, 0.0, a + w, front);
+        if front > 0.0 && self.floor.iter().any(|f| f.rect.overlaps(&strip)) {
+            return None;
+        }
         let y0 = (center - h / 2.0).max(0.05);
         let y1 = (y0 + h).min(self.room.height - 0.05);
         let (lo, hi) = if side < 2 { (r.x0, r.x1) } else { (r.z0, r.z1) };
         let (a, b) = (lo + a, lo + a + w);
-        if a < lo + 0.1 || b > hi - 0.1 {
+        if a < lo + 0.1 || b > hi - 0.1 || strip.width().min(strip.depth()) < 0.0 {
             return None;
         }
         // keep clear of door openings on this side
@@ -346,6 +353,9 @@ impl<'r, 'a> Furnishing<'r, 'a> {
         }
         self.wall_items.push((side, a, b, y0, y1));
         self.solids.push(bx);
+        if front > 0.0 {
+            self.keep_out.push(strip);
+        }
         Some(bx)
     }
 
@@ -379,7 +389,7 @@ fn sized(rng: &mut ChaCha8Rng, s: &Shape) -> (f32, f32, f32) {
 
 /// Places `requests` in `room` around the boxes in `existing` (furniture placed earlier): first
 /// the functional groups the room type calls for — bed with nightstands, lamps on them and pillows
-/// at its head; dining table with chairs around it facing it; sofa facing a wall TV; desk with its
+/// at its head; sofa facing a wall TV; dining table with chairs around it facing it; desk with its
 /// chair; kitchen, bathroom and laundry fixtures in runs along the walls — then every other object
 /// on its own (largest floor items first), small objects on the receptacles they belong on.
 /// Objects that do not fit are left out.
@@ -408,26 +418,38 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
         bed_group(rng, &mut st, &mut out, requests, bed, &ns, &lamps, &pillows);
         release(&mut used, &out, &[&[bed][..], &ns, &lamps, &pillows].concat());
     }
-    if matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
-        let table = pick(&mut used, &["table"], 1);
-        if let Some(&t) = table.first() {
-            let cap = if room.kind == "dining_room" { 8 } else { 4 };
-            let chairs = pick(&mut used, &["chair"], cap);
-            if !chairs.is_empty() {
-                dining_group(rng, &mut st, &mut out, requests, t, &chairs);
-            }
-            release(&mut used, &out, &[&table[..], &chairs].concat());
-        }
-    }
-    if let Some(&sofa) = pick(&mut used, &["sofa"], 1).first() {
-        let tv: Vec<usize> = pick(&mut used, &["tv_monitor"], 1).into_iter().filter(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. })).collect();
-        lounge_group(rng, &mut st, &mut out, requests, sofa, tv.first().copied());
-        release(&mut used, &out, &[&[sofa][..], &tv].concat());
+    // The room's own group first: a dining room's table before a sofa, elsewhere the sofa first.
+    let lounge = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
+    if let Some(&sofa) = pick(used, &["sofa"], 1).first() {
+        let tv: Vec<usize> = pick(used, &["tv_monitor"], 1).into_iter().filter(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. })).collect();
+        lounge_group(rng, st, out, requests, sofa, tv.first().copied());
+        release(used, out, &[&[sofa][..], &tv].concat());
         for i in 0..requests.len() {
             if requests[i].name == "tv_monitor" && !out.iter().any(|p| p.tag == requests[i].tag) {
                 used[i] = false;
             }
         }
+    }
+    };
+    let dining = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
+    if matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
+        let table = pick(used, &["table"], 1);
+        if let Some(&t) = table.first() {
+            let cap = if room.kind == "dining_room" { 8 } else { 4 };
+            let chairs = pick(used, &["chair"], cap);
+            if !chairs.is_empty() {
+                dining_group(rng, st, out, requests, t, &chairs);
+            }
+            release(used, out, &[&table[..], &chairs].concat());
+        }
+    }
+    };
+    if room.kind == "dining_room" {
+        dining(&mut used, &mut st, &mut out, rng);
+        lounge(&mut used, &mut st, &mut out, rng);
+    } else {
+        lounge(&mut used, &mut st, &mut out, rng);
+        dining(&mut used, &mut st, &mut out, rng);
     }
     if let Some(&desk) = pick(&mut used, &["desk"], 1).first() {
         let chair = pick(&mut used, &["chair"], 1);
@@ -471,7 +493,8 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
                         if len < w + 0.2 {
                             return None;
                         }
-                        st.try_wall(side, rng.random_range(0.1..=len - w - 0.1), w, d, h, center)
+                        let front = if req.name == "tv_monitor" { 0.6 } else { 0.0 };
+                        st.try_wall(side, rng.random_range(0.1..=len - w - 0.1), w, d, h, center, front)
                     })
                 })
                 .map(|b| {
@@ -593,9 +616,31 @@ fn dining_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
     let (tw, td, th) = sized(rng, &reqs[table].shape);
     let (cw, cd, ch) = sized(rng, &reqs[chairs[0]].shape);
     let gap = 0.08;
-    for attempt in 0..60 {
-        // fewer chairs on late attempts, never fewer than two
+    for attempt in 0..90 {
+        // fewer chairs on late attempts, never fewer than two; last, the table against a wall
+        // with the chairs along its free side (a breakfast nook)
         let n = if attempt < 30 { chairs.len() } else { chairs.len().min(2) };
+        if attempt >= 60 {
+            let side = rng.random_range(0..4usize);
+            let len = wall_len(&r, side);
+            if len < tw + 0.1 {
+                continue;
+            }
+            let a = rng.random_range(0.05..=len - tw - 0.05);
+            let mut pieces = vec![Piece { req: table, rect: wall_rect(&r, side, a, 0.02, a + tw, 0.02 + td), h: th, form: reqs[table].shape.form, back: 0 }];
+            let k = n.min(((tw / (cw + 0.1)).floor() as usize).max(1));
+            for (j, &c) in chairs.iter().take(k).enumerate() {
+                let slot = tw / k as f32;
+                let u0 = a + j as f32 * slot + (slot - cw) / 2.0;
+                let v0 = 0.02 + td + gap;
+                pieces.push(Piece { req: c, rect: wall_rect(&r, side, u0, v0, u0 + cw, v0 + cd), h: ch, form: Form::Chair, back: side ^ 1 });
+            }
+            if st.try_pieces(reqs, &pieces) {
+                st.commit(out, reqs, &pieces);
+                return;
+            }
+            continue;
+        }
         let along_x = rng.random_bool(0.5);
         let (w, d) = if along_x { (tw, td) } else { (td, tw) };
         let margin = cd + gap + 0.05;
@@ -659,7 +704,7 @@ fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
         }
         let Mount::Wall { center } = reqs[t].shape.mount else { unreachable!("filtered to wall TVs") };
         let c = a + sw / 2.0;
-        let found = [0.0f32, 0.3, -0.3, 0.6, -0.6].iter().find_map(|off| st.try_wall(side ^ 1, c + off - w / 2.0, w, d, h, center));
+        let found = [0.0f32, 0.3, -0.3, 0.6, -0.6].iter().find_map(|off| st.try_wall(side ^ 1, c + off - w / 2.0, w, d, h, center, 0.6));
         match found {
             Some(b) => {
                 st.commit(out, reqs, &piece);

@@ -198,9 +198,14 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
             add_instance(&mut instances, &mut colors, &mut rng, raw, Some(cat.clone()), r, boxes);
         }
     }
-    // A goal that did not fit where it was asked for goes to the roomiest room that takes it.
+    // A goal that did not fit where it was asked for goes to the room with the most free floor
+    // that takes it.
+    let free_floor = |r: usize| {
+        let used: f32 = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some() && i.bounds.min[1] <= 0.01).map(|i| (i.bounds.max[0] - i.bounds.min[0]) * (i.bounds.max[2] - i.bounds.min[2])).sum();
+        plan.rooms[r].area() - used
+    };
     let mut by_area: Vec<usize> = (0..plan.rooms.len()).collect();
-    by_area.sort_by(|&a, &b| plan.rooms[b].area().total_cmp(&plan.rooms[a].area()).then(a.cmp(&b)));
+    by_area.sort_by(|&a, &b| free_floor(b).total_cmp(&free_floor(a)).then(a.cmp(&b)));
     for goal in OBJECTNAV_GOALS {
         if instances.iter().any(|i| i.category.as_deref() == Some(goal)) {
             continue;
@@ -208,18 +213,32 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         let Some((_, c)) = vocab.find(goal) else { continue };
         let raw = c.raw_names.first().map(|r| r.0.clone()).unwrap_or_else(|| goal.to_string());
         let mp = c.mpcat40.clone();
-        'rooms: for scale in [1.0f32, 0.85, 0.7, 0.6] {
-            for &r in &by_area {
-                let room = space(r);
-                let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).map(|i| i.bounds).collect();
-                let mut shape = shape_for(goal, &mp);
-                shape.size = shape.size.map(|v| v * scale);
-                if let Some(p) = furnish::furnish(&mut rng, &room, &existing, &[Request { tag: 0, name: goal.to_string(), shape }]).pop() {
-                    add_instance(&mut instances, &mut colors, &mut rng, &raw, Some(goal.to_string()), r, p.boxes);
-                    break 'rooms;
-                }
+        let mut try_room = |instances: &mut Vec<InstanceInfo>, rng: &mut ChaCha8Rng, r: usize, scale: f32| {
+            let existing: Vec<Aabb> = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some()).map(|i| i.bounds).collect();
+            let mut shape = shape_for(goal, &mp);
+            shape.size = shape.size.map(|v| v * scale);
+            let placed = furnish::furnish(rng, &space(r), &existing, &[Request { tag: 0, name: goal.to_string(), shape }]).pop();
+            placed.map(|p| add_instance(instances, &mut colors, rng, &raw, Some(goal.to_string()), r, p.boxes)).is_some()
+        };
+        let placed = [1.0f32, 0.85, 0.7, 0.6].iter().any(|&scale| by_area.iter().any(|&r| try_room(&mut instances, &mut rng, r, scale)));
+        // Still no room for it (a small house packed full): take out the largest other piece of
+        // floor furniture, with what stands on it, from the fullest room and try there again.
+        let mut placed = placed;
+        for _ in 0..6 {
+            if placed {
+                break;
             }
+            let removable = |i: &InstanceInfo| i.bounds.min[1] <= 0.01 && i.category.as_deref().is_some_and(|c| !OBJECTNAV_GOALS.contains(&c));
+            let Some(r) = (0..plan.rooms.len()).max_by_key(|&r| instances.iter().filter(|i| i.region == r as i32 && removable(i)).count()) else { break };
+            let area = |b: &Aabb| (b.max[0] - b.min[0]) * (b.max[2] - b.min[2]);
+            let Some(k) = (0..instances.len()).filter(|&k| instances[k].region == r as i32 && removable(&instances[k])).max_by(|&a, &b| area(&instances[a].bounds).total_cmp(&area(&instances[b].bounds))) else { break };
+            let base = instances.remove(k).bounds;
+            instances.retain(|i| !(i.region == r as i32 && (i.bounds.min[1] - base.max[1]).abs() < 0.02 && i.bounds.min[0] >= base.min[0] - 1e-3 && i.bounds.max[0] <= base.max[0] + 1e-3 && i.bounds.min[2] >= base.min[2] - 1e-3 && i.bounds.max[2] <= base.max[2] + 1e-3));
+            placed = [1.0f32, 0.7].iter().any(|&scale| try_room(&mut instances, &mut rng, r, scale));
         }
+    }
+    for (i, inst) in instances.iter_mut().enumerate() {
+        inst.id = i as u16 + 1;
     }
     House {
         generator_version: GENERATOR_VERSION,
@@ -513,6 +532,46 @@ mod tests {
                 assert!(sep, "{}: {} and {} overlap", h.id, x.raw_name, y.raw_name);
             }
         }
+    }
+
+    /// Horizontal gap between two boxes (0 where they overlap).
+    fn gap(a: &Aabb, b: &Aabb) -> f32 {
+        let dx = (a.min[0] - b.max[0]).max(b.min[0] - a.max[0]).max(0.0);
+        let dz = (a.min[2] - b.max[2]).max(b.min[2] - a.max[2]).max(0.0);
+        (dx * dx + dz * dz).sqrt()
+    }
+
+    #[test]
+    fn furniture_groups_are_present_where_the_room_type_calls_for_them() {
+        let v = Vocabulary::embedded();
+        let (mut dining, mut beds_with_ns, mut ns_near, mut pillows, mut on_bed) = (0, 0, 0, 0, 0);
+        for i in 0..60 {
+            let h = generate(17, i, v);
+            let of = |r: i32, c: &str| -> Vec<&InstanceInfo> { h.instances.iter().filter(|x| x.region == r && x.category.as_deref() == Some(c)).collect() };
+            for room in &h.rooms {
+                let r = room.region;
+                if room.room_type == "dining_room" {
+                    dining += 1;
+                    let chairs = of(r, "chair");
+                    let grouped = of(r, "table").iter().any(|t| chairs.iter().filter(|c| gap(&t.bounds, &c.bounds) <= 1.0).count() >= 2);
+                    assert!(grouped, "house {i} ({}): dining room {r} has no table with two chairs within 1 m", h.id);
+                }
+                for bed in of(r, "bed") {
+                    let ns = of(r, "nightstand");
+                    if !ns.is_empty() {
+                        beds_with_ns += 1;
+                        ns_near += ns.iter().any(|n| gap(&bed.bounds, &n.bounds) <= 0.5) as usize;
+                    }
+                    for p in of(r, "pillow") {
+                        pillows += 1;
+                        on_bed += (gap(&bed.bounds, &p.bounds) == 0.0 && (p.bounds.min[1] - bed.bounds.max[1]).abs() < 0.05) as usize;
+                    }
+                }
+            }
+        }
+        assert!(dining >= 3, "only {dining} dining rooms in 60 houses");
+        assert!(ns_near * 10 >= beds_with_ns * 8, "{ns_near} of {beds_with_ns} beds have their nightstand beside them");
+        assert!(on_bed * 10 >= pillows * 6, "{on_bed} of {pillows} bedroom pillows lie on a bed");
     }
 
     #[test]

@@ -261,6 +261,7 @@ fn min_len(ty: &str) -> f32 {
     match ty {
         "bathroom" | "laundry" => 1.8,
         "bedroom" => 2.9, // a bed and a lane beside it
+        "dining_room" => 3.2, // a table with chairs on both sides
         _ => MIN_ROOM,
     }
 }
@@ -707,6 +708,10 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         let center = if s.along_x { [c, f(s.at)] } else { [f(s.at), c] };
         doors.push(Door { rooms: [a, b], center, width: w, wall: k });
     }
+    let (mut walls, remap) = merge_collinear(walls);
+    for d in &mut doors {
+        d.wall = remap[d.wall];
+    }
     for w in &mut walls {
         w.openings.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
@@ -718,6 +723,30 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         z1: rooms.iter().map(|r| r.z1).fold(0.0, f32::max),
     };
     Plan { footprint, rooms, types: l.types, entrance: l.hub, walls, doors }
+}
+
+/// Joins walls that continue each other on one line into one wall (the first one's room), so a
+/// wall's end meets only perpendicular walls; returns the walls and where each old one went.
+fn merge_collinear(walls: Vec<Wall>) -> (Vec<Wall>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..walls.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (p, q) = (&walls[a], &walls[b]);
+        p.along_x.cmp(&q.along_x).then(p.at.total_cmp(&q.at)).then(p.from.total_cmp(&q.from))
+    });
+    let mut out: Vec<Wall> = Vec::new();
+    let mut remap = vec![0; walls.len()];
+    for i in order {
+        let w = &walls[i];
+        match out.last_mut() {
+            Some(last) if last.along_x == w.along_x && (last.at - w.at).abs() < 1e-4 && (last.to - w.from).abs() < 1e-4 => {
+                last.to = w.to;
+                last.openings.extend(w.openings.iter().copied());
+            }
+            _ => out.push(w.clone()),
+        }
+        remap[i] = out.len() - 1;
+    }
+    (out, remap)
 }
 
 fn reachable(n: usize, from: usize, links: &[(usize, usize, Link)]) -> Vec<bool> {

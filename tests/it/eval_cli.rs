@@ -81,9 +81,9 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
         assert_eq!(row["offline"]["cases"], 3, "{row}");
         let (ap, chance) = (row["offline"]["average_precision"].as_f64().unwrap(), row["offline"]["chance_ap"].as_f64().unwrap());
         assert!((0.0..=1.0).contains(&ap) && (0.0..=1.0).contains(&chance), "{row}");
-        // Three cases may hold no positive cell for an unseen goal (then AP is 0 too); seen goals'
-        // targets come from the maps' own channels and always do here.
-        assert!(chance > 0.0 || (row["split"] == "unseen" && ap == 0.0), "{row}");
+        // Three cases may hold no positive cell inside the crop around the agent (a target can lie
+        // beyond it in a big house): then AP is 0 too.
+        assert!(chance > 0.0 || ap == 0.0, "{row}");
     }
     // --goals-not-in-view keeps only cases whose goal is not on the input map yet: never more
     // seen-goal cases than without it; --baselines-only scores no checkpoint

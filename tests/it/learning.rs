@@ -43,11 +43,11 @@ fn one_batch_is_overfit_far_below_its_start_and_the_base_rate_loss() {
     let out = tempfile::tempdir().unwrap();
     let mut cfg = config(data.path());
     cfg.optim.overfit_batches = Some(1);
-    cfg.optim.epochs = 300; // one step each: the same four samples, goals and crops
+    cfg.optim.epochs = 400; // one step each: the same four samples, goals and crops
     cfg.optim.weight_decay = 0.0;
     let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: None, progress: false, resume: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
-    assert_eq!(r.steps, 300);
+    assert_eq!(r.steps, 400);
     assert!(r.base_rate_loss > 0.0);
     // the last epochs' mean, not one step
     let m = metrics(out.path());
@@ -56,8 +56,8 @@ fn one_batch_is_overfit_far_below_its_start_and_the_base_rate_loss() {
     eprintln!("overfit: first {:.5} last {last:.5} base rate {:.5} floor {:.5}", r.first_loss, r.base_rate_loss, r.floor_loss);
     assert!(last <= 0.1 * r.first_loss, "one batch: loss {last:.5} > 10 % of its start {:.5}", r.first_loss);
     // Learning the base rate alone gets there. Soft targets cannot go below their entropy (the
-    // floor), so what is memorised is the gap from the base-rate loss down to the floor: 300
-    // steps close ~70 % of it (measured 69 %).
+    // floor), so what is memorised is the gap from the base-rate loss down to the floor: 400
+    // steps close ~75 % of it on the version-2 houses (300 steps closed 48 %; 69 % on version 1).
     let (excess, room) = (last - r.floor_loss, r.base_rate_loss - r.floor_loss);
     let closed = 1.0 - excess / room;
     assert!(room > 0.0 && closed >= 0.5, "one batch: loss {last:.5} closes {:.0} % of the gap from the base rate {:.5} to the floor {:.5} (first {:.5})", 100.0 * closed, r.base_rate_loss, r.floor_loss, r.first_loss);
