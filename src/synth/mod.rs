@@ -1,11 +1,12 @@
-//! Procedural HM3DSem-style houses (the embedded default scene source).
+//! Procedural HM3DSem-style houses (the embedded default scene source), generator version
+//! [`GENERATOR_VERSION`].
 //!
-//! A house is a single storey, 6–25 m across, with 3–14 rooms (bathroom, bedroom, kitchen, living
-//! room, dining room, office, hallway, laundry, rec room, garage), 2.5–3 m walls with door
-//! openings connecting every room, and furniture whose categories and counts per room type are
-//! sampled from HM3DSem v0.2 region statistics (`datasets/vocab/room_object_stats.tsv`, derived by
-//! `scripts/derive_vocab.py`), so co-occurrence is realistic. Each house is written in HM3DSem
-//! format — `<split>/NNNNN-<id>/<id>.semantic.glb` (texture-encoded instance colours) and
+//! A house is a single storey of at most 25 m across whose rooms are one HM3DSem scene's room mix
+//! ([`plan::sample_mix`]), laid out in zones with doors by adjacency rules ([`plan`]), with
+//! 2.5–3 m walls and furniture in functional groups ([`furnish`]) whose categories and counts per
+//! room type are sampled from HM3DSem v0.2 region statistics (`datasets/vocab/room_object_stats.tsv`,
+//! derived by `scripts/derive_vocab.py`), so co-occurrence is realistic. Each house is written in
+//! HM3DSem format — `<split>/NNNNN-<id>/<id>.semantic.glb` (texture-encoded instance colours) and
 //! `<id>.semantic.txt` — plus a `<id>.layout.json` sidecar, so the real reader ingests it.
 //! The same seed gives byte-identical files.
 
