@@ -207,6 +207,17 @@ fn wall_len(r: &Rect, side: Side) -> f32 {
     if side < 2 { r.width() } else { r.depth() }
 }
 
+/// A random spot for a piece `w` wide backed against a random wall, with `lo` and `hi` metres
+/// kept free beside it (nightstands): the side and the piece's start along the wall.
+fn wall_spot(rng: &mut ChaCha8Rng, r: &Rect, w: f32, lo: f32, hi: f32) -> Option<(Side, f32)> {
+    let side = rng.random_range(0..4usize);
+    let len = wall_len(r, side);
+    if len < w + lo + hi + 0.1 {
+        return None;
+    }
+    Some((side, rng.random_range(0.05 + lo..=len - w - hi - 0.05)))
+}
+
 /// Surfaces a small object is put on first, by category (then any support).
 fn receptacles(name: &str) -> &'static [&'static str] {
     match name {
@@ -566,14 +577,9 @@ fn bed_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>
     for attempt in 0..60 {
         // late attempts drop the nightstands: a bed alone fits more rooms
         let k = if attempt < 40 { ns.len() } else { 0 };
-        let side = rng.random_range(0..4usize);
-        let len = wall_len(&r, side);
         let left = if k > 0 { nsz[0].0 + 0.05 } else { 0.0 };
         let right = if k > 1 { nsz[1].0 + 0.05 } else { 0.0 };
-        if len < bw + left + right + 0.1 {
-            continue;
-        }
-        let a = rng.random_range(0.05 + left..=len - bw - right - 0.05);
+        let Some((side, a)) = wall_spot(rng, &r, bw, left, right) else { continue };
         let mut pieces = vec![Piece { req: bed, rect: wall_rect(&r, side, a, 0.02, a + bw, 0.02 + bl), h: bh, form: reqs[bed].shape.form, back: side }];
         for j in 0..k {
             let (w, d, h) = nsz[j];
@@ -621,12 +627,7 @@ fn dining_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
         // with the chairs along its free side (a breakfast nook)
         let n = if attempt < 30 { chairs.len() } else { chairs.len().min(2) };
         if attempt >= 60 {
-            let side = rng.random_range(0..4usize);
-            let len = wall_len(&r, side);
-            if len < tw + 0.1 {
-                continue;
-            }
-            let a = rng.random_range(0.05..=len - tw - 0.05);
+            let Some((side, a)) = wall_spot(rng, &r, tw, 0.0, 0.0) else { continue };
             let mut pieces = vec![Piece { req: table, rect: wall_rect(&r, side, a, 0.02, a + tw, 0.02 + td), h: th, form: reqs[table].shape.form, back: 0 }];
             let k = n.min(((tw / (cw + 0.1)).floor() as usize).max(1));
             for (j, &c) in chairs.iter().take(k).enumerate() {
@@ -684,12 +685,7 @@ fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
     let (sw, sd, sh) = sized(rng, &reqs[sofa].shape);
     let tv_size = tv.map(|t| sized(rng, &reqs[t].shape));
     for attempt in 0..50 {
-        let side = rng.random_range(0..4usize);
-        let len = wall_len(&r, side);
-        if len < sw + 0.1 {
-            continue;
-        }
-        let a = rng.random_range(0.05..=len - sw - 0.05);
+        let Some((side, a)) = wall_spot(rng, &r, sw, 0.0, 0.0) else { continue };
         let piece = [Piece { req: sofa, rect: wall_rect(&r, side, a, 0.02, a + sw, 0.02 + sd), h: sh, form: reqs[sofa].shape.form, back: side }];
         // the TV must fit on the opposite wall in front of the sofa (late attempts: the sofa alone)
         let (Some(t), Some((w, d, h))) = (tv, tv_size) else {
@@ -728,12 +724,7 @@ fn desk_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement
     let (dw, dd, dh) = sized(rng, &reqs[desk].shape);
     let csz = chair.map(|c| sized(rng, &reqs[c].shape));
     for attempt in 0..50 {
-        let side = rng.random_range(0..4usize);
-        let len = wall_len(&r, side);
-        if len < dw + 0.1 {
-            continue;
-        }
-        let a = rng.random_range(0.05..=len - dw - 0.05);
+        let Some((side, a)) = wall_spot(rng, &r, dw, 0.0, 0.0) else { continue };
         let mut pieces = vec![Piece { req: desk, rect: wall_rect(&r, side, a, 0.02, a + dw, 0.02 + dd), h: dh, form: reqs[desk].shape.form, back: side }];
         if let (Some(c), Some((cw, cd, ch)), true) = (chair, csz, attempt < 35) {
             let u0 = a + (dw - cw) / 2.0;
@@ -792,12 +783,7 @@ fn place_floor(rng: &mut ChaCha8Rng, st: &mut Furnishing, req: &Request, w: f32,
     for _ in 0..40 {
         let rect = if backed {
             // back against a random wall; depth axis perpendicular to it
-            let side = rng.random_range(0..4);
-            let len = wall_len(&r, side);
-            if len < w + 0.1 {
-                continue;
-            }
-            let a = rng.random_range(0.05..=len - w - 0.05);
+            let Some((side, a)) = wall_spot(rng, &r, w, 0.0, 0.0) else { continue };
             wall_rect(&r, side, a, 0.02, a + w, 0.02 + d)
         } else {
             let (ww, dd) = if rng.random_bool(0.5) { (w, d) } else { (d, w) };

@@ -296,41 +296,34 @@ fn a_bad_scene_is_reported_and_skipped_and_bad_configs_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("stepz"));
 }
 
+/// Generates a folder, then checks that resuming it is refused when config.json records version
+/// `key` as missing (an older build) or 99, with an error naming config.json and `phrase`.
+fn refuses_other_versions_on_resume(dir: &Path, key: &str, current: u32, phrase: &str) {
+    generate(&job(dir, 1), Vocabulary::embedded()).unwrap();
+    let cfg = dir.join("config.json");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let current = format!("\"{key}\": {current}");
+    assert!(text.contains(&current), "config.json records {key}");
+    for old in [text.replace(&format!(",\n  {current}"), "").replace(&format!("{current},\n  "), ""), text.replace(&current, &format!("\"{key}\": 99"))] {
+        assert_ne!(old, text);
+        std::fs::write(&cfg, &old).unwrap();
+        let e = generate(&job(dir, 1), Vocabulary::embedded()).unwrap_err().to_string();
+        assert!(e.contains("config.json") && e.contains(phrase) && e.contains("new --out"), "{e}");
+    }
+    std::fs::write(&cfg, &text).unwrap();
+    generate(&job(dir, 1), Vocabulary::embedded()).unwrap();
+}
+
 #[test]
 fn a_folder_generated_by_another_explorer_version_is_refused_on_resume() {
     let dir = tempfile::tempdir().unwrap();
-    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
-    let cfg = dir.path().join("config.json");
-    let text = std::fs::read_to_string(&cfg).unwrap();
-    let current = format!("\"explorer_version\": {}", ovexp::plan::EXPLORER_VERSION);
-    assert!(text.contains(&current), "config.json records the explorer version");
-    // A folder of the old explorer (no version recorded) and one of a future version.
-    for old in [text.replace(&format!(",\n  {current}"), "").replace(&format!("{current},\n  "), ""), text.replace(&current, "\"explorer_version\": 99")] {
-        assert_ne!(old, text);
-        std::fs::write(&cfg, &old).unwrap();
-        let e = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
-        assert!(e.contains("config.json") && e.contains("explorer version") && e.contains("new --out"), "{e}");
-    }
-    std::fs::write(&cfg, &text).unwrap();
-    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
+    refuses_other_versions_on_resume(dir.path(), "explorer_version", ovexp::plan::EXPLORER_VERSION, "explorer version");
 }
 
 #[test]
 fn a_folder_of_procedural_houses_from_another_generator_version_is_refused_on_resume_and_merge() {
     let dir = tempfile::tempdir().unwrap();
-    generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap();
-    let cfg = dir.path().join("config.json");
-    let text = std::fs::read_to_string(&cfg).unwrap();
-    let current = format!("\"house_generator_version\": {}", ovexp::synth::GENERATOR_VERSION);
-    assert!(text.contains(&current), "config.json records the house generator version");
-    // A folder of version-1 houses (no version recorded) and one of a future version.
-    for old in [text.replace(&format!(",\n  {current}"), "").replace(&format!("{current},\n  "), ""), text.replace(&current, "\"house_generator_version\": 99")] {
-        assert_ne!(old, text);
-        std::fs::write(&cfg, &old).unwrap();
-        let e = generate(&job(dir.path(), 1), Vocabulary::embedded()).unwrap_err().to_string();
-        assert!(e.contains("config.json") && e.contains("house generator version") && e.contains("new --out"), "{e}");
-    }
-    std::fs::write(&cfg, &text).unwrap();
+    refuses_other_versions_on_resume(dir.path(), "house_generator_version", ovexp::synth::GENERATOR_VERSION, "house generator version");
     // merge: a part whose manifest names another generator is refused, naming it
     let other = tempfile::tempdir().unwrap();
     generate(&job(other.path(), 1), Vocabulary::embedded()).unwrap();
