@@ -7,7 +7,7 @@
 //!   difference of the presence rate (fraction of rooms of a type holding the category) over the
 //!   (type, category) pairs HM3DSem has at ≥ 10 %;
 //! - furniture groups: chairs within 1 m of a table, nightstands within 0.5 m of a bed, desks with a
-//!   chair within 0.5 m, pillows lying on a bed or sofa, books on a shelf or rack, and sofas facing a
+//!   chair within 0.5 m, sofas with a table within 0.6 m (a coffee table), pillows lying on a bed or sofa, books on a shelf or rack, and sofas facing a
 //!   TV in their room (the TV within 30° of the direction away from the sofa's wall);
 //! - adjacency: bathrooms whose every door leads to a hallway or bedroom, and houses with a kitchen
 //!   and a dining room where the two share a door.
@@ -172,7 +172,7 @@ fn main() {
         let config = serde_json::json!({"what": what, "relation": relation, "instances": total, "houses": n, "seed": seed});
         common::figure("synth.group_fraction", config, &[k as f64 / total.max(1) as f64], "fraction", 1, "cpu");
     };
-    for (what, of, within) in [("chair", "table", 1.0f32), ("nightstand", "bed", 0.5), ("desk", "chair", 0.5)] {
+    for (what, of, within) in [("chair", "table", 1.0f32), ("nightstand", "bed", 0.5), ("desk", "chair", 0.5), ("sofa", "table", 0.6)] {
         fraction(what, serde_json::json!({"near": of, "within_m": within}), near(&houses, what, of, within));
     }
     fraction("pillow", serde_json::json!({"on": ["bed", "sofa"]}), resting_on(&houses, &["pillow"], &["bed", "sofa"]));

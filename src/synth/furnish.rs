@@ -4,7 +4,8 @@
 //! wall TVs centred at ~1.2 m, ceiling lamps under the ceiling). Pieces are placed in functional
 //! groups first, oriented to a wall and to each other as in ProcTHOR's asset groups: a bed with its
 //! headboard to the wall, nightstands flanking it, lamps on them and pillows at its head; a dining
-//! table with chairs around it facing it; a sofa with the TV on the opposite wall; a desk with its
+//! table with chairs around it facing it; a sofa with a coffee table in front of it and the TV on the
+//! opposite wall; a desk with its
 //! chair; kitchen, bathroom and laundry fixtures side by side along the walls. Small objects go on
 //! the receptacles real homes put them on (books on shelves, lamps on nightstands, towels on towel
 //! bars). Floor furniture never overlaps, keeps door openings clear, and is only accepted if every
@@ -400,7 +401,8 @@ fn sized(rng: &mut ChaCha8Rng, s: &Shape) -> (f32, f32, f32) {
 
 /// Places `requests` in `room` around the boxes in `existing` (furniture placed earlier): first
 /// the functional groups the room type calls for — bed with nightstands, lamps on them and pillows
-/// at its head; sofa facing a wall TV; dining table with chairs around it facing it; desk with its
+/// at its head; sofa with a coffee table in front and a wall TV facing it; dining table with chairs
+/// around it facing it; desk with its
 /// chair; kitchen, bathroom and laundry fixtures in runs along the walls — then every other object
 /// on its own (largest floor items first), small objects on the receptacles they belong on.
 /// Objects that do not fit are left out.
@@ -433,8 +435,9 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
     let lounge = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
     if let Some(&sofa) = pick(used, &["sofa"], 1).first() {
         let tv: Vec<usize> = pick(used, &["tv_monitor"], 1).into_iter().filter(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. })).collect();
-        lounge_group(rng, st, out, requests, sofa, tv.first().copied());
-        release(used, out, &[&[sofa][..], &tv].concat());
+        let coffee = if matches!(room.kind, "living_room" | "rec_room") { pick(used, &["table"], 1) } else { Vec::new() };
+        lounge_group(rng, st, out, requests, sofa, tv.first().copied(), coffee.first().copied());
+        release(used, out, &[&[sofa][..], &tv, &coffee].concat());
         for i in 0..requests.len() {
             if requests[i].name == "tv_monitor" && !out.iter().any(|p| p.tag == requests[i].tag) {
                 used[i] = false;
@@ -680,22 +683,28 @@ fn dining_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
 }
 
 /// A sofa against a wall with the TV on the opposite wall facing it.
-fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], sofa: usize, tv: Option<usize>) {
+fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placement>, reqs: &[Request], sofa: usize, tv: Option<usize>, coffee: Option<usize>) {
     let r = st.room.interior;
     let (sw, sd, sh) = sized(rng, &reqs[sofa].shape);
     let tv_size = tv.map(|t| sized(rng, &reqs[t].shape));
+    // a coffee table: low, about half the sofa's width, 0.4 m in front of it
+    let coffee_size = coffee.map(|_| ((0.55 * sw).clamp(0.8, 1.2), rng.random_range(0.5..0.65f32), rng.random_range(0.4..0.48f32)));
     for attempt in 0..50 {
         let Some((side, a)) = wall_spot(rng, &r, sw, 0.0, 0.0) else { continue };
-        let piece = [Piece { req: sofa, rect: wall_rect(&r, side, a, 0.02, a + sw, 0.02 + sd), h: sh, form: reqs[sofa].shape.form, back: side }];
+        let mut pieces = vec![Piece { req: sofa, rect: wall_rect(&r, side, a, 0.02, a + sw, 0.02 + sd), h: sh, form: reqs[sofa].shape.form, back: side }];
+        if let (Some(c), Some((cw, cd, ch)), true) = (coffee, coffee_size, attempt < 25) {
+            let (u0, v0) = (a + (sw - cw) / 2.0, 0.02 + sd + 0.4);
+            pieces.push(Piece { req: c, rect: wall_rect(&r, side, u0, v0, u0 + cw, v0 + cd), h: ch, form: Form::Table, back: side });
+        }
         // the TV must fit on the opposite wall in front of the sofa (late attempts: the sofa alone)
         let (Some(t), Some((w, d, h))) = (tv, tv_size) else {
-            if st.try_pieces(reqs, &piece) {
-                st.commit(out, reqs, &piece);
+            if st.try_pieces(reqs, &pieces) {
+                st.commit(out, reqs, &pieces);
                 return;
             }
             continue;
         };
-        if !st.try_pieces(reqs, &piece) {
+        if !st.try_pieces(reqs, &pieces) {
             continue;
         }
         let Mount::Wall { center } = reqs[t].shape.mount else { unreachable!("filtered to wall TVs") };
@@ -703,17 +712,15 @@ fn lounge_group(rng: &mut ChaCha8Rng, st: &mut Furnishing, out: &mut Vec<Placeme
         let found = [0.0f32, 0.3, -0.3, 0.6, -0.6].iter().find_map(|off| st.try_wall(side ^ 1, c + off - w / 2.0, w, d, h, center, 0.6));
         match found {
             Some(b) => {
-                st.commit(out, reqs, &piece);
+                st.commit(out, reqs, &pieces);
                 out.push(Placement { tag: reqs[t].tag, boxes: vec![b] });
                 return;
             }
             None if attempt >= 35 => {
-                st.commit(out, reqs, &piece);
+                st.commit(out, reqs, &pieces);
                 return;
             }
-            None => {
-                st.floor.pop();
-            }
+            None => st.floor.truncate(st.floor.len() - pieces.len()),
         }
     }
 }
