@@ -38,13 +38,6 @@ fn hm3dsem_counts() -> BTreeMap<String, (f64, [f64; 5])> {
         .collect()
 }
 
-/// Horizontal (x–z) gap between two boxes, 0 where they overlap.
-fn gap(a: &Aabb, b: &Aabb) -> f32 {
-    let dx = (a.min[0] - b.max[0]).max(b.min[0] - a.max[0]).max(0.0);
-    let dz = (a.min[2] - b.max[2]).max(b.min[2] - a.max[2]).max(0.0);
-    (dx * dx + dz * dz).sqrt()
-}
-
 /// (near, total): instances of `what` within `within` metres of an instance of `of`.
 fn near(houses: &[House], what: &str, of: &str, within: f32) -> (usize, usize) {
     let mut counts = (0, 0);
@@ -52,7 +45,7 @@ fn near(houses: &[House], what: &str, of: &str, within: f32) -> (usize, usize) {
         let anchors: Vec<&Aabb> = h.instances.iter().filter(|i| i.category.as_deref() == Some(of)).map(|i| &i.bounds).collect();
         for i in h.instances.iter().filter(|i| i.category.as_deref() == Some(what)) {
             counts.1 += 1;
-            if anchors.iter().any(|a| gap(a, &i.bounds) <= within) {
+            if anchors.iter().any(|a| a.floor_gap(&i.bounds) <= within) {
                 counts.0 += 1;
             }
         }
@@ -68,7 +61,7 @@ fn resting_on(houses: &[House], what: &[&str], on: &[&str]) -> (usize, usize) {
         for i in h.instances.iter().filter(|i| i.category.as_deref().is_some_and(|c| what.contains(&c))) {
             counts.1 += 1;
             let b = &i.bounds;
-            if bases.iter().any(|s| gap(s, b) == 0.0 && (b.min[1] - s.max[1]).abs() < 0.05) {
+            if bases.iter().any(|s| s.floor_gap(b) == 0.0 && (b.min[1] - s.max[1]).abs() < 0.05) {
                 counts.0 += 1;
             }
         }

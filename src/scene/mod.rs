@@ -46,6 +46,18 @@ impl Aabb {
     pub fn extent(&self) -> [f32; 3] {
         [0, 1, 2].map(|k| self.max[k] - self.min[k])
     }
+
+    /// Area of the footprint in the floor plane (x–z).
+    pub fn floor_area(&self) -> f32 {
+        (self.max[0] - self.min[0]) * (self.max[2] - self.min[2])
+    }
+
+    /// Horizontal (x–z) gap to another box, 0 where their footprints overlap or touch.
+    pub fn floor_gap(&self, o: &Aabb) -> f32 {
+        let dx = (self.min[0] - o.max[0]).max(o.min[0] - self.max[0]).max(0.0);
+        let dz = (self.min[2] - o.max[2]).max(o.min[2] - self.max[2]).max(0.0);
+        (dx * dx + dz * dz).sqrt()
+    }
 }
 
 /// One object instance of a scene.

@@ -5,10 +5,9 @@
 //! groups first, oriented to a wall and to each other as in ProcTHOR's asset groups: a bed with its
 //! headboard to the wall, nightstands flanking it, lamps on them and pillows at its head; a dining
 //! table with chairs around it facing it; a sofa with a coffee table in front of it and the TV on the
-//! opposite wall; a desk with its
-//! chair; kitchen, bathroom and laundry fixtures side by side along the walls. Small objects go on
-//! the receptacles real homes put them on (books on shelves, lamps on nightstands, towels on towel
-//! bars). Floor furniture never overlaps, keeps door openings clear, and is only accepted if every
+//! opposite wall; a desk with its chair; kitchen, bathroom and laundry fixtures side by side along
+//! the walls. Small objects go on the receptacles real homes put them on (books on shelves, lamps
+//! on nightstands, towels on towel bars). Floor furniture never overlaps, keeps door openings clear, and is only accepted if every
 //! door of the room stays connected with 0.6 m lanes and every piece can still be walked up to.
 
 use rand::RngExt;
@@ -402,8 +401,8 @@ fn sized(rng: &mut ChaCha8Rng, s: &Shape) -> (f32, f32, f32) {
 /// Places `requests` in `room` around the boxes in `existing` (furniture placed earlier): first
 /// the functional groups the room type calls for — bed with nightstands, lamps on them and pillows
 /// at its head; sofa with a coffee table in front and a wall TV facing it; dining table with chairs
-/// around it facing it; desk with its
-/// chair; kitchen, bathroom and laundry fixtures in runs along the walls — then every other object
+/// around it facing it; desk with its chair; kitchen, bathroom and laundry fixtures in runs along
+/// the walls — then every other object
 /// on its own (largest floor items first), small objects on the receptacles they belong on.
 /// Objects that do not fit are left out.
 pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], requests: &[Request]) -> Vec<Placement> {
@@ -433,30 +432,25 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
     }
     // The room's own group first: a dining room's table before a sofa, elsewhere the sofa first.
     let lounge = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
-    if let Some(&sofa) = pick(used, &["sofa"], 1).first() {
-        let tv: Vec<usize> = pick(used, &["tv_monitor"], 1).into_iter().filter(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. })).collect();
+        let Some(&sofa) = pick(used, &["sofa"], 1).first() else { return };
+        // only a wall TV can face the sofa; a TV on a stand goes on its own
+        let tvs = pick(used, &["tv_monitor"], 1);
+        let tv = tvs.iter().copied().find(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. }));
         let coffee = if matches!(room.kind, "living_room" | "rec_room") { pick(used, &["table"], 1) } else { Vec::new() };
-        lounge_group(rng, st, out, requests, sofa, tv.first().copied(), coffee.first().copied());
-        release(used, out, &[&[sofa][..], &tv, &coffee].concat());
-        for i in 0..requests.len() {
-            if requests[i].name == "tv_monitor" && !out.iter().any(|p| p.tag == requests[i].tag) {
-                used[i] = false;
-            }
-        }
-    }
+        lounge_group(rng, st, out, requests, sofa, tv, coffee.first().copied());
+        release(used, out, &[&[sofa][..], &tvs, &coffee].concat());
     };
     let dining = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
-    if matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
-        let table = pick(used, &["table"], 1);
-        if let Some(&t) = table.first() {
-            let cap = if room.kind == "dining_room" { 8 } else { 4 };
-            let chairs = pick(used, &["chair"], cap);
-            if !chairs.is_empty() {
-                dining_group(rng, st, out, requests, t, &chairs);
-            }
-            release(used, out, &[&table[..], &chairs].concat());
+        if !matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
+            return;
         }
-    }
+        let table = pick(used, &["table"], 1);
+        let Some(&t) = table.first() else { return };
+        let chairs = pick(used, &["chair"], if room.kind == "dining_room" { 8 } else { 4 });
+        if !chairs.is_empty() {
+            dining_group(rng, st, out, requests, t, &chairs);
+        }
+        release(used, out, &[&table[..], &chairs].concat());
     };
     if room.kind == "dining_room" {
         dining(&mut used, &mut st, &mut out, rng);

@@ -202,7 +202,7 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
     // A goal that did not fit where it was asked for goes to the room with the most free floor
     // that takes it.
     let free_floor = |r: usize| {
-        let used: f32 = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some() && i.bounds.min[1] <= 0.01).map(|i| (i.bounds.max[0] - i.bounds.min[0]) * (i.bounds.max[2] - i.bounds.min[2])).sum();
+        let used: f32 = instances.iter().filter(|i| i.region == r as i32 && i.category.is_some() && i.bounds.min[1] <= 0.01).map(|i| i.bounds.floor_area()).sum();
         plan.rooms[r].area() - used
     };
     let mut by_area: Vec<usize> = (0..plan.rooms.len()).collect();
@@ -221,18 +221,16 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
             let placed = furnish::furnish(rng, &space(r), &existing, &[Request { tag: 0, name: goal.to_string(), shape }]).pop();
             placed.map(|p| add_instance(instances, &mut colors, rng, &raw, Some(goal.to_string()), r, p.boxes)).is_some()
         };
-        let placed = [1.0f32, 0.85, 0.7, 0.6].iter().any(|&scale| by_area.iter().any(|&r| try_room(&mut instances, &mut rng, r, scale)));
+        let mut placed = [1.0f32, 0.85, 0.7, 0.6].iter().any(|&scale| by_area.iter().any(|&r| try_room(&mut instances, &mut rng, r, scale)));
         // Still no room for it (a small house packed full): take out the largest other piece of
         // floor furniture, with what stands on it, from the fullest room and try there again.
-        let mut placed = placed;
         for _ in 0..6 {
             if placed {
                 break;
             }
             let removable = |i: &InstanceInfo| i.bounds.min[1] <= 0.01 && i.category.as_deref().is_some_and(|c| !OBJECTNAV_GOALS.contains(&c));
             let Some(r) = (0..plan.rooms.len()).max_by_key(|&r| instances.iter().filter(|i| i.region == r as i32 && removable(i)).count()) else { break };
-            let area = |b: &Aabb| (b.max[0] - b.min[0]) * (b.max[2] - b.min[2]);
-            let Some(k) = (0..instances.len()).filter(|&k| instances[k].region == r as i32 && removable(&instances[k])).max_by(|&a, &b| area(&instances[a].bounds).total_cmp(&area(&instances[b].bounds))) else { break };
+            let Some(k) = (0..instances.len()).filter(|&k| instances[k].region == r as i32 && removable(&instances[k])).max_by(|&a, &b| instances[a].bounds.floor_area().total_cmp(&instances[b].bounds.floor_area())) else { break };
             let base = instances.remove(k).bounds;
             instances.retain(|i| !(i.region == r as i32 && (i.bounds.min[1] - base.max[1]).abs() < 0.02 && i.bounds.min[0] >= base.min[0] - 1e-3 && i.bounds.max[0] <= base.max[0] + 1e-3 && i.bounds.min[2] >= base.min[2] - 1e-3 && i.bounds.max[2] <= base.max[2] + 1e-3));
             placed = [1.0f32, 0.7].iter().any(|&scale| try_room(&mut instances, &mut rng, r, scale));
@@ -535,13 +533,6 @@ mod tests {
         }
     }
 
-    /// Horizontal gap between two boxes (0 where they overlap).
-    fn gap(a: &Aabb, b: &Aabb) -> f32 {
-        let dx = (a.min[0] - b.max[0]).max(b.min[0] - a.max[0]).max(0.0);
-        let dz = (a.min[2] - b.max[2]).max(b.min[2] - a.max[2]).max(0.0);
-        (dx * dx + dz * dz).sqrt()
-    }
-
     #[test]
     fn furniture_groups_are_present_where_the_room_type_calls_for_them() {
         let v = Vocabulary::embedded();
@@ -554,18 +545,18 @@ mod tests {
                 if room.room_type == "dining_room" {
                     dining += 1;
                     let chairs = of(r, "chair");
-                    let grouped = of(r, "table").iter().any(|t| chairs.iter().filter(|c| gap(&t.bounds, &c.bounds) <= 1.0).count() >= 2);
+                    let grouped = of(r, "table").iter().any(|t| chairs.iter().filter(|c| t.bounds.floor_gap(&c.bounds) <= 1.0).count() >= 2);
                     assert!(grouped, "house {i} ({}): dining room {r} has no table with two chairs within 1 m", h.id);
                 }
                 for bed in of(r, "bed") {
                     let ns = of(r, "nightstand");
                     if !ns.is_empty() {
                         beds_with_ns += 1;
-                        ns_near += ns.iter().any(|n| gap(&bed.bounds, &n.bounds) <= 0.5) as usize;
+                        ns_near += ns.iter().any(|n| bed.bounds.floor_gap(&n.bounds) <= 0.5) as usize;
                     }
                     for p in of(r, "pillow") {
                         pillows += 1;
-                        on_bed += (gap(&bed.bounds, &p.bounds) == 0.0 && (p.bounds.min[1] - bed.bounds.max[1]).abs() < 0.05) as usize;
+                        on_bed += (bed.bounds.floor_gap(&p.bounds) == 0.0 && (p.bounds.min[1] - bed.bounds.max[1]).abs() < 0.05) as usize;
                     }
                 }
             }
