@@ -84,8 +84,8 @@ enum Command {
         /// A checkpoint to drive the agent (default: --policy).
         #[arg(long)]
         checkpoint: Option<PathBuf>,
-        /// Baseline policy without a checkpoint.
-        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random", "cooccurrence"])]
+        /// Baseline policy without a checkpoint (ground_truth: Eq. 6 on the goal's true cells).
+        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random", "cooccurrence", "ground_truth"])]
         policy: String,
         /// Free-text goal for the checkpoint, embedded with --encoder and --weights.
         #[arg(long, requires = "weights", conflicts_with = "goal_vector")]

@@ -311,7 +311,16 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
     let run_nav = |policy: &GoalPolicy, goal_of: GoalOf, keep: usize| -> Result<Vec<NavResult>> {
-        episodes.par_iter().enumerate().map(|(i, (wi, e))| Ok(nav::run_episode(&worlds[*wi], e, policy, &goal_of(&e.goal_name)?, &job.nav, job.seed, i < keep))).collect()
+        episodes
+            .par_iter()
+            .enumerate()
+            .map(|(i, (wi, e))| {
+                let w = &worlds[*wi];
+                // the oracle's goal input is where the goal truly is; the others' the goal's name
+                let goal = if matches!(policy, GoalPolicy::Oracle) { w.goal_points(e.goal).into_iter().flat_map(|(x, z)| [x, z]).collect() } else { goal_of(&e.goal_name)? };
+                Ok(nav::run_episode(w, e, policy, &goal, &job.nav, job.seed, i < keep))
+            })
+            .collect()
     };
     let mut rows = Vec::new();
     let mut results: Vec<NavResult> = Vec::new();
@@ -349,7 +358,11 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             eprintln!("eval: {method} done ({:.1} s)", t0.elapsed().as_secs_f64());
         }
     }
-    summarise(&mut rows, "ground_truth", None, &[], &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, crop)?);
+    // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
+    let oracle_nav = run_nav(&GoalPolicy::Oracle, &|_: &str| Ok(Vec::new()), 0)?;
+    n_episodes += oracle_nav.len();
+    summarise(&mut rows, "ground_truth", None, &oracle_nav, &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, crop)?);
+    results.extend(oracle_nav);
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
     for (ci, path) in checkpoints.iter().enumerate().filter(|_| !job.baselines_only) {

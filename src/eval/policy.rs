@@ -151,7 +151,15 @@ pub enum GoalPolicy<'a> {
     Prior(&'a CooccurrencePrior),
     /// A uniformly random reachable unexplored cell.
     Random,
+    /// The upper bound of Eq. 6: the goal's true cells as the prediction. Its goal input is the
+    /// world positions `[x0, z0, x1, z1, …]` of the goal's ground-truth cells (hidden from the
+    /// agent's map until seen); every other cell gets [`ORACLE_FLOOR`], so once the goal's cells
+    /// are all explored it falls back to the nearest unexplored cell.
+    Oracle,
 }
+
+/// The probability the [`GoalPolicy::Oracle`] gives cells without the goal.
+pub const ORACLE_FLOOR: f32 = 1e-4;
 
 impl GoalPolicy<'_> {
     pub fn name(&self) -> String {
@@ -160,6 +168,7 @@ impl GoalPolicy<'_> {
             GoalPolicy::Frontier => "fbe".into(),
             GoalPolicy::Prior(_) => "cooccurrence".into(),
             GoalPolicy::Random => "random".into(),
+            GoalPolicy::Oracle => "ground_truth".into(),
         }
     }
 
@@ -169,9 +178,22 @@ impl GoalPolicy<'_> {
         match self {
             GoalPolicy::Model(p) => Some(p.probabilities(map, center, goal)),
             GoalPolicy::Prior(prior) => Some(prior.probabilities(map, goal, CELLS)),
+            GoalPolicy::Oracle => Some(oracle_probabilities(map, goal)),
             GoalPolicy::Frontier | GoalPolicy::Random => None,
         }
     }
+}
+
+/// [`GoalPolicy::Oracle`]'s map: 1 at the cells of `map` holding one of the world positions
+/// `points` (`[x0, z0, x1, z1, …]`), [`ORACLE_FLOOR`] elsewhere.
+pub fn oracle_probabilities(map: &CategoricalMap, points: &[f32]) -> Vec<f32> {
+    let mut out = vec![ORACLE_FLOOR; map.frame.size * map.frame.size];
+    for p in points.chunks_exact(2) {
+        if let Some(c) = map.frame.cell_of(p[0], p[1]) {
+            out[c as usize] = 1.0;
+        }
+    }
+    out
 }
 
 /// Coarse probabilities: each planning cell takes its map cells' maximum.
@@ -191,7 +213,7 @@ pub fn coarse_probabilities(prob: &[f32], map_size: usize, side: usize) -> Vec<f
 pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, grid: &PlanGrid, agent: usize, goal: &[f32], rng: &mut ChaCha8Rng) -> (Option<usize>, Option<Vec<f32>>) {
     let side = grid.side;
     match policy {
-        GoalPolicy::Model(_) | GoalPolicy::Prior(_) => {
+        GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle => {
             let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal).expect("a predicting policy");
             let cp = coarse_probabilities(&prob, map.frame.size, side);
             (select_long_term_goal(&cp, &grid.passable, &grid.explored, side, side, agent, grid.cell, LAMBDA), Some(prob))

@@ -97,8 +97,9 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         (None, _, Some(prior)) => GoalPolicy::Prior(prior),
         (None, "fbe", _) => GoalPolicy::Frontier,
         (None, "random", _) => GoalPolicy::Random,
+        (None, "ground_truth", _) => GoalPolicy::Oracle,
         (None, other, _) => {
-            return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence")));
+            return Err(Error::Config(format!("unknown policy {other:?}: give --checkpoint FILE or --policy fbe|random|cooccurrence|ground_truth")));
         }
     };
     let (class, split) = match vocab.find(&job.goal).map(|(l, _)| l) {
@@ -158,6 +159,8 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
     };
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let goal_points = world.goal_points(class);
+    // the oracle's goal input is where the goal truly is
+    let goal = if matches!(policy, GoalPolicy::Oracle) { goal_points.iter().flat_map(|&(x, z)| [x, z]).collect() } else { goal };
     let mut frame_error = None;
     let every = job.every.max(1);
     let mut on_frame = |r: &NavResult| {

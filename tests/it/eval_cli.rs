@@ -64,6 +64,10 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let results = report["results"].as_array().unwrap();
     assert!(!results.is_empty());
+    // the ground-truth oracle runs the closed-loop episodes too (the upper bound of Eq. 6)
+    assert!(results.iter().any(|r| r["policy"] == "ground_truth"), "oracle episodes");
+    let oracle_rows: Vec<&serde_json::Value> = report["rows"].as_array().unwrap().iter().filter(|r| r["method"] == "ground_truth").collect();
+    assert!(oracle_rows.iter().all(|r| r["nav"]["episodes"].as_u64().unwrap_or(0) > 0 && r["offline"]["cases"].as_u64().unwrap_or(0) > 0), "{oracle_rows:?}");
     assert!(std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with("episode-")), "an episode render");
     // same seed, other thread count: the same results
     let again = eval(&[&args[..], &["--threads", "1"]].concat());

@@ -143,3 +143,31 @@ fn unseen_goals_are_found_with_the_detector_though_no_map_channel_labels_them() 
     }
     assert!(results.iter().filter(|r| r.success).count() >= 2);
 }
+
+/// The ground-truth oracle (Eq. 6 on the goal's true cells) is the closed loop's upper bound: on
+/// the same episodes it walks to hidden beds and toilets on shorter paths than frontier
+/// exploration. If its goal positions were placed on the wrong map cells, it would fall back to
+/// the nearest unexplored cell, no better than FBE.
+#[test]
+fn ground_truth_oracle_finds_hidden_goals_on_shorter_paths_than_frontier_exploration() {
+    let vocab = Vocabulary::embedded();
+    let cfg = NavConfig::default();
+    let (mut oracle_spl, mut fbe_spl, mut n) = (0.0, 0.0, 0);
+    for index in 0..3 {
+        let (_d, sc) = house(index);
+        let mut w = NavWorld::new("h", &sc, vocab.len(), &cfg);
+        let goals: Vec<(GoalClass, String, String)> =
+            ["bed", "toilet"].iter().map(|g| (GoalClass::Category(vocab.category_index(g).unwrap()), g.to_string(), "seen".to_string())).collect();
+        for e in w.episodes(&goals, 4, 2, &cfg) {
+            let points: Vec<f32> = w.goal_points(e.goal).into_iter().flat_map(|(x, z)| [x, z]).collect();
+            let o = run_episode(&w, &e, &GoalPolicy::Oracle, &points, &cfg, 0, false);
+            let f = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
+            eprintln!("house {index} {} shortest {:.1}: oracle spl {:.2} ({} steps), fbe spl {:.2} ({} steps)", e.goal_name, e.shortest, o.spl, o.steps, f.spl, f.steps);
+            (oracle_spl, fbe_spl, n) = (oracle_spl + o.spl, fbe_spl + f.spl, n + 1);
+        }
+    }
+    let (oracle_spl, fbe_spl) = (oracle_spl / n as f64, fbe_spl / n as f64);
+    eprintln!("mean SPL over {n} episodes: oracle {oracle_spl:.3}, fbe {fbe_spl:.3}");
+    assert!(n >= 10, "{n} episodes");
+    assert!(oracle_spl > fbe_spl + 0.05, "oracle {oracle_spl:.3} vs fbe {fbe_spl:.3}");
+}
