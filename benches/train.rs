@@ -24,7 +24,7 @@ use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
 use ovexp::model::{ModelConfig, SparseClasses, host};
 use ovexp::store::{Dataset, SampleRef};
 use ovexp::train::bce_with_logits;
-use ovexp::train::data::{AugmentConfig, TargetKind, prepare};
+use ovexp::train::data::prepare;
 use rand::SeedableRng;
 use rayon::prelude::*;
 
@@ -44,7 +44,7 @@ fn inputs(ds: &Dataset, samples: &[SampleRef], crop: usize, patch: usize, offset
             let s = samples[((offset + i) * 37) % samples.len()];
             let maps = ds.read_episode(s.episode).expect("readable dataset");
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((offset + i) as u64);
-            prepare(&maps, s, crop, TargetKind::Final, &vec![false; k - 1], &AugmentConfig::default(), &mut rng)
+            prepare(&maps, s, crop, &ovexp::train::DataConfig::default(), &vec![false; k - 1], &mut rng)
         })
         .collect();
     let mut x = Inputs { planes: Vec::new(), sparse: SparseClasses::default(), targets: Vec::new() };

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::embed::langmap::ClassWeights;
 pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_sparse};
 use crate::mapping::CategoricalMap;
+use super::DataConfig;
 use crate::store::{EpisodeMaps, SampleRef};
 
 /// Where targets come from.
@@ -38,6 +39,20 @@ impl TargetKind {
     pub fn is_visible(self) -> bool {
         matches!(self, TargetKind::VisibleGoal | TargetKind::VisibleAny)
     }
+}
+
+/// Which categories a sample's goal is drawn from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalChoice {
+    /// PEANUT: any category the target holds inside the crop where the input is unexplored,
+    /// goals already partly on the input map included.
+    #[default]
+    Any,
+    /// Only categories the input map does not show inside the crop (ours). In closed loop a goal
+    /// in view is found by the detector, so only the others need a prediction; with `Any`,
+    /// extending an object's visible cells into its hidden rest dominates the loss.
+    NotInView,
 }
 
 /// Augmentation settings (paper Sec. 4.2: random crop 960 → 720, flips, rotations).
@@ -125,7 +140,8 @@ pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> Categorica
 }
 
 /// Prepares sample `s` of `maps` with its own RNG (deterministic per sample, epoch and seed).
-pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind, excluded: &[bool], aug: &AugmentConfig, rng: &mut ChaCha8Rng) -> Prepared {
+pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, data: &DataConfig, excluded: &[bool], rng: &mut ChaCha8Rng) -> Prepared {
+    let (target, aug) = (data.target, &data.augment);
     let input = &maps.snapshots[s.snapshot];
     let source = match target {
         TargetKind::Final => maps.snapshots.last().expect("a record has its final map"),
@@ -138,15 +154,22 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, target: TargetKind
     let warp = Warp::sample(rng, m, crop, anchor, aug);
     // Goal: a category (not excluded) present in the target inside the crop where the input is
     // unexplored (federated: one goal per sample among the categories its target holds).
+    let in_crop = |c: u32| warp.covers(c as usize / m, c as usize % m);
     let mut present: Vec<u16> = source
         .semantic
         .iter()
         .filter(|&(&(c, k), &v)| v > 0 && (visible || input.explored[c as usize] == 0) && !excluded.get(k as usize).copied().unwrap_or(false))
-        .filter(|&(&(c, _), _)| warp.covers(c as usize / m, c as usize % m))
+        .filter(|&(&(c, _), _)| in_crop(c))
         .map(|(&(_, k), _)| k)
         .collect();
     present.sort_unstable();
     present.dedup();
+    if data.goals == GoalChoice::NotInView {
+        let mut in_view: Vec<u16> = input.semantic.iter().filter(|&(&(c, _), &v)| v > 0 && in_crop(c)).map(|(&(_, k), _)| k).collect();
+        in_view.sort_unstable();
+        in_view.dedup();
+        present.retain(|k| in_view.binary_search(k).is_err());
+    }
     let goal = if present.is_empty() {
         // nothing left to find: a negative example for a random allowed category
         let allowed: Vec<u16> = (0..maps.categories as u16).filter(|&k| !excluded.get(k as usize).copied().unwrap_or(false)).collect();
@@ -283,5 +306,41 @@ mod tests {
                 None => assert!(cat.iter().all(|&v| v < 0.5), "label left the crop but the input kept it"),
             }
         }
+    }
+
+    /// An input showing categories 0 and 1 in the explored half, a final map that adds hidden
+    /// cells of 0 (the rest of an object in view) and of 2 (an object not in view): with
+    /// `not_in_view` goals are only ever 2, with `any` both 0 and 2 come up.
+    #[test]
+    fn not_in_view_goals_are_never_categories_the_input_shows() {
+        use crate::sim::Pose;
+        let m = 64;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut input = CategoricalMap::new(frame, 4);
+        for r in 0..m {
+            for c in 0..m / 2 {
+                input.explored[r * m + c] = 255;
+            }
+        }
+        input.semantic.insert(((30 * m + 20) as u32, 0), 255);
+        input.semantic.insert(((34 * m + 10) as u32, 1), 255);
+        let mut last = input.clone();
+        last.semantic.insert(((30 * m + 40) as u32, 0), 255);
+        last.semantic.insert(((36 * m + 44) as u32, 2), 255);
+        let maps = EpisodeMaps { frame, categories: 4, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
+        let goals = |choice: GoalChoice| {
+            let data = DataConfig { goals: choice, augment: still, ..DataConfig::default() };
+            let mut seen = std::collections::BTreeSet::new();
+            for seed in 0..40 {
+                let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, 48, &data, &[false; 4], &mut ChaCha8Rng::seed_from_u64(seed));
+                // the target holds the goal's hidden cells, never nothing when the goal is 0 or 2
+                assert!(p.target.iter().any(|&v| v > 0.0) || ![0, 2].contains(&p.goal), "goal {}", p.goal);
+                seen.insert(p.goal);
+            }
+            seen
+        };
+        assert_eq!(goals(GoalChoice::NotInView), [2].into());
+        assert_eq!(goals(GoalChoice::Any), [0, 2].into());
     }
 }

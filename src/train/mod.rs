@@ -24,7 +24,7 @@ use crate::model::{GoalPredictor, ModelConfig, checkpoint};
 use crate::store::{Dataset, SampleRef};
 use crate::vocab::Vocabulary;
 use crate::{Error, Result};
-use data::{AugmentConfig, TargetKind, prepare};
+use data::{AugmentConfig, GoalChoice, TargetKind, prepare};
 
 /// Optimisation settings. Defaults are the paper's (Sec. 4.2): AdamW lr 1e-4, weight decay
 /// 1e-4, cosine decay, 20 epochs, batch 8.
@@ -67,6 +67,8 @@ pub struct DataConfig {
     /// Embedding table (default: the shipped MiniLM table).
     pub table: PathBuf,
     pub target: TargetKind,
+    /// Which categories goals are drawn from (`any`, PEANUT's; `not_in_view`).
+    pub goals: GoalChoice,
     /// Goal split removed from inputs (they become `other`) and goals — the open-vocabulary
     /// setting (e.g. `objectnav6`).
     pub exclude: Option<String>,
@@ -79,6 +81,7 @@ impl Default for DataConfig {
             dir: PathBuf::from("datasets/synth/maps"),
             table: PathBuf::from("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors"),
             target: TargetKind::Final,
+            goals: GoalChoice::Any,
             exclude: None,
             augment: AugmentConfig::default(),
         }
@@ -312,6 +315,9 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     if cfg.optim.batch_size == 0 || cfg.optim.epochs == 0 || !(cfg.optim.lr > 0.0 && cfg.optim.lr <= 1.0) {
         return Err(Error::Config("optim.batch_size and optim.epochs must be ≥ 1 and optim.lr in (0, 1]".into()));
     }
+    if cfg.data.goals == GoalChoice::NotInView && cfg.data.target.is_visible() {
+        return Err(Error::Config(format!("data.goals = \"not_in_view\" leaves nothing to copy for data.target = {:?}: use data.goals = \"any\" with the copy tasks", cfg.data.target)));
+    }
     let mut excluded = vec![false; ds.manifest.vocab.categories.len()];
     if let Some(split) = &cfg.data.exclude {
         for name in vocab.split(split)? {
@@ -329,7 +335,7 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, cfg.model.crop, cfg.data.target, excluded, &cfg.data.augment, &mut rng))
+            Ok(prepare(&maps, s, cfg.model.crop, &cfg.data, excluded, &mut rng))
         })
         .collect();
     let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), n: 0 };
