@@ -13,13 +13,15 @@ pub struct Warp {
     pub angle: f32,
     pub flip_h: bool,
     pub flip_v: bool,
+    /// Source pixels per output pixel (the model's `input_stride`; 1 = none).
+    pub scale: f32,
 }
 
 impl Warp {
     /// Whether source pixel (row, col) lands inside the crop (the inverse of [`Self::source`]).
     pub fn covers(&self, row: usize, col: usize) -> bool {
         let h = self.crop as f32 / 2.0;
-        let (yr, xr) = (row as f32 + 0.5 - self.center.0, col as f32 + 0.5 - self.center.1);
+        let (yr, xr) = ((row as f32 + 0.5 - self.center.0) / self.scale, (col as f32 + 0.5 - self.center.1) / self.scale);
         let (s, co) = self.angle.sin_cos();
         let (mut x, mut y) = (co * xr + s * yr, -s * xr + co * yr);
         if self.flip_h {
@@ -36,8 +38,8 @@ impl Warp {
     #[inline]
     pub fn source(&self, r: usize, c: usize) -> (f32, f32) {
         let h = self.crop as f32 / 2.0;
-        let mut y = r as f32 + 0.5 - h;
-        let mut x = c as f32 + 0.5 - h;
+        let mut y = (r as f32 + 0.5 - h) * self.scale;
+        let mut x = (c as f32 + 0.5 - h) * self.scale;
         if self.flip_h {
             x = -x;
         }

@@ -306,7 +306,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
     let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
-    let crop = first.config.crop;
+    let crop = first.config.window();
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;

@@ -94,19 +94,21 @@ impl Predictor {
         Ok(self.table.get(name)?.to_vec())
     }
 
-    /// The crop window `(row0, col0)` of side `config.crop` around map cell `center`.
+    /// The window `(row0, col0)` of side `config.window()` (map cells) around map cell `center`.
     pub fn window(&self, size: usize, center: usize) -> (usize, usize) {
-        crop_window(size, self.config.crop, center)
+        crop_window(size, self.config.window(), center)
     }
 
-    /// Goal probabilities σ(P) over the whole map: the model sees the crop around `center`
-    /// (its training crop), cells outside the crop get 0.
+    /// Goal probabilities σ(P) over the whole map: the model sees the window around `center`
+    /// (its training crop, every `input_stride`-th cell), cells outside the window get 0.
     pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Vec<f32> {
         let m = map.frame.size;
-        let crop = self.config.crop.min(m);
-        let (r0, c0) = self.window(m, center);
-        let h = crop as f32 / 2.0;
-        let warp = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false };
+        let s = self.config.input_stride;
+        let crop = self.config.crop.min(m / s);
+        let win = crop * s;
+        let (r0, c0) = crop_window(m, win, center);
+        let h = win as f32 / 2.0;
+        let warp = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
         let (planes, entries) = warp_sparse(&ClassWeights::from_map(map), &warp);
         let mut sparse = SparseClasses::default();
         for &(px, k, v) in &entries {
@@ -125,8 +127,11 @@ impl Predictor {
         let p: Vec<f32> =
             burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32");
         let mut out = vec![0f32; m * m];
-        for r in 0..crop {
-            out[(r0 + r) * m + c0..(r0 + r) * m + c0 + crop].copy_from_slice(&p[r * crop..(r + 1) * crop]);
+        for r in 0..win {
+            let row = &p[(r / s) * crop..(r / s + 1) * crop];
+            for (c, v) in out[(r0 + r) * m + c0..(r0 + r) * m + c0 + win].iter_mut().enumerate() {
+                *v = row[c / s];
+            }
         }
         out
     }

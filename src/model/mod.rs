@@ -75,6 +75,10 @@ pub struct ModelConfig {
     pub affinity_channels: usize,
     /// Rank q of each affinity channel's learned bilinear form.
     pub affinity_rank: usize,
+    /// Map cells per input pixel (ours; 1 = the paper's 5 cm cells). With 2 the model reads the
+    /// map at 10 cm — a crop of 240 pixels spans 24 m, a whole house — and its prediction
+    /// covers each 2 × 2 block of map cells. The network itself does not change.
+    pub input_stride: usize,
 }
 
 impl Default for ModelConfig {
@@ -96,6 +100,7 @@ impl Default for ModelConfig {
             film_gamma_bias: None,
             affinity_channels: 0,
             affinity_rank: 8,
+            input_stride: 1,
         }
     }
 }
@@ -117,6 +122,11 @@ impl ModelConfig {
     /// Tokens per side.
     pub fn grid(&self) -> usize {
         self.crop / self.patch
+    }
+
+    /// Side of the map window the model reads, in map cells: `crop × input_stride`.
+    pub fn window(&self) -> usize {
+        self.crop * self.input_stride
     }
 
     /// Checks the values, naming the field.
@@ -144,6 +154,9 @@ impl ModelConfig {
         }
         if self.affinity_channels > 0 && self.affinity_rank == 0 {
             return bad("model.affinity_rank must be ≥ 1 when model.affinity_channels > 0".into());
+        }
+        if self.input_stride == 0 || self.input_stride > 8 {
+            return bad(format!("model.input_stride {} must lie in 1..=8 (map cells per input pixel; 1 = 5 cm, 2 = 10 cm)", self.input_stride));
         }
         if self.embed_dim == 0 || self.patch_dim == 0 || self.layers == 0 || self.feed_forward == 0 {
             return bad("model dimensions must be positive".into());

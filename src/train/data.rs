@@ -13,6 +13,7 @@ use crate::embed::langmap::ClassWeights;
 pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_sparse};
 use crate::mapping::CategoricalMap;
 use super::DataConfig;
+use crate::model::ModelConfig;
 use crate::store::{EpisodeMaps, SampleRef};
 
 /// Where targets come from.
@@ -89,8 +90,14 @@ impl Warp {
     /// by up to ±crop/6 per axis when `random_crop` (the paper's 960 → 720 random crop, Sec. 4.2,
     /// is ±120 px about an agent that starts at the map centre), and kept inside the map.
     pub fn sample(rng: &mut ChaCha8Rng, size: usize, crop: usize, anchor: (f32, f32), aug: &AugmentConfig) -> Warp {
-        let h = crop.min(size) as f32 / 2.0;
-        let jitter = crop as f32 / 6.0;
+        Self::sample_strided(rng, size, crop, 1, anchor, aug)
+    }
+
+    /// [`Self::sample`] for a model that reads every `stride`-th map cell: the window, its
+    /// jitter and the room kept inside the map are `crop × stride` map cells.
+    pub fn sample_strided(rng: &mut ChaCha8Rng, size: usize, crop: usize, stride: usize, anchor: (f32, f32), aug: &AugmentConfig) -> Warp {
+        let h = (crop * stride).min(size) as f32 / 2.0;
+        let jitter = (crop * stride) as f32 / 6.0;
         let mut center = anchor;
         if aug.random_crop && jitter > 0.0 {
             center.0 += rng.random_range(-jitter..=jitter);
@@ -103,6 +110,7 @@ impl Warp {
             angle: if aug.rotate { rng.random_range(-PI..PI) } else { 0.0 },
             flip_h: aug.flip && rng.random_bool(0.5),
             flip_v: aug.flip && rng.random_bool(0.5),
+            scale: stride as f32,
         }
     }
 }
@@ -140,8 +148,8 @@ pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> Categorica
 }
 
 /// Prepares sample `s` of `maps` with its own RNG (deterministic per sample, epoch and seed).
-pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, data: &DataConfig, excluded: &[bool], rng: &mut ChaCha8Rng) -> Prepared {
-    let (target, aug) = (data.target, &data.augment);
+pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &DataConfig, excluded: &[bool], rng: &mut ChaCha8Rng) -> Prepared {
+    let (target, aug, crop, stride) = (data.target, &data.augment, model.crop, model.input_stride);
     let input = &maps.snapshots[s.snapshot];
     let source = match target {
         TargetKind::Final => maps.snapshots.last().expect("a record has its final map"),
@@ -151,7 +159,7 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, data: &DataConfig,
     let visible = target.is_visible();
     let m = input.frame.size;
     let anchor = maps.agent_cell(s.snapshot).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
-    let warp = Warp::sample(rng, m, crop, anchor, aug);
+    let warp = Warp::sample_strided(rng, m, crop, stride, anchor, aug);
     // Goal: a category (not excluded) present in the target inside the crop where the input is
     // unexplored (federated: one goal per sample among the categories its target holds).
     let in_crop = |c: u32| warp.covers(c as usize / m, c as usize % m);
@@ -185,7 +193,11 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, crop: usize, data: &DataConfig,
         }
     }
     if visible {
-        plane = dilate_max(&plane, m, crop_patch_half(crop));
+        plane = dilate_max(&plane, m, crop_patch_half(crop) * stride);
+    } else if stride > 1 {
+        // the nearest warp reads one cell of each stride × stride block: a small goal must not
+        // fall between the cells it reads
+        plane = dilate_max(&plane, m, stride / 2);
     }
     let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
     let (planes, entries) = warp_sparse(&weights, &warp);
@@ -333,7 +345,8 @@ mod tests {
             let data = DataConfig { goals: choice, augment: still, ..DataConfig::default() };
             let mut seen = std::collections::BTreeSet::new();
             for seed in 0..40 {
-                let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, 48, &data, &[false; 4], &mut ChaCha8Rng::seed_from_u64(seed));
+                let model = ModelConfig { crop: 48, ..ModelConfig::default() };
+                let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 4], &mut ChaCha8Rng::seed_from_u64(seed));
                 // the target holds the goal's hidden cells, never nothing when the goal is 0 or 2
                 assert!(p.target.iter().any(|&v| v > 0.0) || ![0, 2].contains(&p.goal), "goal {}", p.goal);
                 seen.insert(p.goal);
@@ -342,5 +355,47 @@ mod tests {
         };
         assert_eq!(goals(GoalChoice::NotInView), [2].into());
         assert_eq!(goals(GoalChoice::Any), [0, 2].into());
+    }
+
+    /// With `input_stride = 2` the crop reads every second map cell around the agent: a one-cell
+    /// hidden goal still reaches the target (the target is max-filtered before the nearest
+    /// warp), at the output pixel half its offset from the agent, and a visible category's input
+    /// weight lands there too.
+    #[test]
+    fn a_strided_crop_keeps_a_one_cell_goal_at_half_its_offset() {
+        use crate::sim::Pose;
+        let m = 96;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut input = CategoricalMap::new(frame, 3);
+        for c in 0..m * m {
+            input.explored[c] = if c % m < m / 2 { 255 } else { 0 };
+        }
+        let agent = frame.cell_of(0.0, 0.0).unwrap() as usize;
+        let (ar, ac) = (agent / m, agent % m);
+        let visible = (ar - 20) * m + ac - 30;
+        input.semantic.insert((visible as u32, 2), 255);
+        let mut last = input.clone();
+        let hidden = (ar + 17) * m + ac + 33;
+        last.semantic.insert((hidden as u32, 1), 255);
+        let maps = EpisodeMaps { frame, categories: 3, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let data = DataConfig { augment: AugmentConfig { flip: false, rotate: false, random_crop: false }, ..DataConfig::default() };
+        let model = ModelConfig { crop: 40, input_stride: 2, ..ModelConfig::default() };
+        let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 3], &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(p.goal, 1);
+        let crop = 40;
+        let at = |dr: f32, dc: f32| ((crop as f32 / 2.0 + dr / 2.0).floor() as usize, (crop as f32 / 2.0 + dc / 2.0).floor() as usize);
+        let hits: Vec<(usize, usize)> = p.target.iter().enumerate().filter(|(_, v)| **v > 0.0).map(|(i, _)| (i / crop, i % crop)).collect();
+        let (tr, tc) = at(17.0, 33.0);
+        assert!(!hits.is_empty() && hits.iter().all(|&(r, c)| r.abs_diff(tr) <= 1 && c.abs_diff(tc) <= 1), "target {hits:?} vs ({tr}, {tc})");
+        let plane = crop * crop;
+        let mut weight = vec![0f32; plane];
+        for &(px, k, v) in &p.entries {
+            if k == 2 {
+                weight[px as usize] += v;
+            }
+        }
+        let (vr, vc) = at(-20.0, -30.0);
+        let peak = weight.iter().enumerate().fold((0, 0f32), |b, (i, &v)| if v > b.1 { (i, v) } else { b }).0;
+        assert!((peak / crop).abs_diff(vr) <= 1 && (peak % crop).abs_diff(vc) <= 1, "input peak {peak} vs ({vr}, {vc})");
     }
 }

@@ -126,7 +126,7 @@ pub fn prepare_batch(ds: &Dataset, batch: &[(SampleRef, u64)], cfg: &TrainConfig
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, cfg.model.crop, &cfg.data, excluded, &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, excluded, &mut rng))
         })
         .collect()
 }

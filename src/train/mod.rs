@@ -296,8 +296,11 @@ impl Batch {
 pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: &Vocabulary) -> Result<Vec<bool>> {
     cfg.model.validate()?;
     let m = ds.manifest.config.get("map").and_then(|v| v.get("size")).and_then(|v| v.as_u64()).unwrap_or(0) as usize;
-    if cfg.model.crop > m {
-        return Err(Error::Config(format!("model.crop ({}) is larger than the dataset's maps ({m})", cfg.model.crop)));
+    if cfg.model.window() > m {
+        return Err(Error::Config(format!(
+            "model.crop × model.input_stride ({} × {}) is larger than the dataset's maps ({m})",
+            cfg.model.crop, cfg.model.input_stride
+        )));
     }
     if table.dim != cfg.model.embed_dim {
         return Err(Error::Config(format!(
@@ -335,7 +338,7 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, cfg.model.crop, &cfg.data, excluded, &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, excluded, &mut rng))
         })
         .collect();
     let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), n: 0 };

@@ -9,12 +9,16 @@ use ovexp::train::{FitJob, TrainConfig};
 use ovexp::vocab::Vocabulary;
 
 fn tiny_run(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    tiny_run_with(dir, 1)
+}
+
+fn tiny_run_with(dir: &Path, input_stride: usize) -> (std::path::PathBuf, std::path::PathBuf) {
     let data = dir.join("maps");
     crate::util::tiny_dataset(&data, 5);
     let mut cfg = TrainConfig::default();
     cfg.data.dir = data.clone();
     cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
-    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], ..Default::default() };
+    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], input_stride, ..Default::default() };
     cfg.optim.batch_size = 4;
     cfg.optim.epochs = 1;
     let run = dir.join("run");
@@ -24,6 +28,37 @@ fn tiny_run(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
 
 fn eval(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_ovexp-eval")).args(args).output().unwrap()
+}
+
+/// A checkpoint trained with `model.input_stride = 2` reads a window twice its crop and
+/// predicts one probability per 2 × 2 block of map cells; the evaluation scores it as any other.
+#[test]
+fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = tiny_run_with(dir.path(), 2);
+    let p = ovexp::eval::policy::Predictor::load(&run.join("last.safetensors")).unwrap();
+    assert_eq!((p.config.crop, p.config.window()), (96, 192));
+    let ds = ovexp::store::Dataset::open(&data).unwrap();
+    let maps = ds.read_episode(0).unwrap();
+    let map = &maps.snapshots[0];
+    let m = map.frame.size;
+    let center = (m / 2) * m + m / 2;
+    let prob = p.probabilities(map, center, &p.goal_embedding("chair").unwrap());
+    let (r0, c0) = p.window(m, center);
+    for r in 0..m {
+        for c in 0..m {
+            let v = prob[r * m + c];
+            let inside = (r0..r0 + 192).contains(&r) && (c0..c0 + 192).contains(&c);
+            assert_eq!(v > 0.0, inside, "cell {r},{c}: {v}");
+            if inside {
+                let block = prob[(r0 + (r - r0) / 2 * 2) * m + c0 + (c - c0) / 2 * 2];
+                assert_eq!(v, block, "cell {r},{c} differs from its block's first cell");
+            }
+        }
+    }
+    let out = dir.path().join("eval");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]
