@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-datasets/synth}
 run() { cargo run --quiet --bin "$1" -- "${@:2}"; }
-run ovexp-data generate --out "$OUT/maps" --houses 8 --episodes-per-scene 4 --seed 0
+run ovexp-data generate --out "$OUT/maps" --houses 24 --episodes-per-scene 4 --seed 0
 run ovexp-data verify "$OUT/maps"
 run ovexp-data render "$OUT/maps" --episode 0 --png "$OUT/episode0.png"
 run ovexp-data inspect "$OUT/maps/houses" --png "$OUT/top.png" | grep -E "^scene|categories  "
