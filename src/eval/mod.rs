@@ -167,8 +167,9 @@ pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<
     Ok(out)
 }
 
-/// A policy's goal input for a goal name (an embedding, the prior's weights, or nothing).
-type GoalOf<'a> = &'a (dyn Fn(&str) -> Result<Vec<f32>> + Sync);
+/// A policy's goal input for an episode in its world (an embedding or the prior's weights for the
+/// goal's name, the oracle's goal positions, or nothing).
+type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<Vec<f32>> + Sync);
 
 /// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
 /// every checkpoint's vocabulary checked against the dataset's before any episode runs.
@@ -306,7 +307,8 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
     let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
-    let crop = first.config.window();
+    // the AP window: the first checkpoint's, the same cells for every method
+    let window = first.config.window();
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
@@ -316,16 +318,14 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             .enumerate()
             .map(|(i, (wi, e))| {
                 let w = &worlds[*wi];
-                // the oracle's goal input is where the goal truly is; the others' the goal's name
-                let goal = if matches!(policy, GoalPolicy::Oracle) { w.goal_points(e.goal).into_iter().flat_map(|(x, z)| [x, z]).collect() } else { goal_of(&e.goal_name)? };
-                Ok(nav::run_episode(w, e, policy, &goal, &job.nav, job.seed, i < keep))
+                Ok(nav::run_episode(w, e, policy, &goal_of(w, e)?, &job.nav, job.seed, i < keep))
             })
             .collect()
     };
     let mut rows = Vec::new();
     let mut results: Vec<NavResult> = Vec::new();
-    let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_: &str| Ok(Vec::new()), 0)?;
-    let fbe_off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Frontier), job.seed, crop)?;
+    let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_, _| Ok(Vec::new()), 0)?;
+    let fbe_off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Frontier), job.seed, window)?;
     let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: &[offline::CaseScore]| {
         let is_fbe = method == "fbe";
         let off = offline::summarise(off, (!is_fbe).then_some(fbe_off.as_slice()));
@@ -346,12 +346,12 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     };
     n_episodes += fbe_nav.len();
     summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
-    let prior_goal = |name: &str| prior.goal_weights(name);
-    let baselines: [(&str, GoalPolicy, GoalOf); 2] = [("random", GoalPolicy::Random, &|_: &str| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
+    let prior_goal = |_: &NavWorld, e: &NavEpisode| prior.goal_weights(&e.goal_name);
+    let baselines: [(&str, GoalPolicy, GoalOf); 2] = [("random", GoalPolicy::Random, &|_, _| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
     for (method, policy, goal_of) in baselines {
         let res = run_nav(&policy, goal_of, 0)?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed, crop)?;
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed, window)?;
         summarise(&mut rows, method, None, &res, &off);
         results.extend(res);
         if job.progress {
@@ -359,9 +359,9 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         }
     }
     // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
-    let oracle_nav = run_nav(&GoalPolicy::Oracle, &|_: &str| Ok(Vec::new()), 0)?;
+    let oracle_nav = run_nav(&GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
     n_episodes += oracle_nav.len();
-    summarise(&mut rows, "ground_truth", None, &oracle_nav, &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, crop)?);
+    summarise(&mut rows, "ground_truth", None, &oracle_nav, &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, window)?);
     results.extend(oracle_nav);
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
@@ -370,10 +370,10 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         let p = p.as_ref().unwrap_or(&first);
         let last = ci + 1 == checkpoints.len();
         let policy = GoalPolicy::Model(p);
-        let goal_of = |name: &str| p.goal_embedding(name);
+        let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
         let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, crop)?;
+        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, window)?;
         let name = method_name(&checkpoints, ci);
         summarise(&mut rows, &name, p.epoch, &res, &off);
         if last {

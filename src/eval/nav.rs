@@ -169,6 +169,12 @@ impl<'a> NavWorld<'a> {
         self.goals.get(&k).map(|v| v.iter().map(|&c| self.ground_truth.frame.center(c)).collect()).unwrap_or_default()
     }
 
+    /// [`GoalPolicy::Oracle`](super::policy::GoalPolicy::Oracle)'s goal input for goal `k`: the
+    /// world positions of its ground-truth cells, `[x0, z0, x1, z1, …]`.
+    pub fn oracle_goal(&self, k: GoalClass) -> Vec<f32> {
+        self.goal_points(k).into_iter().flat_map(|(x, z)| [x, z]).collect()
+    }
+
     /// Navigation cells from which stopping succeeds for goal `k`.
     pub fn success_cells(&self, k: GoalClass, cfg: &NavConfig) -> Vec<usize> {
         let gt = &self.ground_truth;

@@ -160,7 +160,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let goal_points = world.goal_points(class);
     // the oracle's goal input is where the goal truly is
-    let goal = if matches!(policy, GoalPolicy::Oracle) { goal_points.iter().flat_map(|&(x, z)| [x, z]).collect() } else { goal };
+    let goal = if matches!(policy, GoalPolicy::Oracle) { world.oracle_goal(class) } else { goal };
     let mut frame_error = None;
     let every = job.every.max(1);
     let mut on_frame = |r: &NavResult| {

@@ -159,8 +159,7 @@ fn ground_truth_oracle_finds_hidden_goals_on_shorter_paths_than_frontier_explora
         let goals: Vec<(GoalClass, String, String)> =
             ["bed", "toilet"].iter().map(|g| (GoalClass::Category(vocab.category_index(g).unwrap()), g.to_string(), "seen".to_string())).collect();
         for e in w.episodes(&goals, 4, 2, &cfg) {
-            let points: Vec<f32> = w.goal_points(e.goal).into_iter().flat_map(|(x, z)| [x, z]).collect();
-            let o = run_episode(&w, &e, &GoalPolicy::Oracle, &points, &cfg, 0, false);
+            let o = run_episode(&w, &e, &GoalPolicy::Oracle, &w.oracle_goal(e.goal), &cfg, 0, false);
             let f = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
             eprintln!("house {index} {} shortest {:.1}: oracle spl {:.2} ({} steps), fbe spl {:.2} ({} steps)", e.goal_name, e.shortest, o.spl, o.steps, f.spl, f.steps);
             (oracle_spl, fbe_spl, n) = (oracle_spl + o.spl, fbe_spl + f.spl, n + 1);
