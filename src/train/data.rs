@@ -199,7 +199,16 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
         // fall between the cells it reads
         plane = dilate_max(&plane, m, stride / 2);
     }
-    let weights = ClassWeights::from_map(&exclude_categories(input, excluded));
+    // the goal shown as `other`, as an unseen goal is (the draw only when hiding is on, so
+    // other configs keep their samples)
+    let hidden: Vec<bool>;
+    let shown = if data.hide_goal > 0.0 && rng.random_bool(data.hide_goal) {
+        hidden = (0..excluded.len().max(maps.categories)).map(|k| k == goal as usize || excluded.get(k).copied().unwrap_or(false)).collect();
+        &hidden[..]
+    } else {
+        excluded
+    };
+    let weights = ClassWeights::from_map(&exclude_categories(input, shown));
     let (planes, entries) = warp_sparse(&weights, &warp);
     Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal }
 }
@@ -355,6 +364,42 @@ mod tests {
         };
         assert_eq!(goals(GoalChoice::NotInView), [2].into());
         assert_eq!(goals(GoalChoice::Any), [0, 2].into());
+    }
+
+    /// `hide_goal = 1`: the goal's visible cells reach the input as `other` (as an unseen goal's
+    /// do), with the same crop, goal and target as without hiding; other categories stay.
+    #[test]
+    fn hidden_goals_are_other_on_the_input_and_keep_their_target() {
+        let m = 64;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut input = CategoricalMap::new(frame, 3);
+        for r in 0..m {
+            for c in 0..m / 2 {
+                input.explored[r * m + c] = 255;
+            }
+        }
+        for r in 28..32 {
+            input.semantic.insert(((r * m + 30) as u32, 0), 255);
+            input.semantic.insert(((r * m + 24) as u32, 1), 255);
+        }
+        let mut last = input.clone();
+        last.semantic.insert(((30 * m + 34) as u32, 0), 255);
+        let maps = EpisodeMaps { frame, categories: 3, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let model = ModelConfig { crop: 48, ..ModelConfig::default() };
+        let shown = DataConfig { augment: AugmentConfig { rotate: false, ..AugmentConfig::default() }, ..DataConfig::default() };
+        let hidden = DataConfig { hide_goal: 1.0, ..shown.clone() };
+        let other = 3u16;
+        for seed in 0..10 {
+            let sample = SampleRef { episode: 0, snapshot: 0 };
+            let a = prepare(&maps, sample, &model, &shown, &[false; 3], &mut ChaCha8Rng::seed_from_u64(seed));
+            let b = prepare(&maps, sample, &model, &hidden, &[false; 3], &mut ChaCha8Rng::seed_from_u64(seed));
+            assert_eq!(a.goal, 0, "the only hidden goal");
+            assert_eq!((a.goal, &a.target, &a.planes), (b.goal, &b.target, &b.planes));
+            let mass = |p: &Prepared, k: u16| p.entries.iter().filter(|e| e.1 == k).map(|e| e.2).sum::<f32>();
+            assert!(mass(&a, 0) > 1.0 && mass(&b, 0) == 0.0, "the goal's cells are hidden");
+            assert!((mass(&b, other) - mass(&a, other) - mass(&a, 0)).abs() < 1e-3, "and become other");
+            assert!((mass(&a, 1) - mass(&b, 1)).abs() < 1e-6 && mass(&b, 1) > 1.0, "other categories stay");
+        }
     }
 
     /// With `input_stride = 2` the crop reads every second map cell around the agent: a one-cell

@@ -72,6 +72,11 @@ pub struct DataConfig {
     /// Goal split removed from inputs (they become `other`) and goals — the open-vocabulary
     /// setting (e.g. `objectnav6`).
     pub exclude: Option<String>,
+    /// Probability that a sample's input shows its goal's cells as `other` (ours; 0 = off,
+    /// PEANUT's). Unseen goals are never labelled on a map, so at test time their visible cells
+    /// are `other`; hiding a training goal the same way makes the model find it from the
+    /// categories around it instead of from its own label. The target is unchanged.
+    pub hide_goal: f64,
     pub augment: AugmentConfig,
 }
 
@@ -83,6 +88,7 @@ impl Default for DataConfig {
             target: TargetKind::Final,
             goals: GoalChoice::Any,
             exclude: None,
+            hide_goal: 0.0,
             augment: AugmentConfig::default(),
         }
     }
@@ -320,6 +326,12 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     }
     if cfg.data.goals == GoalChoice::NotInView && cfg.data.target.is_visible() {
         return Err(Error::Config(format!("data.goals = \"not_in_view\" leaves nothing to copy for data.target = {:?}: use data.goals = \"any\" with the copy tasks", cfg.data.target)));
+    }
+    if !(0.0..=1.0).contains(&cfg.data.hide_goal) {
+        return Err(Error::Config(format!("data.hide_goal is {} but is a probability: set it in [0, 1] (0 = off)", cfg.data.hide_goal)));
+    }
+    if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
+        return Err(Error::Config(format!("data.hide_goal hides what the copy task data.target = {:?} copies: set data.hide_goal = 0 with the copy tasks", cfg.data.target)));
     }
     let mut excluded = vec![false; ds.manifest.vocab.categories.len()];
     if let Some(split) = &cfg.data.exclude {
