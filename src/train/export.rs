@@ -62,6 +62,12 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
     ds.require_vocabulary(vocab)?;
     let table = EmbeddingTable::load(&cfg.data.table)?;
     let excluded = validate(cfg, &ds, &table, vocab)?;
+    if cfg.data.goal_noise > 0.0 {
+        return Err(Error::Config(format!(
+            "data.goal_noise = {} perturbs the goal embeddings, which an export stores as goal ids: export with data.goal_noise = 0 and add the noise in the PyTorch trainer",
+            cfg.data.goal_noise
+        )));
+    }
     let names = ds.manifest.vocab.categories.clone();
     let classes = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let train = training_samples(cfg, &ds)?;

@@ -77,6 +77,12 @@ pub struct DataConfig {
     /// are `other`; hiding a training goal the same way makes the model find it from the
     /// categories around it instead of from its own label. The target is unchanged.
     pub hide_goal: f64,
+    /// Gaussian noise added to each training sample's goal embedding, as its expected norm
+    /// relative to the embedding's (per dimension `σ/√C`), the sum rescaled to the embedding's
+    /// norm (ours; 0 = off). Text-only training (CapDec's noise injection): the model learns a
+    /// smooth function of the goal embedding rather than the ~90 training points, which is what an
+    /// unseen goal's embedding needs.
+    pub goal_noise: f64,
     pub augment: AugmentConfig,
 }
 
@@ -89,6 +95,7 @@ impl Default for DataConfig {
             goals: GoalChoice::Any,
             exclude: None,
             hide_goal: 0.0,
+            goal_noise: 0.0,
             augment: AugmentConfig::default(),
         }
     }
@@ -330,6 +337,9 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     if !(0.0..=1.0).contains(&cfg.data.hide_goal) {
         return Err(Error::Config(format!("data.hide_goal is {} but is a probability: set it in [0, 1] (0 = off)", cfg.data.hide_goal)));
     }
+    if !(cfg.data.goal_noise >= 0.0 && cfg.data.goal_noise <= 10.0) {
+        return Err(Error::Config(format!("data.goal_noise is {} but is a relative noise norm: set it in [0, 10] (0 = off)", cfg.data.goal_noise)));
+    }
     if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
         return Err(Error::Config(format!("data.hide_goal hides what the copy task data.target = {:?} copies: set data.hide_goal = 0 with the copy tasks", cfg.data.target)));
     }
@@ -362,7 +372,11 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
             b.sparse.push(b.n, px as usize, k as usize, v, c, patch);
         }
         b.target.extend_from_slice(&p.target);
-        b.goal.extend_from_slice(table.get(&names[p.goal as usize])?);
+        let goal = table.get(&names[p.goal as usize])?;
+        match cfg.data.goal_noise {
+            0.0 => b.goal.extend_from_slice(goal),
+            sigma => b.goal.extend(noisy_goal(goal, sigma as f32, &mut ChaCha8Rng::seed_from_u64(crate::io::hash_seed(&[b"goal_noise", &refs[b.n].1.to_le_bytes()])))),
+        }
         b.n += 1;
     }
     if kernel {
@@ -372,6 +386,21 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
         }
     }
     Ok(b)
+}
+
+/// `goal + n` rescaled to `|goal|`, `n` Gaussian with `E|n| ≈ sigma·|goal|` ([`DataConfig::goal_noise`]).
+fn noisy_goal(goal: &[f32], sigma: f32, rng: &mut ChaCha8Rng) -> Vec<f32> {
+    use rand::RngExt;
+    let norm = goal.iter().map(|v| v * v).sum::<f32>().sqrt();
+    let std = sigma * norm / (goal.len() as f32).sqrt();
+    // Box–Muller: a standard normal from two uniforms
+    let mut normal = || {
+        let (u, v): (f32, f32) = (rng.random_range(f32::EPSILON..1.0), rng.random());
+        (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+    };
+    let noisy: Vec<f32> = goal.iter().map(|&v| v + std * normal()).collect();
+    let scale = norm / noisy.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+    noisy.into_iter().map(|v| v * scale).collect()
 }
 
 /// Whether a backend trains the patch embedding with the host kernel (CPU backends: the
@@ -446,6 +475,8 @@ pub fn epoch_batches(cfg: &TrainConfig, train: &[SampleRef], epoch: usize) -> Ve
 pub fn validation_batches(cfg: &TrainConfig, val: &[SampleRef]) -> (TrainConfig, Vec<Vec<(SampleRef, u64)>>) {
     let mut vcfg = cfg.clone();
     vcfg.data.augment = AugmentConfig { flip: false, rotate: false, random_crop: false };
+    // validation scores the task itself: goals shown and exact, whatever training does
+    (vcfg.data.hide_goal, vcfg.data.goal_noise) = (0.0, 0.0);
     let batches = val.chunks(cfg.optim.batch_size).map(|chunk| chunk.iter().enumerate().map(|(i, &s)| (s, 7 + i as u64)).collect()).collect();
     (vcfg, batches)
 }
@@ -863,4 +894,29 @@ fn evaluate(
     }
     let mean = |v: f64| (scored > 0).then(|| v / scored as f64);
     Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A noisy goal keeps its norm and, for relative noise σ, sits at cosine ≈ 1/√(1+σ²) from
+    /// the clean one (the noise is nearly orthogonal in 384 dimensions); σ = 0 would be itself.
+    #[test]
+    fn noisy_goals_keep_their_norm_at_the_expected_angle() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let goal: Vec<f32> = (0..384).map(|i| ((i * 37 % 11) as f32 - 5.0) / 40.0).collect();
+        let norm = goal.iter().map(|v| v * v).sum::<f32>().sqrt();
+        for sigma in [0.25f32, 0.5, 1.0] {
+            let mut cos = 0.0;
+            for _ in 0..200 {
+                let n = noisy_goal(&goal, sigma, &mut rng);
+                let nn = n.iter().map(|v| v * v).sum::<f32>().sqrt();
+                assert!((nn - norm).abs() < 1e-4 * norm);
+                cos += n.iter().zip(&goal).map(|(a, b)| a * b).sum::<f32>() / (norm * nn) / 200.0;
+            }
+            let expected = 1.0 / (1.0 + sigma * sigma).sqrt();
+            assert!((cos - expected).abs() < 0.02, "σ {sigma}: mean cosine {cos}, expected {expected}");
+        }
+    }
 }

@@ -64,6 +64,12 @@ fn bad_configs_fail_before_training() {
     let mut c = tiny_config(data.path());
     c.model.embed_dim = 512;
     assert!(run(c).contains("embed_dim"));
+    let mut c = tiny_config(data.path());
+    c.data.hide_goal = 1.5;
+    assert!(run(c).contains("data.hide_goal is 1.5"));
+    let mut c = tiny_config(data.path());
+    c.data.goal_noise = -0.5;
+    assert!(run(c).contains("data.goal_noise is -0.5"));
     // TOML errors name the file
     let f = data.path().join("bad.toml");
     std::fs::write(&f, "[model]\ncrop = \"big\"\n").unwrap();
