@@ -329,20 +329,26 @@ mod tests {
         }
     }
 
+    /// A 64 × 64 map of `categories` classes whose left half is explored: `(m, frame, map)`.
+    fn half_explored(categories: usize) -> (usize, MapFrame, CategoricalMap) {
+        let m = 64;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
+        let mut input = CategoricalMap::new(frame, categories);
+        for r in 0..m {
+            for c in 0..m / 2 {
+                input.explored[r * m + c] = 255;
+            }
+        }
+        (m, frame, input)
+    }
+
     /// An input showing categories 0 and 1 in the explored half, a final map that adds hidden
     /// cells of 0 (the rest of an object in view) and of 2 (an object not in view): with
     /// `not_in_view` goals are only ever 2, with `any` both 0 and 2 come up.
     #[test]
     fn not_in_view_goals_are_never_categories_the_input_shows() {
         use crate::sim::Pose;
-        let m = 64;
-        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
-        let mut input = CategoricalMap::new(frame, 4);
-        for r in 0..m {
-            for c in 0..m / 2 {
-                input.explored[r * m + c] = 255;
-            }
-        }
+        let (m, frame, mut input) = half_explored(4);
         input.semantic.insert(((30 * m + 20) as u32, 0), 255);
         input.semantic.insert(((34 * m + 10) as u32, 1), 255);
         let mut last = input.clone();
@@ -370,14 +376,7 @@ mod tests {
     /// do), with the same crop, goal and target as without hiding; other categories stay.
     #[test]
     fn hidden_goals_are_other_on_the_input_and_keep_their_target() {
-        let m = 64;
-        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
-        let mut input = CategoricalMap::new(frame, 3);
-        for r in 0..m {
-            for c in 0..m / 2 {
-                input.explored[r * m + c] = 255;
-            }
-        }
+        let (m, frame, mut input) = half_explored(3);
         for r in 28..32 {
             input.semantic.insert(((r * m + 30) as u32, 0), 255);
             input.semantic.insert(((r * m + 24) as u32, 1), 255);
