@@ -371,10 +371,14 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         let last = ci + 1 == checkpoints.len();
         let policy = GoalPolicy::Model(p);
         let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
-        let res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
+        let mut res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
         let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, window)?;
         let name = method_name(&checkpoints, ci);
+        // each episode names its row, so checkpoints of several runs that share a stem stay apart
+        for r in &mut res {
+            r.policy = name.clone();
+        }
         summarise(&mut rows, &name, p.epoch, &res, &off);
         if last {
             // results come in episode order

@@ -80,6 +80,30 @@ fn a_checkpoint_trained_on_other_categories_is_refused_before_any_episode() {
     assert!(!out.join("eval.json").exists());
 }
 
+/// Two runs whose checkpoints share a file stem: rows and per-episode results both name them
+/// `run/epoch-000`, so every episode is attributed to its own checkpoint.
+#[test]
+fn episodes_of_checkpoints_that_share_a_stem_name_their_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, run) = tiny_run(dir.path());
+    let twin = dir.path().join("twin");
+    std::fs::create_dir_all(&twin).unwrap();
+    for f in ["epoch-000.safetensors", "config.json"] {
+        std::fs::copy(run.join(f), twin.join(f)).unwrap();
+    }
+    let out = dir.path().join("eval");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), twin.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let run_name = format!("{}/epoch-000", run.file_name().unwrap().to_str().unwrap());
+    for name in [run_name.as_str(), "twin/epoch-000"] {
+        let eps = report["results"].as_array().unwrap().iter().filter(|r| r["policy"] == name).count();
+        assert_eq!(eps, 2, "{name}: one episode per goal split");
+        assert!(report["rows"].as_array().unwrap().iter().any(|r| r["method"] == name), "{name} has rows");
+    }
+    assert!(!report["results"].as_array().unwrap().iter().any(|r| r["policy"] == "epoch-000"));
+}
+
 #[test]
 fn checkpoints_and_episode_commands_write_their_outputs() {
     let dir = tempfile::tempdir().unwrap();
