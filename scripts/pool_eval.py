@@ -1,0 +1,51 @@
+#!/usr/bin/env python3
+"""Pools closed-loop results of one policy over several `ovexp-eval checkpoints` runs (different
+house sets) and prints its SPL against FBE's on the pooled paired episodes, with 95 % bootstrap
+intervals over episodes (the same paired statistics as eval.json's rows).
+
+    python scripts/pool_eval.py EVAL_DIR:POLICY [EVAL_DIR:POLICY ...] [--samples 2000] [--seed 0]
+
+POLICY is the `policy` of the episodes in EVAL_DIR/eval.json (`fbe`, `ground_truth`,
+`cooccurrence`, `epoch-002`, `run/epoch-002`, ...). Every episode is paired with FBE's in the
+same file. Standard library only.
+"""
+import argparse, json, random, sys
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="EVAL_DIR:POLICY")
+    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    pairs = {}
+    for spec in a.runs:
+        folder, _, policy = spec.rpartition(":")
+        if not folder:
+            sys.exit(f"{spec}: expected EVAL_DIR:POLICY")
+        results = json.load(open(f"{folder}/eval.json"))["results"]
+        fbe = {(r["scene"], r["episode"], r["split"]): r["spl"] for r in results if r["policy"] == "fbe"}
+        mine = [r for r in results if r["policy"] == policy]
+        if not mine:
+            names = sorted({r["policy"] for r in results})
+            sys.exit(f"{folder}/eval.json has no episodes of policy {policy!r}; it has {names}")
+        for r in mine:
+            k = (r["scene"], r["episode"], r["split"])
+            if k in fbe:
+                pairs.setdefault(r["split"], []).append((r["spl"], fbe[k]))
+    rng = random.Random(a.seed)
+
+    def stat(ps):
+        m, f = sum(p[0] for p in ps) / len(ps), sum(p[1] for p in ps) / len(ps)
+        return m - f, m / f if f > 0 else float("nan")
+
+    for split, ps in sorted(pairs.items()):
+        d, r = stat(ps)
+        boot = [stat([ps[rng.randrange(len(ps))] for _ in ps]) for _ in range(a.samples)]
+        lo, hi = int(0.025 * a.samples), int(0.975 * a.samples) - 1
+        ds, rs = sorted(b[0] for b in boot), sorted(b[1] for b in boot)
+        print(f"{split:7s} episodes {len(ps):4d}  SPL/FBE {r:.2f} [{rs[lo]:.2f}, {rs[hi]:.2f}]  ΔSPL {d:+.3f} [{ds[lo]:+.3f}, {ds[hi]:+.3f}]")
+
+
+if __name__ == "__main__":
+    main()
