@@ -201,14 +201,12 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
     }
     // the goal shown as `other`, as an unseen goal is (the draw only when hiding is on, so
     // other configs keep their samples)
-    let hidden: Vec<bool>;
-    let shown = if data.hide_goal > 0.0 && rng.random_bool(data.hide_goal) {
-        hidden = (0..excluded.len().max(maps.categories)).map(|k| k == goal as usize || excluded.get(k).copied().unwrap_or(false)).collect();
-        &hidden[..]
-    } else {
-        excluded
-    };
-    let weights = ClassWeights::from_map(&exclude_categories(input, shown));
+    let mut removed = excluded.to_vec();
+    if data.hide_goal > 0.0 && rng.random_bool(data.hide_goal) {
+        removed.resize(removed.len().max(maps.categories), false);
+        removed[goal as usize] = true;
+    }
+    let weights = ClassWeights::from_map(&exclude_categories(input, &removed));
     let (planes, entries) = warp_sparse(&weights, &warp);
     Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal }
 }

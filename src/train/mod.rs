@@ -337,7 +337,7 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     if !(0.0..=1.0).contains(&cfg.data.hide_goal) {
         return Err(Error::Config(format!("data.hide_goal is {} but is a probability: set it in [0, 1] (0 = off)", cfg.data.hide_goal)));
     }
-    if !(cfg.data.goal_noise >= 0.0 && cfg.data.goal_noise <= 10.0) {
+    if !(0.0..=10.0).contains(&cfg.data.goal_noise) {
         return Err(Error::Config(format!("data.goal_noise is {} but is a relative noise norm: set it in [0, 10] (0 = off)", cfg.data.goal_noise)));
     }
     if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
@@ -373,9 +373,11 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, exclud
         }
         b.target.extend_from_slice(&p.target);
         let goal = table.get(&names[p.goal as usize])?;
-        match cfg.data.goal_noise {
-            0.0 => b.goal.extend_from_slice(goal),
-            sigma => b.goal.extend(noisy_goal(goal, sigma as f32, &mut ChaCha8Rng::seed_from_u64(crate::io::hash_seed(&[b"goal_noise", &refs[b.n].1.to_le_bytes()])))),
+        if cfg.data.goal_noise > 0.0 {
+            let mut rng = ChaCha8Rng::seed_from_u64(crate::io::hash_seed(&[b"goal_noise", &refs[b.n].1.to_le_bytes()]));
+            b.goal.extend(noisy_goal(goal, cfg.data.goal_noise as f32, &mut rng));
+        } else {
+            b.goal.extend_from_slice(goal);
         }
         b.n += 1;
     }
