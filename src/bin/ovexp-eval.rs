@@ -39,6 +39,11 @@ enum Command {
         /// checkpoints (which still name the dataset and the AP window).
         #[arg(long)]
         baselines_only: bool,
+        /// Side (m) of the window around the agent whose unexplored cells offline AP ranks,
+        /// the same for every method (default: the largest window the checkpoints read). Chance
+        /// AP0 and ×AP0 depend on it: compare AP only at one window.
+        #[arg(long, value_name = "METRES")]
+        ap_window: Option<f32>,
         /// Offline cases only where the goal is not on the input map yet (in closed loop the
         /// detector would already have it); unseen-split goals never are.
         #[arg(long)]
@@ -140,7 +145,7 @@ fn load_vocab(path: Option<&std::path::Path>) -> Result<ovexp::vocab::Vocabulary
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes, vocab } => {
+        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, ap_window, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes, vocab } => {
             if let Some(t) = threads {
                 if t == 0 {
                     eprintln!("error: --threads must be at least 1");
@@ -162,7 +167,7 @@ fn main() -> ExitCode {
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
-            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
+            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, ap_window, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
             let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,
                 Err(code) => return code,
@@ -170,6 +175,7 @@ fn main() -> ExitCode {
             match ovexp::eval::run_checkpoints(&job, &vocab) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));
+                    println!("AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method", report.ap_window_m, report.ap_window_cells);
                     println!(
                         "eval: {} checkpoints, {} episodes per policy on {} scenes, {:.2} episodes/s ({} threads) → {}/eval.{{json,csv,png}}",
                         report.checkpoints.len(),

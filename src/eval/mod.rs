@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::mapping::MapConfig;
 use crate::scene::{self, LoadOptions};
 use crate::store::Dataset;
 use crate::vocab::Vocabulary;
@@ -41,8 +42,11 @@ pub struct CheckpointsJob {
     pub offline_cases: usize,
     /// Scene split to evaluate on (`val`).
     pub split: String,
-    /// Score the baselines only (the first checkpoint still names the dataset and AP window).
+    /// Score the baselines only (the checkpoints still name the dataset and the AP window).
     pub baselines_only: bool,
+    /// Side (m) of the window around the agent whose unexplored cells offline AP ranks, the
+    /// same for every method; default: the largest window any of the checkpoints reads.
+    pub ap_window: Option<f32>,
     /// Offline cases only where the goal is not yet on the input map ([`offline::cases`]).
     pub goals_not_in_view: bool,
     pub out: PathBuf,
@@ -113,6 +117,10 @@ pub struct EvalReport {
     pub rows: Vec<Row>,
     pub results: Vec<NavResult>,
     pub nav_config: NavConfig,
+    /// Side of the window (map cells, and metres) whose unexplored cells offline AP ranks,
+    /// around the agent, the same for every method (`--ap-window`).
+    pub ap_window_cells: usize,
+    pub ap_window_m: f32,
     pub episodes_per_second: f64,
     pub threads: usize,
 }
@@ -173,7 +181,7 @@ type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<Vec<f32>> + Sync
 
 /// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
 /// every checkpoint's vocabulary checked against the dataset's before any episode runs.
-fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset)> {
+fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, usize)> {
     let mut checkpoints = Vec::new();
     for r in &job.runs {
         checkpoints.extend(find_checkpoints(r)?);
@@ -187,11 +195,13 @@ fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Da
         (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
     };
     let ds = Dataset::open(&data)?;
+    let mut window = 0;
     for path in &checkpoints {
-        let (cfg_path, categories) = policy::checkpoint_categories(path)?;
-        if categories != ds.manifest.vocab.categories {
+        let info = policy::checkpoint_info(path)?;
+        window = window.max(info.window);
+        if info.categories != ds.manifest.vocab.categories {
             return Err(Error::format(
-                &cfg_path,
+                &info.config_path,
                 format!(
                     "its vocabulary differs from the dataset's ({}): the checkpoint was trained on other categories; evaluate it on its own dataset or pass the matching --data",
                     ds.root.join("manifest.json").display()
@@ -199,7 +209,27 @@ fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Da
             ));
         }
     }
-    Ok((checkpoints, first, ds))
+    Ok((checkpoints, first, ds, window))
+}
+
+/// The cell size (m) and side (cells) of the dataset's maps.
+fn map_geometry(ds: &Dataset) -> (f32, usize) {
+    let map = MapConfig::default();
+    let cell = ds.manifest.config.pointer("/map/cell").and_then(|v| v.as_f64()).map_or(map.cell, |v| v as f32);
+    let size = ds.manifest.config.pointer("/map/size").and_then(|v| v.as_u64()).map_or(map.size, |v| v as usize);
+    (cell, size)
+}
+
+/// The AP window in map cells: `metres` over the dataset's cell size, else `largest` (the
+/// largest checkpoint window); never more than the map.
+fn ap_window(ds: &Dataset, metres: Option<f32>, largest: usize) -> Result<usize> {
+    let (cell, size) = map_geometry(ds);
+    let cells = match metres {
+        None => largest,
+        Some(m) if m.is_finite() && m >= cell => (m / cell).round() as usize,
+        Some(m) => return Err(Error::Config(format!("--ap-window {m} m: give a side in metres of at least one map cell ({cell} m), e.g. 24"))),
+    };
+    Ok(cells.min(size))
 }
 
 /// The held-out scenes (the dataset's `job.split`, or the Habitat episode file's scenes) with
@@ -298,7 +328,8 @@ fn closed_loop_episodes<'s>(
 /// Runs the evaluation and writes its outputs into `job.out`: FBE first (every other method is
 /// compared with it on the same episodes and cases), the baselines, then each checkpoint.
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
-    let (checkpoints, first, ds) = open_checkpoints(job)?;
+    let (checkpoints, first, ds, largest) = open_checkpoints(job)?;
+    let window = ap_window(&ds, job.ap_window, largest)?;
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
@@ -307,8 +338,6 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
     let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
-    // the AP window: the first checkpoint's, the same cells for every method
-    let window = first.config.window();
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
     let t0 = std::time::Instant::now();
     let mut n_episodes = 0usize;
@@ -405,6 +434,8 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         rows,
         results,
         nav_config: job.nav.clone(),
+        ap_window_cells: window,
+        ap_window_m: window as f32 * map_geometry(&ds).0,
         episodes_per_second: n_episodes as f64 / secs.max(1e-9),
         threads: rayon::current_num_threads(),
     };

@@ -53,20 +53,33 @@ fn categories_of(cfg_path: &Path, meta: &serde_json::Value) -> Result<Vec<String
     meta.pointer("/vocab/categories").and_then(|v| serde_json::from_value(v.clone()).ok()).ok_or_else(|| Error::format(cfg_path, "no vocab.categories"))
 }
 
-/// The category names (channel order) checkpoint `path` was trained on, from its `config.json`,
-/// without loading the model; with that file's path for messages.
-pub fn checkpoint_categories(path: &Path) -> Result<(PathBuf, Vec<String>)> {
-    let (cfg_path, meta) = checkpoint_meta(path)?;
-    let categories = categories_of(&cfg_path, &meta)?;
-    Ok((cfg_path, categories))
+fn model_config_of(cfg_path: &Path, meta: &serde_json::Value) -> Result<ModelConfig> {
+    serde_json::from_value(meta.get("model").cloned().unwrap_or_default()).map_err(|e| Error::format(cfg_path, format!("`model` is not a model config: {e}")))
+}
+
+/// What `ovexp-eval` checks of a checkpoint before loading it, from its `config.json`.
+pub struct CheckpointInfo {
+    /// The `config.json` (for messages).
+    pub config_path: PathBuf,
+    /// The category names (channel order) it was trained on.
+    pub categories: Vec<String>,
+    /// The side of the map window it reads, in map cells ([`ModelConfig::window`]).
+    pub window: usize,
+}
+
+/// [`CheckpointInfo`] of checkpoint `path`, without loading the model.
+pub fn checkpoint_info(path: &Path) -> Result<CheckpointInfo> {
+    let (config_path, meta) = checkpoint_meta(path)?;
+    let categories = categories_of(&config_path, &meta)?;
+    let window = model_config_of(&config_path, &meta)?.window();
+    Ok(CheckpointInfo { config_path, categories, window })
 }
 
 impl Predictor {
     /// Loads `path` with the `config.json` beside it (written by `ovexp-train fit`).
     pub fn load(path: &Path) -> Result<Self> {
         let (cfg_path, meta) = checkpoint_meta(path)?;
-        let config: ModelConfig =
-            serde_json::from_value(meta.get("model").cloned().unwrap_or_default()).map_err(|e| Error::format(&cfg_path, format!("`model` is not a model config: {e}")))?;
+        let config = model_config_of(&cfg_path, &meta)?;
         let table_path = meta
             .pointer("/train/data/table")
             .and_then(|v| v.as_str())

@@ -61,6 +61,35 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// Checkpoints that read windows of different sizes are scored offline in one window, the
+/// largest (listed second here, so not the first checkpoint's), unless `--ap-window` names one;
+/// eval.json and the printed table say which. A window under one cell is refused.
+#[test]
+fn offline_ap_uses_the_largest_checkpoint_window_or_the_one_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, narrow) = tiny_run_with(&dir.path().join("narrow"), 1);
+    let (_, wide) = tiny_run_with(&dir.path().join("wide"), 2);
+    let window_of = |extra: &[&str]| {
+        let out = dir.path().join(format!("eval{}", extra.len()));
+        let mut args = vec!["checkpoints", narrow.to_str().unwrap(), wide.to_str().unwrap(), "--data", data.to_str().unwrap()];
+        args.extend(["--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "20", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        let o = eval(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+        let m = report["ap_window_m"].as_f64().unwrap();
+        assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("{m:.1} m window")), "the table names the window");
+        (report["ap_window_cells"].as_u64().unwrap(), m)
+    };
+    let (cells, m) = window_of(&[]);
+    assert_eq!(cells, 192, "the strided checkpoint's window, though it is listed second");
+    assert!((m - 9.6).abs() < 1e-4, "{m}");
+    assert_eq!(window_of(&["--ap-window", "4.8"]).0, 96);
+    let o = eval(&["checkpoints", narrow.to_str().unwrap(), "--ap-window", "0", "--episodes", "1", "--out", dir.path().join("bad").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--ap-window 0 m"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 #[test]
 fn a_checkpoint_trained_on_other_categories_is_refused_before_any_episode() {
     let dir = tempfile::tempdir().unwrap();
