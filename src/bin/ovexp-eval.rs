@@ -60,6 +60,9 @@ enum Command {
         /// Steps per episode.
         #[arg(long, default_value_t = 500)]
         max_steps: usize,
+        /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
+        #[arg(long, default_value_t = 5.0, value_name = "METRES")]
+        lambda: f32,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Worker threads (default: all cores); results do not depend on it.
@@ -114,6 +117,9 @@ enum Command {
         every: usize,
         #[arg(long, default_value_t = 500)]
         max_steps: usize,
+        /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
+        #[arg(long, default_value_t = 5.0, value_name = "METRES")]
+        lambda: f32,
         /// The vocabulary JSON the scene is labelled with and the checkpoint was trained on
         /// (default: the embedded HM3DSem vocabulary).
         #[arg(long)]
@@ -145,7 +151,7 @@ fn load_vocab(path: Option<&std::path::Path>) -> Result<ovexp::vocab::Vocabulary
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, ap_window, goals_not_in_view, split, out, renders, max_steps, seed, threads, habitat_episodes, scenes, vocab } => {
+        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, ap_window, goals_not_in_view, split, out, renders, max_steps, lambda, seed, threads, habitat_episodes, scenes, vocab } => {
             if let Some(t) = threads {
                 if t == 0 {
                     eprintln!("error: --threads must be at least 1");
@@ -166,7 +172,7 @@ fn main() -> ExitCode {
                 }
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
-            let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
+            let nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
             let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, ap_window, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
             let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,
@@ -193,7 +199,7 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, vocab, out } => {
+        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, lambda, vocab, out } => {
             use ovexp::eval::watch::{EpisodeJob, GoalEmbedding};
             let embedding = match (goal_text, goal_vector) {
                 (Some(text), _) => {
@@ -203,7 +209,7 @@ fn main() -> ExitCode {
                 (None, Some(f)) => GoalEmbedding::File(f),
                 (None, None) => GoalEmbedding::Name,
             };
-            let nav = ovexp::eval::nav::NavConfig { max_steps, ..Default::default() };
+            let nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
             let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
             let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,

@@ -328,6 +328,7 @@ fn closed_loop_episodes<'s>(
 /// Runs the evaluation and writes its outputs into `job.out`: FBE first (every other method is
 /// compared with it on the same episodes and cases), the baselines, then each checkpoint.
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
+    job.nav.validate()?;
     let (checkpoints, first, ds, largest) = open_checkpoints(job)?;
     let window = ap_window(&ds, job.ap_window, largest)?;
     ds.require_vocabulary(vocab)?;
@@ -354,7 +355,8 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let mut rows = Vec::new();
     let mut results: Vec<NavResult> = Vec::new();
     let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_, _| Ok(Vec::new()), 0)?;
-    let fbe_off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Frontier), job.seed, window)?;
+    let score_offline = |method: offline::Method| offline::evaluate(&ds, &cases, &truth, &method, job.seed, window, job.nav.lambda);
+    let fbe_off = score_offline(offline::Method::Policy(GoalPolicy::Frontier))?;
     let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: &[offline::CaseScore]| {
         let is_fbe = method == "fbe";
         let off = offline::summarise(off, (!is_fbe).then_some(fbe_off.as_slice()));
@@ -380,7 +382,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     for (method, policy, goal_of) in baselines {
         let res = run_nav(&policy, goal_of, 0)?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(policy), job.seed, window)?;
+        let off = score_offline(offline::Method::Policy(policy))?;
         summarise(&mut rows, method, None, &res, &off);
         results.extend(res);
         if job.progress {
@@ -390,7 +392,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
     let oracle_nav = run_nav(&GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
     n_episodes += oracle_nav.len();
-    summarise(&mut rows, "ground_truth", None, &oracle_nav, &offline::evaluate(&ds, &cases, &truth, &offline::Method::GroundTruth, job.seed, window)?);
+    summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
     results.extend(oracle_nav);
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
@@ -402,7 +404,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
         let mut res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
         n_episodes += res.len();
-        let off = offline::evaluate(&ds, &cases, &truth, &offline::Method::Policy(GoalPolicy::Model(p)), job.seed, window)?;
+        let off = score_offline(offline::Method::Policy(GoalPolicy::Model(p)))?;
         let name = method_name(&checkpoints, ci);
         // each episode names its row, so checkpoints of several runs that share a stem stay apart
         for r in &mut res {

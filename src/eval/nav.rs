@@ -35,6 +35,10 @@ pub struct NavConfig {
     pub stop_distance: f32,
     /// Episodes start at least this far (geodesic) from success (m).
     pub min_start_distance: f32,
+    /// Eq. 6's distance scale λ (m): a long-term goal maximises `P · exp(−d / λ)` (PEANUT's
+    /// `dist_weight_temperature` 500 cm; the paper gives no value). Larger trusts the
+    /// prediction over the distance.
+    pub lambda: f32,
     /// The explorer (the map factory's: long-term goal interval, arrival distance, …).
     pub explore: ExploreConfig,
     pub agent: AgentConfig,
@@ -49,11 +53,22 @@ impl Default for NavConfig {
             success_distance: 1.0,
             stop_distance: 0.8,
             min_start_distance: 1.5,
+            lambda: crate::plan::LAMBDA,
             explore: ExploreConfig::default(),
             agent: AgentConfig::default(),
             camera: CameraConfig::default(),
             map: MapConfig::default(),
         }
+    }
+}
+
+impl NavConfig {
+    /// Checks the values that would make an evaluation meaningless, naming the setting.
+    pub fn validate(&self) -> crate::Result<()> {
+        if !(self.lambda.is_finite() && self.lambda > 0.0) {
+            return Err(crate::Error::Config(format!("lambda = {} m: Eq. 6's distance scale must be a finite number of metres > 0 (PEANUT: 5)", self.lambda)));
+        }
+        self.explore.validate().map_err(crate::Error::Config)
     }
 }
 
@@ -430,7 +445,7 @@ impl<'w> EpisodeRun<'w> {
             let map = &self.map;
             let mut prob = None;
             let (action, chose) = self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| {
-                let (g, p) = long_term_goal(policy, map, grid, agent, goal, rng);
+                let (g, p) = long_term_goal(policy, map, grid, agent, goal, self.cfg.lambda, rng);
                 prob = p;
                 g
             });
@@ -584,5 +599,19 @@ impl NavSummary {
             spl_ratio: stats::ratio_interval(&spl(&a), &spl(&b), 6),
         });
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nav_config_refuses_a_distance_scale_that_is_not_positive_and_finite() {
+        assert!(NavConfig::default().validate().is_ok());
+        for lambda in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+            let err = NavConfig { lambda, ..Default::default() }.validate().unwrap_err().to_string();
+            assert!(err.contains("lambda") && err.contains("metres"), "{lambda}: {err}");
+        }
     }
 }

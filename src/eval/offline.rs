@@ -18,7 +18,7 @@ use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goa
 use super::stats::{self, Interval};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
-use crate::plan::{LAMBDA, PlanGrid, select_long_term_goal};
+use crate::plan::{PlanGrid, select_long_term_goal};
 use crate::scene::Scene;
 use crate::store::{Dataset, EpisodeMaps, SampleRef};
 
@@ -244,8 +244,8 @@ pub enum Method<'a> {
 /// Scores every case of `cases` with `method` (in order; cases of unloadable scenes or
 /// without an agent cell are left out). AP is computed over the unexplored cells of the
 /// `crop × crop` window around the agent (a checkpoint's own crop), the same window for every
-/// method that gives a probability map.
-pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64, crop: usize) -> Result<Vec<CaseScore>> {
+/// method that gives a probability map. Goals are chosen by Eq. 6 with distance scale `lambda` (m).
+pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64, crop: usize, lambda: f32) -> Result<Vec<CaseScore>> {
     let mut out = Vec::with_capacity(cases.len());
     let mut cache = None;
     for (ci, case) in cases.iter().enumerate() {
@@ -269,7 +269,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 let mut p = vec![0f32; m * m];
                 gt_cells.iter().for_each(|&c| p[c] = 1.0);
                 let cp = coarse_probabilities(&p, m, grid.side);
-                (select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, LAMBDA), None)
+                (select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, lambda), None)
             }
             Method::Policy(policy) => {
                 let goal = match policy {
@@ -277,7 +277,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                     GoalPolicy::Prior(p) => p.goal_weights(&case.goal_name)?,
                     _ => Vec::new(),
                 };
-                long_term_goal(policy, input, &grid, agent, &goal, &mut rng)
+                long_term_goal(policy, input, &grid, agent, &goal, lambda, &mut rng)
             }
         };
         let hit = ltg.is_some_and(|g| {

@@ -242,7 +242,7 @@ mod tests {
             grid.free(agent);
             for (i, policy) in [GoalPolicy::Prior(&p), GoalPolicy::Frontier, GoalPolicy::Random].iter().enumerate() {
                 let goal = if i == 0 { w.clone() } else { Vec::new() };
-                let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, &mut rng);
+                let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng);
                 let g = grid.center(g.expect("a frontier is reachable"), m);
                 let d2 = ((g / m) as f32 - (toilet / m) as f32).powi(2) + ((g % m) as f32 - (toilet % m) as f32).powi(2);
                 hits[i] += (d2.sqrt() <= 20.0) as usize;

@@ -127,6 +127,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
             return Err(Error::Config(format!("the goal embedding is {}-d but {} takes {}-d goals", goal.len(), p.path.display(), p.config.embed_dim)));
         }
     }
+    job.nav.validate()?;
     let src = scene::source::discover(&job.scene)?.into_iter().next().ok_or_else(|| Error::format(&job.scene, "no scene here"))?;
     let sc = scene::load(&src, vocab, &LoadOptions::default())?;
     let id = src.id.clone();
