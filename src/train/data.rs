@@ -140,6 +140,25 @@ fn dilate_max(plane: &[f32], m: usize, r: usize) -> Vec<f32> {
     pass(&pass(plane, true), false)
 }
 
+/// Raises every unexplored cell of `plane` (`m × m`) within `radius` cells of cell `c` to at
+/// least `v` ([`super::DataConfig::target_radius`]).
+fn widen(plane: &mut [f32], m: usize, c: usize, radius: isize, v: f32, explored: &[u8]) {
+    let (r0, c0) = ((c / m) as isize, (c % m) as isize);
+    for dr in -radius..=radius {
+        let r = r0 + dr;
+        let half = ((radius * radius - dr * dr) as f64).sqrt() as isize;
+        if r < 0 || r >= m as isize {
+            continue;
+        }
+        for col in (c0 - half).max(0)..=(c0 + half).min(m as isize - 1) {
+            let i = r as usize * m + col as usize;
+            if explored[i] == 0 && plane[i] < v {
+                plane[i] = v;
+            }
+        }
+    }
+}
+
 /// Removes `excluded` categories from a map (open-vocabulary setting): their cells become `other`.
 pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> CategoricalMap {
     let mut m = map.clone();
@@ -186,9 +205,12 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
         present[rng.random_range(0..present.len())]
     };
     let mut plane = vec![0f32; m * m];
+    let radius = (data.target_radius / input.frame.cell as f64).round() as isize;
     for (&(c, k), &v) in &source.semantic {
         let wanted = k == goal || (target == TargetKind::VisibleAny && !excluded.get(k as usize).copied().unwrap_or(false));
-        if wanted && (visible || input.explored[c as usize] == 0) {
+        if wanted && radius > 0 {
+            widen(&mut plane, m, c as usize, radius, v as f32 / 255.0, &input.explored);
+        } else if wanted && (visible || input.explored[c as usize] == 0) {
             plane[c as usize] = v as f32 / 255.0;
         }
     }
@@ -439,5 +461,31 @@ mod tests {
         let (vr, vc) = at(-20.0, -30.0);
         let peak = weight.iter().enumerate().fold((0, 0f32), |b, (i, &v)| if v > b.1 { (i, v) } else { b }).0;
         assert!((peak / crop).abs_diff(vr) <= 1 && (peak % crop).abs_diff(vc) <= 1, "input peak {peak} vs ({vr}, {vc})");
+    }
+
+    /// `target_radius = 0.5` m: a one-cell hidden goal 2 cells right of the explored half's edge
+    /// becomes a disk of radius 10 cells (0.5 m at 5 cm) cut at that edge: every unexplored cell
+    /// within 10 cells is a positive, nothing explored or farther is.
+    #[test]
+    fn a_widened_target_is_the_unexplored_disk_around_the_goal() {
+        let (m, frame, input) = half_explored(2);
+        let goal = 30 * m + m / 2 + 2;
+        let mut last = input.clone();
+        last.semantic.insert((goal as u32, 1), 255);
+        let maps = EpisodeMaps { frame, categories: 2, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
+        let model = ModelConfig { crop: 64, ..ModelConfig::default() };
+        let sample = SampleRef { episode: 0, snapshot: 0 };
+        let data = DataConfig { target_radius: 0.5, augment: still, ..DataConfig::default() };
+        let p = prepare(&maps, sample, &model, &data, &[false; 2], &mut ChaCha8Rng::seed_from_u64(3));
+        assert_eq!(p.goal, 1);
+        let (gr, gc) = ((goal / m) as isize, (goal % m) as isize);
+        for (i, &v) in p.target.iter().enumerate() {
+            let (r, c) = ((i / m) as isize, (i % m) as isize);
+            let near = (r - gr).pow(2) + (c - gc).pow(2) <= 100;
+            assert_eq!(v > 0.0, near && c >= (m / 2) as isize, "cell {r},{c}: {v}");
+        }
+        let plain = prepare(&maps, sample, &model, &DataConfig { augment: still, ..DataConfig::default() }, &[false; 2], &mut ChaCha8Rng::seed_from_u64(3));
+        assert_eq!(plain.target.iter().filter(|&&v| v > 0.0).count(), 1, "off: the goal's own cell");
     }
 }

@@ -83,6 +83,11 @@ pub struct DataConfig {
     /// smooth function of the goal embedding rather than the ~90 training points, which is what an
     /// unseen goal's embedding needs.
     pub goal_noise: f64,
+    /// Radius (m) the goal's target cells are widened by, unexplored cells only (ours; 0 =
+    /// off, PEANUT's): the target becomes the unexplored space near the goal, where a long-term
+    /// goal puts the agent within reach of it (the success distance is 1 m), instead of the
+    /// object's own cells alone.
+    pub target_radius: f64,
     pub augment: AugmentConfig,
 }
 
@@ -96,6 +101,7 @@ impl Default for DataConfig {
             exclude: None,
             hide_goal: 0.0,
             goal_noise: 0.0,
+            target_radius: 0.0,
             augment: AugmentConfig::default(),
         }
     }
@@ -339,6 +345,12 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     }
     if !(0.0..=10.0).contains(&cfg.data.goal_noise) {
         return Err(Error::Config(format!("data.goal_noise is {} but is a relative noise norm: set it in [0, 10] (0 = off)", cfg.data.goal_noise)));
+    }
+    if !(0.0..=5.0).contains(&cfg.data.target_radius) {
+        return Err(Error::Config(format!("data.target_radius is {} m: set it in [0, 5] metres (0 = off)", cfg.data.target_radius)));
+    }
+    if cfg.data.target_radius > 0.0 && cfg.data.target.is_visible() {
+        return Err(Error::Config(format!("data.target_radius widens PEANUT-style targets; the copy task data.target = {:?} has its own dilation: set data.target_radius = 0", cfg.data.target)));
     }
     if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
         return Err(Error::Config(format!("data.hide_goal hides what the copy task data.target = {:?} copies: set data.hide_goal = 0 with the copy tasks", cfg.data.target)));

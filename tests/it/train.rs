@@ -70,6 +70,9 @@ fn bad_configs_fail_before_training() {
     let mut c = tiny_config(data.path());
     c.data.goal_noise = -0.5;
     assert!(run(c).contains("data.goal_noise is -0.5"));
+    let mut c = tiny_config(data.path());
+    c.data.target_radius = f64::NAN;
+    assert!(run(c).contains("data.target_radius is NaN m"));
     // TOML errors name the file
     let f = data.path().join("bad.toml");
     std::fs::write(&f, "[model]\ncrop = \"big\"\n").unwrap();
