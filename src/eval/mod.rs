@@ -220,10 +220,9 @@ fn map_geometry(ds: &Dataset) -> (f32, usize) {
     (cell, size)
 }
 
-/// The AP window in map cells: `metres` over the dataset's cell size, else `largest` (the
-/// largest checkpoint window); never more than the map.
-fn ap_window(ds: &Dataset, metres: Option<f32>, largest: usize) -> Result<usize> {
-    let (cell, size) = map_geometry(ds);
+/// The AP window in map cells: `metres` over the map's `cell` size, else `largest` (the
+/// largest checkpoint window); never more than the map's `size`.
+fn ap_window((cell, size): (f32, usize), metres: Option<f32>, largest: usize) -> Result<usize> {
     let cells = match metres {
         None => largest,
         Some(m) if m.is_finite() && m >= cell => (m / cell).round() as usize,
@@ -330,7 +329,8 @@ fn closed_loop_episodes<'s>(
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
     job.nav.validate()?;
     let (checkpoints, first, ds, largest) = open_checkpoints(job)?;
-    let window = ap_window(&ds, job.ap_window, largest)?;
+    let geometry = map_geometry(&ds);
+    let window = ap_window(geometry, job.ap_window, largest)?;
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
@@ -437,7 +437,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         results,
         nav_config: job.nav.clone(),
         ap_window_cells: window,
-        ap_window_m: window as f32 * map_geometry(&ds).0,
+        ap_window_m: window as f32 * geometry.0,
         episodes_per_second: n_episodes as f64 / secs.max(1e-9),
         threads: rayon::current_num_threads(),
     };
