@@ -68,6 +68,9 @@ pub struct OfflineCase {
     pub goal_name: String,
     /// `seen` or `unseen`.
     pub split: String,
+    /// The goal is already on the input map (a category channel holds a cell of it): in closed
+    /// loop the detector would have it, so the long-term goal no longer matters.
+    pub in_view: bool,
 }
 
 /// Mean metrics of one method on one split (`None` where a method has no such score), each with
@@ -96,12 +99,21 @@ pub struct OfflineSummary {
     /// Hit rate minus FBE's on the same cases.
     #[serde(default)]
     pub hit_rate_vs_fbe: Option<Interval>,
+    /// How many of the cases have a goal that is not on the input map yet (all unseen-split
+    /// goals): the ones where the long-term goal decides anything in closed loop.
+    #[serde(default)]
+    pub cases_not_in_view: usize,
+    /// The hit rate over those cases (`None` without any).
+    #[serde(default)]
+    pub hit_rate_not_in_view: Option<Interval>,
 }
 
 /// One scored case.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseScore {
     pub split: String,
+    /// The case's goal is on the input map ([`OfflineCase::in_view`]).
+    pub in_view: bool,
     /// The Eq. 6 goal lies within 1 m of a goal instance.
     pub hit: bool,
     /// `[BCE, AP, chance AP]` when the method gives a probability map.
@@ -123,6 +135,7 @@ pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String
             let idx: Vec<usize> = (0..scores.len()).filter(|&i| scores[i].split == name).collect();
             let hits: Vec<f64> = idx.iter().map(|&i| scores[i].hit as u8 as f64).collect();
             let hit_rate_ci = stats::mean_interval(&hits, 11);
+            let hidden: Vec<f64> = idx.iter().filter(|&&i| !scores[i].in_view).map(|&i| scores[i].hit as u8 as f64).collect();
             let scored: Vec<[f64; 3]> = idx.iter().filter_map(|&i| scores[i].scored).collect();
             let col = |k: usize| scored.iter().map(|v| v[k]).collect::<Vec<f64>>();
             let some = |k: usize, seed: u64| (!scored.is_empty()).then(|| stats::mean_interval(&col(k), seed));
@@ -143,6 +156,8 @@ pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String
                 ap_over_chance: (!scored.is_empty()).then(|| stats::ratio_interval(&col(1), &col(2), 16)),
                 bce_ci,
                 hit_rate_vs_fbe,
+                cases_not_in_view: hidden.len(),
+                hit_rate_not_in_view: (!hidden.is_empty()).then(|| stats::mean_interval(&hidden, 17)),
             };
             (name.to_string(), summary)
         })
@@ -207,7 +222,7 @@ pub fn cases(
             let present: Vec<&(GoalClass, String)> = goals.iter().filter(|(k, _)| !target(ep, input, *k).is_empty() && (!not_in_view || !in_view(*k))).collect();
             if !present.is_empty() {
                 let (goal, goal_name) = present[rng.random_range(0..present.len())].clone();
-                out.push(OfflineCase { sample: s, goal, goal_name, split: name.clone() });
+                out.push(OfflineCase { sample: s, goal, goal_name, split: name.clone(), in_view: in_view(goal) });
                 per_split[i] += 1;
             }
         }
@@ -294,7 +309,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
             let (r0, c0) = crop_window(m, crop, grid.center(agent, m));
             score_window(&prob, &target(ep, input, case.goal), input, m, (r0, c0), crop)
         });
-        out.push(CaseScore { split: case.split.clone(), hit, scored });
+        out.push(CaseScore { split: case.split.clone(), in_view: case.in_view, hit, scored });
     }
     Ok(out)
 }
@@ -334,5 +349,23 @@ mod tests {
         // worst ranking: positives last (ranks 4 and 5) → (1/4 + 2/5) / 2
         assert!((average_precision(&[0.1, 0.9, 0.2, 0.8, 0.7], &labels) - (0.25 + 0.4) / 2.0).abs() < 1e-12);
         assert_eq!(average_precision(&[0.5; 3], &[false; 3]), 0.0);
+    }
+
+    #[test]
+    fn the_not_in_view_hit_rate_counts_only_cases_whose_goal_is_off_the_map() {
+        let case = |split: &str, in_view: bool, hit: bool| CaseScore { split: split.into(), in_view, hit, scored: None };
+        // seen: 4 in view (all hits), 4 not (1 hit); unseen: never in view, 1 hit of 2
+        let mut scores: Vec<CaseScore> = (0..4).map(|_| case("seen", true, true)).collect();
+        scores.extend((0..4).map(|i| case("seen", false, i == 0)));
+        scores.extend([case("unseen", false, true), case("unseen", false, false)]);
+        let s = summarise(&scores, None);
+        let (seen, unseen) = (&s[0].1, &s[1].1);
+        assert_eq!((seen.cases, seen.cases_not_in_view), (8, 4));
+        assert!((seen.hit_rate - 5.0 / 8.0).abs() < 1e-12);
+        assert!((seen.hit_rate_not_in_view.unwrap().mean - 0.25).abs() < 1e-12);
+        assert_eq!(unseen.cases_not_in_view, 2);
+        assert!((unseen.hit_rate_not_in_view.unwrap().mean - unseen.hit_rate).abs() < 1e-12);
+        // no case off the map: no figure rather than a 0
+        assert_eq!(summarise(&scores[..4], None)[0].1.hit_rate_not_in_view, None);
     }
 }

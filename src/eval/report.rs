@@ -38,7 +38,7 @@ fn fmt_diff(v: Option<Interval>) -> String {
 /// `ΔSPL` and `Δhit` are the paired differences to FBE on the same episodes / cases, `×AP0`
 /// the AP over the chance AP.
 pub fn table(rows: &[Row]) -> String {
-    let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "cases", "hit", "Δhit vs fbe", "AP", "AP0", "×AP0"];
+    let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "cases", "hit", "Δhit vs fbe", "hit, not in view", "AP", "AP0", "×AP0"];
     let mut lines = vec![head.map(String::from).to_vec()];
     for r in rows {
         let n = r.nav.as_ref();
@@ -53,6 +53,7 @@ pub fn table(rows: &[Row]) -> String {
             o.map_or(0, |o| o.cases).to_string(),
             fmt_ci(o.map(|o| o.hit_rate_ci)),
             fmt_diff(o.and_then(|o| o.hit_rate_vs_fbe)),
+            o.and_then(|o| o.hit_rate_not_in_view.map(|h| format!("{} ({})", h.show(), o.cases_not_in_view))).unwrap_or("–".into()),
             fmt_ci(o.and_then(|o| o.average_precision_ci)),
             fmt(o.and_then(|o| o.chance_ap)),
             o.and_then(|o| o.ap_over_chance).map_or("–".into(), |v| format!("{:.1} [{:.1}, {:.1}]", v.mean, v.lo, v.hi)),
@@ -66,6 +67,7 @@ pub fn table(rows: &[Row]) -> String {
         s.push('\n');
     }
     s += "intervals: 95 % bootstrap over episodes / cases; Δ: paired difference to fbe on the same episodes / cases\n";
+    s += "hit, not in view: over the cases (how many) whose goal is not on the input map yet, the only ones where the long-term goal matters in closed loop\n";
     s
 }
 
@@ -73,7 +75,8 @@ pub fn table(rows: &[Row]) -> String {
 pub fn csv(rows: &[Row]) -> String {
     let mut s = String::from(
         "method,epoch,split,episodes,success,success_lo,success_hi,spl,spl_lo,spl_hi,spl_vs_fbe,spl_vs_fbe_lo,spl_vs_fbe_hi,spl_ratio_fbe,spl_ratio_fbe_lo,spl_ratio_fbe_hi,distance_to_goal,distance_to_goal_lo,distance_to_goal_hi,\
-         offline_cases,hit_rate,hit_rate_lo,hit_rate_hi,hit_vs_fbe,hit_vs_fbe_lo,hit_vs_fbe_hi,average_precision,average_precision_lo,average_precision_hi,chance_ap,ap_over_chance,ap_over_chance_lo,ap_over_chance_hi,bce\n",
+         offline_cases,hit_rate,hit_rate_lo,hit_rate_hi,hit_vs_fbe,hit_vs_fbe_lo,hit_vs_fbe_hi,average_precision,average_precision_lo,average_precision_hi,chance_ap,ap_over_chance,ap_over_chance_lo,ap_over_chance_hi,bce,\
+         offline_cases_not_in_view,hit_rate_not_in_view,hit_rate_not_in_view_lo,hit_rate_not_in_view_hi\n",
     );
     let iv = |v: Option<Interval>| v.map_or(",,".to_string(), |v| format!("{:.6},{:.6},{:.6}", v.mean, v.lo, v.hi));
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
@@ -82,7 +85,7 @@ pub fn csv(rows: &[Row]) -> String {
         let o = r.offline.as_ref();
         let d = n.and_then(|n| n.vs_fbe.as_ref());
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.method,
             r.epoch.map_or(String::new(), |e| e.to_string()),
             r.split,
@@ -99,6 +102,8 @@ pub fn csv(rows: &[Row]) -> String {
             opt(o.and_then(|o| o.chance_ap)),
             iv(o.and_then(|o| o.ap_over_chance)),
             opt(o.and_then(|o| o.bce)),
+            o.map_or(0, |o| o.cases_not_in_view),
+            iv(o.and_then(|o| o.hit_rate_not_in_view)),
         );
     }
     s

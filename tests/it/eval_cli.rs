@@ -152,6 +152,18 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let results = report["results"].as_array().unwrap();
     assert!(!results.is_empty());
+    let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
+    let columns = csv.lines().next().unwrap().split(',').count();
+    assert!(csv.lines().all(|l| l.split(',').count() == columns), "ragged eval.csv\n{csv}");
+    // the not-in-view subset: never more cases than all, and every unseen goal is off the map
+    for row in report["rows"].as_array().unwrap().iter().filter(|r| !r["offline"].is_null()) {
+        let (all, hidden) = (row["offline"]["cases"].as_u64().unwrap(), row["offline"]["cases_not_in_view"].as_u64().unwrap());
+        assert!(hidden <= all, "{row}");
+        if row["split"] == "unseen" {
+            assert_eq!(hidden, all, "{row}");
+        }
+        assert_eq!(row["offline"]["hit_rate_not_in_view"].is_null(), hidden == 0, "{row}");
+    }
     // the ground-truth oracle runs the closed-loop episodes too (the upper bound of Eq. 6)
     assert!(results.iter().any(|r| r["policy"] == "ground_truth"), "oracle episodes");
     let oracle_rows: Vec<&serde_json::Value> = report["rows"].as_array().unwrap().iter().filter(|r| r["method"] == "ground_truth").collect();
