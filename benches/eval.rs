@@ -27,7 +27,8 @@ fn main() {
     let sc = scene::load(&src, vocab, &LoadOptions::default()).unwrap();
     let cfg = NavConfig { max_steps: if quick { 150 } else { 500 }, ..NavConfig::default() };
     let mut world = NavWorld::new(&house.id, &sc, vocab.len(), &cfg);
-    let goals: Vec<(GoalClass, String, String)> = vocab.split("objectnav6").unwrap().iter().filter_map(|n| Some((GoalClass::Category(vocab.category_index(n)?), n.clone(), "seen".to_string()))).collect();
+    let goals: Vec<(GoalClass, String, String)> =
+        vocab.split("objectnav6").unwrap().iter().filter_map(|n| Some((GoalClass::Category(vocab.category_index(n)?), n.clone(), "seen".to_string()))).collect();
     let threads = common::threads();
     let n = if quick { 2 } else { 4 } * threads.max(1);
     let episodes = world.episodes(&goals, n, 7, &cfg);

@@ -70,7 +70,14 @@ fn loader(ds: &Dataset, samples: &[SampleRef], quick: bool) {
             })
             .collect();
         let threads = common::threads();
-        common::figure("train.loader", serde_json::json!({"crop": crop, "batch": BATCH, "per_thread": (times.iter().sum::<f64>() / reps as f64) / threads as f64}), &times, "samples/s", threads, "cpu");
+        common::figure(
+            "train.loader",
+            serde_json::json!({"crop": crop, "batch": BATCH, "per_thread": (times.iter().sum::<f64>() / reps as f64) / threads as f64}),
+            &times,
+            "samples/s",
+            threads,
+            "cpu",
+        );
     }
 }
 
@@ -148,7 +155,8 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
         }
         other => panic!("unknown path {other}"),
     }
-    let config = serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "categories": k - 1, "path": path, "entries": entries, "peak_rss_mib": common::peak_rss_mib().round()});
+    let config =
+        serde_json::json!({"crop": crop, "batch": BATCH, "C": c_dim, "categories": k - 1, "path": path, "entries": entries, "peak_rss_mib": common::peak_rss_mib().round()});
     common::figure("train.step", config, &times, "samples/s", common::threads(), backend);
 }
 

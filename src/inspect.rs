@@ -6,10 +6,10 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::Result;
 use crate::render::{Canvas, LABEL_PX, TITLE_PX, category_color};
 use crate::scene::{Aabb, EMPTY, Scene};
 use crate::vocab::{Label, Vocabulary};
-use crate::Result;
 
 /// A scene summary.
 #[derive(Debug, Clone, Serialize)]
@@ -82,11 +82,7 @@ impl std::fmt::Display for SceneSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let b = &self.bounds;
         writeln!(f, "scene {} ({})", self.id, self.split.as_deref().unwrap_or("no split"))?;
-        writeln!(
-            f,
-            "  bounds      x {:.2}..{:.2}  y {:.2}..{:.2}  z {:.2}..{:.2} m",
-            b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
-        )?;
+        writeln!(f, "  bounds      x {:.2}..{:.2}  y {:.2}..{:.2}  z {:.2}..{:.2} m", b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2])?;
         let floors: Vec<String> = self.floors.iter().map(|y| format!("{y:.2}")).collect();
         writeln!(f, "  floors      {} at y = [{}] m, walkable area {:.1} m²", self.floors.len(), floors.join(", "), self.floor_area_m2)?;
         writeln!(
@@ -145,7 +141,11 @@ pub fn render_top_down(scene: &Scene, vocab: &Vocabulary, path: &Path) -> Result
                     category_color(i as usize)
                 }
                 Label::Structural => {
-                    if g.origin[1] + (y as f32 + 1.0) * g.size > wall_y { [70, 70, 70] } else { [215, 215, 215] }
+                    if g.origin[1] + (y as f32 + 1.0) * g.size > wall_y {
+                        [70, 70, 70]
+                    } else {
+                        [215, 215, 215]
+                    }
                 }
                 Label::Unseen(_) | Label::Other => [120, 135, 160],
             };
@@ -230,13 +230,7 @@ pub(crate) fn content_box(maps: &[&crate::mapping::CategoricalMap]) -> (usize, u
 
 /// Draws map snapshots side by side (cropped to the explored area) with the trajectory up to each
 /// snapshot's step in red and a category legend; used by `ovexp-data render`.
-pub fn render_maps(
-    panels: &[(&crate::mapping::CategoricalMap, &str, usize)],
-    trajectory: &[crate::sim::Pose],
-    vocab_names: &[String],
-    title: &str,
-    path: &Path,
-) -> Result<()> {
+pub fn render_maps(panels: &[(&crate::mapping::CategoricalMap, &str, usize)], trajectory: &[crate::sim::Pose], vocab_names: &[String], title: &str, path: &Path) -> Result<()> {
     let maps: Vec<&crate::mapping::CategoricalMap> = panels.iter().map(|p| p.0).collect();
     let (r0, r1, c0, c1) = content_box(&maps);
     let (h, w) = (r1 - r0 + 1, c1 - c0 + 1);

@@ -82,10 +82,7 @@ impl Vocabulary {
     /// The embedded default vocabulary (`hm3dsem-ovexp92`).
     pub fn embedded() -> &'static Vocabulary {
         static V: OnceLock<Vocabulary> = OnceLock::new();
-        V.get_or_init(|| {
-            Vocabulary::from_json(EMBEDDED_VOCAB_JSON, Path::new("<embedded hm3dsem-ovexp92.json>"))
-                .expect("the embedded vocabulary is valid (checked by tests)")
-        })
+        V.get_or_init(|| Vocabulary::from_json(EMBEDDED_VOCAB_JSON, Path::new("<embedded hm3dsem-ovexp92.json>")).expect("the embedded vocabulary is valid (checked by tests)"))
     }
 
     /// Loads a vocabulary JSON file (same schema as the embedded one).
@@ -95,8 +92,7 @@ impl Vocabulary {
 
     /// Parses a vocabulary from JSON text; `path` is only used in error messages.
     pub fn from_json(text: &str, path: &Path) -> Result<Self> {
-        let file: VocabFile = serde_json::from_str(text)
-            .map_err(|e| Error::format(path, format!("not a vocabulary file: {e}")))?;
+        let file: VocabFile = serde_json::from_str(text).map_err(|e| Error::format(path, format!("not a vocabulary file: {e}")))?;
         if file.categories.is_empty() {
             return Err(Error::format(path, "vocabulary has no categories"));
         }
@@ -221,20 +217,15 @@ impl Vocabulary {
             .enumerate()
             .find(|(_, c)| normalize_name(&c.name) == n)
             .map(|(i, c)| (Label::Category(i as u16), c))
-            .or_else(|| {
-                self.unseen.iter().enumerate().find(|(_, c)| normalize_name(&c.name) == n).map(|(i, c)| (Label::Unseen(i as u16), c))
-            })
+            .or_else(|| self.unseen.iter().enumerate().find(|(_, c)| normalize_name(&c.name) == n).map(|(i, c)| (Label::Unseen(i as u16), c)))
     }
 
     /// Names of the split `name`, or an error listing the known splits.
     pub fn split(&self, name: &str) -> Result<&[String]> {
-        self.splits.get(name).map(|v| v.as_slice()).ok_or_else(|| {
-            Error::Config(format!(
-                "unknown goal split {name:?}; vocabulary {} has {:?}",
-                self.name,
-                self.splits.keys().collect::<Vec<_>>()
-            ))
-        })
+        self.splits
+            .get(name)
+            .map(|v| v.as_slice())
+            .ok_or_else(|| Error::Config(format!("unknown goal split {name:?}; vocabulary {} has {:?}", self.name, self.splits.keys().collect::<Vec<_>>())))
     }
 
     /// Names of all goal splits.

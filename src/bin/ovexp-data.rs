@@ -57,9 +57,7 @@ enum Command {
         vocab: Option<PathBuf>,
     },
     /// Check every record's checksum and decode it.
-    Verify {
-        dir: PathBuf,
-    },
+    Verify { dir: PathBuf },
     /// Draw a sample (map, trajectory) or an episode's snapshot strip as PNG.
     Render {
         dir: PathBuf,
@@ -260,7 +258,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let d = Dataset::open(&dir)?;
             let n = d.verify()?;
             if d.has_checksums() {
-                println!("verify: every file matches {}; {n} records, {} maps, all CRCs and decodes ok ({})", ovexp::store::dataset::CHECKSUMS, d.manifest.summary.maps, dir.display());
+                println!(
+                    "verify: every file matches {}; {n} records, {} maps, all CRCs and decodes ok ({})",
+                    ovexp::store::dataset::CHECKSUMS,
+                    d.manifest.summary.maps,
+                    dir.display()
+                );
             } else {
                 println!(
                     "verify: {n} records, {} maps, all CRCs and decodes ok ({}); no {} (a dataset from before it existed): files other than the shards were not checked",

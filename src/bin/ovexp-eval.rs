@@ -151,7 +151,26 @@ fn load_vocab(path: Option<&std::path::Path>) -> Result<ovexp::vocab::Vocabulary
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     match Cli::parse().command {
-        Command::Checkpoints { runs, data, mut episodes, mut offline_cases, quick, baselines_only, ap_window, goals_not_in_view, split, out, renders, max_steps, lambda, seed, threads, habitat_episodes, scenes, vocab } => {
+        Command::Checkpoints {
+            runs,
+            data,
+            mut episodes,
+            mut offline_cases,
+            quick,
+            baselines_only,
+            ap_window,
+            goals_not_in_view,
+            split,
+            out,
+            renders,
+            max_steps,
+            lambda,
+            seed,
+            threads,
+            habitat_episodes,
+            scenes,
+            vocab,
+        } => {
             if let Some(t) = threads {
                 if t == 0 {
                     eprintln!("error: --threads must be at least 1");
@@ -173,7 +192,22 @@ fn main() -> ExitCode {
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
             let nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
-            let job = ovexp::eval::CheckpointsJob { runs, data, episodes, offline_cases, split, baselines_only, ap_window, goals_not_in_view, out: out.clone(), seed, renders, nav, progress: true, habitat: habitat_episodes.zip(scenes) };
+            let job = ovexp::eval::CheckpointsJob {
+                runs,
+                data,
+                episodes,
+                offline_cases,
+                split,
+                baselines_only,
+                ap_window,
+                goals_not_in_view,
+                out: out.clone(),
+                seed,
+                renders,
+                nav,
+                progress: true,
+                habitat: habitat_episodes.zip(scenes),
+            };
             let vocab = match load_vocab(vocab.as_deref()) {
                 Ok(v) => v,
                 Err(code) => return code,
@@ -181,7 +215,10 @@ fn main() -> ExitCode {
             match ovexp::eval::run_checkpoints(&job, &vocab) {
                 Ok(report) => {
                     print!("{}", ovexp::eval::report::table(&report.rows));
-                    println!("AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method", report.ap_window_m, report.ap_window_cells);
+                    println!(
+                        "AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method",
+                        report.ap_window_m, report.ap_window_cells
+                    );
                     println!(
                         "eval: {} checkpoints, {} episodes per policy on {} scenes, {:.2} episodes/s ({} threads) → {}/eval.{{json,csv,png}}",
                         report.checkpoints.len(),

@@ -67,7 +67,9 @@ enum Command {
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     let result = match Cli::parse().command {
-        Command::Fit { config, data, out, max_steps, threads, resume, device, vocab } => load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, resume, device, &v)),
+        Command::Fit { config, data, out, max_steps, threads, resume, device, vocab } => {
+            load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, resume, device, &v))
+        }
         Command::Export { config, data, out, steps, threads, vocab } => load_vocab(&vocab).and_then(|v| export(config, data, out, steps, threads, &v)),
     };
     match result {
@@ -116,7 +118,16 @@ fn load_vocab(path: &Option<PathBuf>) -> anyhow::Result<ovexp::vocab::Vocabulary
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run(config: PathBuf, data: Option<PathBuf>, out: PathBuf, max_steps: Option<usize>, threads: Option<usize>, resume: bool, device: String, vocab: &ovexp::vocab::Vocabulary) -> anyhow::Result<()> {
+fn run(
+    config: PathBuf,
+    data: Option<PathBuf>,
+    out: PathBuf,
+    max_steps: Option<usize>,
+    threads: Option<usize>,
+    resume: bool,
+    device: String,
+    vocab: &ovexp::vocab::Vocabulary,
+) -> anyhow::Result<()> {
     let cfg = setup(&config, data, threads)?;
     let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, device };
     let r = ovexp::train::fit(&job, vocab)?;

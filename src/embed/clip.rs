@@ -328,9 +328,7 @@ impl ClipTokenizer {
             if word.len() < 2 {
                 break;
             }
-            let best = (0..word.len() - 1)
-                .filter_map(|i| self.ranks.get(&(word[i].clone(), word[i + 1].clone())).map(|&r| (r, i)))
-                .min();
+            let best = (0..word.len() - 1).filter_map(|i| self.ranks.get(&(word[i].clone(), word[i + 1].clone())).map(|&r| (r, i))).min();
             let Some((_, i)) = best else { break };
             let (first, second) = (word[i].clone(), word[i + 1].clone());
             let mut merged = Vec::with_capacity(word.len());

@@ -178,10 +178,7 @@ pub fn fold_patch_weights(w: &[f32], out_ch: usize, dim: usize, patch: usize, ta
 /// Errors unless a map's encoder and the goal embeddings' encoder are the same.
 pub fn check_same_encoder(map_encoder: &str, goal_encoder: &str, what: &Path) -> Result<()> {
     if map_encoder != goal_encoder {
-        return Err(Error::format(
-            what,
-            format!("map features come from encoder {map_encoder:?} but goal embeddings from {goal_encoder:?}; embed goals with the map's encoder"),
-        ));
+        return Err(Error::format(what, format!("map features come from encoder {map_encoder:?} but goal embeddings from {goal_encoder:?}; embed goals with the map's encoder")));
     }
     Ok(())
 }
@@ -260,7 +257,8 @@ impl FeatureMap {
         if data.iter().any(|v| !v.is_finite()) {
             return Err(bad("the map holds NaN or infinite values".into()));
         }
-        let encoder = meta.metadata().as_ref().and_then(|m| m.get("encoder").cloned()).ok_or_else(|| bad("metadata `encoder` is missing: every map must record its encoder".into()))?;
+        let encoder =
+            meta.metadata().as_ref().and_then(|m| m.get("encoder").cloned()).ok_or_else(|| bad("metadata `encoder` is missing: every map must record its encoder".into()))?;
         Ok(FeatureMap { channels: s[0], size: s[1], data, encoder })
     }
 }

@@ -87,10 +87,7 @@ impl<'a> Weights<'a> {
 
     /// `prefix.weight` `[out, in]` (+ `prefix.bias` `[out]` when `bias`).
     pub fn linear(&self, prefix: &str, n_in: usize, n_out: usize, bias: bool) -> Result<Linear> {
-        Ok(Linear {
-            w: self.mat(&format!("{prefix}.weight"), [n_out, n_in])?.transpose(),
-            b: if bias { Some(self.vec(&format!("{prefix}.bias"), n_out)?) } else { None },
-        })
+        Ok(Linear { w: self.mat(&format!("{prefix}.weight"), [n_out, n_in])?.transpose(), b: if bias { Some(self.vec(&format!("{prefix}.bias"), n_out)?) } else { None } })
     }
 
     /// `prefix.weight` / `prefix.bias` `[n]`.

@@ -258,7 +258,11 @@ impl WordPiece {
 
 fn is_punctuation(c: char) -> bool {
     let u = c as u32;
-    (33..=47).contains(&u) || (58..=64).contains(&u) || (91..=96).contains(&u) || (123..=126).contains(&u) || (!c.is_alphanumeric() && !c.is_whitespace() && !c.is_control() && u > 127 && matches!(c, '\u{2000}'..='\u{206F}' | '\u{3000}'..='\u{303F}' | '¡'..='¿'))
+    (33..=47).contains(&u)
+        || (58..=64).contains(&u)
+        || (91..=96).contains(&u)
+        || (123..=126).contains(&u)
+        || (!c.is_alphanumeric() && !c.is_whitespace() && !c.is_control() && u > 127 && matches!(c, '\u{2000}'..='\u{206F}' | '\u{3000}'..='\u{303F}' | '¡'..='¿'))
 }
 
 fn is_cjk(c: char) -> bool {

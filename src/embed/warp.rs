@@ -131,4 +131,3 @@ pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
     }
     out
 }
-

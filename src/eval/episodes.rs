@@ -151,10 +151,8 @@ impl EpisodeSet {
                 Some(c) => (key[..key.len() - c.len() - 1].to_string(), c.clone()),
                 None => (scene, cat),
             };
-            let list = goals
-                .into_iter()
-                .map(|g| ObjectNavGoal { object_id: g.object_id, object_name: g.object_name, position: g.position, view_points: g.view_points.len() })
-                .collect();
+            let list =
+                goals.into_iter().map(|g| ObjectNavGoal { object_id: g.object_id, object_name: g.object_name, position: g.position, view_points: g.view_points.len() }).collect();
             self.goals.insert((scene_stem(&scene), cat), list);
         }
         for (i, e) in raw.episodes.into_iter().enumerate() {

@@ -7,13 +7,13 @@
 //! ([`habitat_scenes`]); `ovexp-eval episode` (one episode step by step) is [`inspect`].
 
 pub mod episodes;
-pub mod watch;
 pub mod nav;
 pub mod offline;
 pub mod policy;
 pub mod prior;
 pub mod report;
 pub mod stats;
+pub mod watch;
 
 use std::path::{Path, PathBuf};
 
@@ -446,4 +446,3 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     report::plot(&report.rows, &job.out.join("eval.png"))?;
     Ok(report)
 }
-

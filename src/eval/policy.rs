@@ -12,12 +12,12 @@ use rand_chacha::ChaCha8Rng;
 use super::prior::CooccurrencePrior;
 use crate::embed::EmbeddingTable;
 use crate::embed::langmap::ClassWeights;
+use crate::embed::warp::{Warp, warp_sparse};
 use crate::mapping::CategoricalMap;
 use crate::model::patch_kernel::{KernelScratch, PatchKernel, PatchPlan};
 use crate::model::{GoalPredictor, ModelConfig, SparseClasses, checkpoint, host};
 use crate::plan::{CELLS, PlanGrid, frontier_goal, select_long_term_goal};
 use crate::sim::geodesic_distance;
-use crate::embed::warp::{Warp, warp_sparse};
 use crate::{Error, Result};
 
 /// A checkpoint ready for inference on CPU.
@@ -229,7 +229,15 @@ pub fn coarse_probabilities(prob: &[f32], map_size: usize, side: usize) -> Vec<f
 /// A long-term goal (planning cell) for `policy` from the agent's planning cell, or `None`
 /// when nothing unexplored is reachable, by Eq. 6 with distance scale `lambda` (m) for the
 /// predicting policies. `prob` is the model's map (if any) for heat maps.
-pub fn long_term_goal(policy: &GoalPolicy, map: &CategoricalMap, grid: &PlanGrid, agent: usize, goal: &[f32], lambda: f32, rng: &mut ChaCha8Rng) -> (Option<usize>, Option<Vec<f32>>) {
+pub fn long_term_goal(
+    policy: &GoalPolicy,
+    map: &CategoricalMap,
+    grid: &PlanGrid,
+    agent: usize,
+    goal: &[f32],
+    lambda: f32,
+    rng: &mut ChaCha8Rng,
+) -> (Option<usize>, Option<Vec<f32>>) {
     let side = grid.side;
     match policy {
         GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle => {

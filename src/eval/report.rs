@@ -128,7 +128,16 @@ pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
                 .x_label_area_size(36)
                 .y_label_area_size(44)
                 .build_cartesian_2d(-0.3f64..max_epoch as f64 + 0.3, 0f64..1f64)?;
-            chart.configure_mesh().x_desc("epoch").y_desc("SPL / Success").x_labels(max_epoch.min(10) + 1).x_label_formatter(&|x| format!("{x:.0}")).light_line_style(WHITE).label_style((font, 13)).axis_desc_style((font, 14)).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc("epoch")
+                .y_desc("SPL / Success")
+                .x_labels(max_epoch.min(10) + 1)
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .light_line_style(WHITE)
+                .label_style((font, 13))
+                .axis_desc_style((font, 14))
+                .draw()?;
             for (m, (_, color)) in METRICS.iter().enumerate() {
                 for (b, name) in BASELINES.iter().enumerate() {
                     let Some(ci) = rows.iter().find(|r| r.split == split && r.method == *name).and_then(|r| r.nav.as_ref()).map(|n| metric(n, m)) else { continue };
@@ -163,12 +172,7 @@ pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
             legend.draw(&text(name, x + 20, 11))?;
             x += 30 + crate::render::text_width(name, 14.0) as i32;
         }
-        let styles = [
-            ("checkpoint per epoch (bars: 95 % CI)", 0),
-            ("fbe (band: 95 % CI)", 1),
-            ("random", 2),
-            ("co-occurrence prior", 3),
-        ];
+        let styles = [("checkpoint per epoch (bars: 95 % CI)", 0), ("fbe (band: 95 % CI)", 1), ("random", 2), ("co-occurrence prior", 3)];
         let (mut x, y) = (50, 48);
         for (name, kind) in styles {
             let seg = [(x, y + 7), (x + 34, y + 7)];
@@ -178,13 +182,17 @@ pub fn plot(rows: &[Row], path: &Path) -> Result<()> {
                     legend.draw(&PathElement::new(seg, grey.stroke_width(2)))?;
                     legend.draw(&Circle::new((x + 17, y + 7), 4, grey.filled()))?;
                 }
-                1 => legend.draw(&PathElement::new([(x, y + 7), (x + 12, y + 7)], grey.stroke_width(2))).and_then(|()| legend.draw(&PathElement::new([(x + 18, y + 7), (x + 30, y + 7)], grey.stroke_width(2))))?,
+                1 => legend
+                    .draw(&PathElement::new([(x, y + 7), (x + 12, y + 7)], grey.stroke_width(2)))
+                    .and_then(|()| legend.draw(&PathElement::new([(x + 18, y + 7), (x + 30, y + 7)], grey.stroke_width(2))))?,
                 2 => {
                     for k in 0..5 {
                         legend.draw(&PathElement::new([(x + 8 * k, y + 7), (x + 8 * k + 3, y + 7)], grey.stroke_width(2)))?;
                     }
                 }
-                _ => legend.draw(&PathElement::new([(x, y + 7), (x + 10, y + 7)], grey.mix(0.5).stroke_width(2))).and_then(|()| legend.draw(&PathElement::new([(x + 14, y + 7), (x + 24, y + 7)], grey.mix(0.5).stroke_width(2))))?,
+                _ => legend
+                    .draw(&PathElement::new([(x, y + 7), (x + 10, y + 7)], grey.mix(0.5).stroke_width(2)))
+                    .and_then(|()| legend.draw(&PathElement::new([(x + 14, y + 7), (x + 24, y + 7)], grey.mix(0.5).stroke_width(2))))?,
             }
             legend.draw(&text(name, x + 42, y))?;
             x += 60 + crate::render::text_width(name, 14.0) as i32;

@@ -66,11 +66,7 @@ impl MapFrame {
         let half = self.size as f32 / 2.0;
         let c = ((x - self.center_x) / self.cell + half).floor();
         let r = ((z - self.center_z) / self.cell + half).floor();
-        if c >= 0.0 && r >= 0.0 && (c as usize) < self.size && (r as usize) < self.size {
-            Some((r as usize * self.size + c as usize) as u32)
-        } else {
-            None
-        }
+        if c >= 0.0 && r >= 0.0 && (c as usize) < self.size && (r as usize) < self.size { Some((r as usize * self.size + c as usize) as u32) } else { None }
     }
 
     /// World `(x, z)` of a cell centre.

@@ -386,7 +386,6 @@ mod avx2 {
         }
     }
 
-
     /// [`super::Prims::mul_t`]: four query rows × 8 keys per step, in registers. (Pointer
     /// arithmetic in the loops: no index or overflow checks in the hot path.)
     #[target_feature(enable = "avx2,fma")]

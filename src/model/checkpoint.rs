@@ -86,8 +86,7 @@ pub fn save(m: &GoalPredictor, path: &Path) -> Result<()> {
 pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredictor> {
     cfg.validate()?;
     let bytes = crate::io::read(path)?;
-    let st = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| Error::format(path, format!("not a safetensors checkpoint: {e}; is the file truncated?")))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::format(path, format!("not a safetensors checkpoint: {e}; is the file truncated?")))?;
     let mut m = cfg.init(device);
     let get = |name: &str, dims: &[usize]| -> Result<TensorData> {
         let t = st.tensor(name).map_err(|_| Error::format(path, format!("missing tensor {name}; the checkpoint does not match the model config")))?;

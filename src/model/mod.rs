@@ -17,7 +17,7 @@ pub mod profile;
 use burn::module::{Module, Param};
 use burn::nn::{Dropout, DropoutConfig};
 use burn::tensor::activation::{relu, softmax};
-use burn::tensor::module::{conv2d, conv_transpose2d};
+use burn::tensor::module::{conv_transpose2d, conv2d};
 use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
 use burn::tensor::{Device, Tensor};
 use rand::{RngExt, SeedableRng};
@@ -196,11 +196,7 @@ impl ModelConfig {
             pos_embed,
             film: Film { h, gamma, beta: Dense::init(self.embed_dim, self.hidden, rng, device) },
             encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, rng, device)).collect() },
-            decoder: Decoder {
-                conv: Conv::init(c0, self.hidden, 3, rng, device),
-                up1: ConvT::init(c0, c1, self.up_strides[0], rng, device),
-                up2,
-            },
+            decoder: Decoder { conv: Conv::init(c0, self.hidden, 3, rng, device), up1: ConvT::init(c0, c1, self.up_strides[0], rng, device), up2 },
             affinity: (self.affinity_channels > 0).then(|| GoalAffinity::init(self, rng, device)),
             patch: p,
             up_strides: self.up_strides,

@@ -297,7 +297,8 @@ mod wide {
     pub(super) fn matmul_isa(dst: &mut [f32], lhs: &[f32], lhs_transposed: bool, rhs: &[f32], m: usize, k: usize, n: usize, avx512: bool) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
-            let supported = if avx512 { std::arch::is_x86_feature_detected!("avx512f") } else { std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") };
+            let supported =
+                if avx512 { std::arch::is_x86_feature_detected!("avx512f") } else { std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") };
             if !n.is_multiple_of(32) || n < TASK_COLUMNS || m == 0 || k == 0 || !supported {
                 return false;
             }
@@ -317,13 +318,7 @@ mod wide {
                 let (c0, c1) = (t * TASK_COLUMNS, ((t + 1) * TASK_COLUMNS).min(n));
                 // SAFETY: the CPU has the features of the function called (checked above); tasks
                 // write disjoint column ranges [c0, c1) of dst, whose m·n elements it holds.
-                unsafe {
-                    if avx512 {
-                        panels_avx512(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1)
-                    } else {
-                        panels_avx2(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1)
-                    }
-                };
+                unsafe { if avx512 { panels_avx512(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1) } else { panels_avx2(dst_ptr as *mut f32, &a, rhs, m, k, n, c0, c1) } };
             });
             true
         }
@@ -413,17 +408,7 @@ impl PatchKernel {
     pub fn new(weight: Vec<f32>, cin: usize, patch_area: usize, dim: usize) -> Self {
         assert_eq!(weight.len(), cin * patch_area * dim, "patch weight size");
         let len = weight.len();
-        PatchKernel {
-            cin,
-            patch_area,
-            dim,
-            weight,
-            moment_1: vec![0.0; len],
-            moment_2: vec![0.0; len],
-            time: 0,
-            grad: Vec::new(),
-            scratch: KernelScratch::default(),
-        }
+        PatchKernel { cin, patch_area, dim, weight, moment_1: vec![0.0; len], moment_2: vec![0.0; len], time: 0, grad: Vec::new(), scratch: KernelScratch::default() }
     }
 
     /// A kernel for inference only (no optimizer state).
@@ -579,12 +564,8 @@ impl PatchKernel {
         let decay = (1.0 - lr * opt.weight_decay as f64) as f32;
         let lr = lr as f32;
         const CHUNK: usize = 1 << 14;
-        self.weight
-            .par_chunks_mut(CHUNK)
-            .zip(self.moment_1.par_chunks_mut(CHUNK))
-            .zip(self.moment_2.par_chunks_mut(CHUNK))
-            .zip(self.grad.par_chunks(CHUNK))
-            .for_each(|(((w, m1), m2), g)| {
+        self.weight.par_chunks_mut(CHUNK).zip(self.moment_1.par_chunks_mut(CHUNK)).zip(self.moment_2.par_chunks_mut(CHUNK)).zip(self.grad.par_chunks(CHUNK)).for_each(
+            |(((w, m1), m2), g)| {
                 for i in 0..w.len() {
                     let g = g[i] * scale;
                     m1[i] = m1[i] * b1 + g * (1.0 - b1);
@@ -592,7 +573,8 @@ impl PatchKernel {
                     let delta = (m1[i] / bc1) / ((m2[i] / bc2).sqrt() + eps);
                     w[i] = w[i] * decay - delta * lr;
                 }
-            });
+            },
+        );
     }
 }
 

@@ -2,8 +2,8 @@
 //! narrower than its cells resolve), plan at the map's own 5 cm in a window around the agent to
 //! the nearest frontier map cell, and walk along that path.
 
-use super::grid::{Collisions, ObstacleCounts, segment_clear};
 use super::CELLS;
+use super::grid::{Collisions, ObstacleCounts, segment_clear};
 use crate::mapping::CategoricalMap;
 use crate::sim::{Pose, geodesic_distance};
 

@@ -11,8 +11,8 @@ use std::path::Path;
 
 use gltf::mesh::Mode;
 
-use super::semantic_txt::SemanticTable;
 use super::mesh_to_world;
+use super::semantic_txt::SemanticTable;
 use crate::{Error, Result};
 
 /// A decoded RGB8 texture.
@@ -38,11 +38,7 @@ impl Texture {
 #[inline]
 fn texel_index(u: f32, n: u32) -> u32 {
     let t = (u * n as f32).floor();
-    if t.is_nan() || t < 0.0 {
-        0
-    } else {
-        (t as u32).min(n - 1)
-    }
+    if t.is_nan() || t < 0.0 { 0 } else { (t as u32).min(n - 1) }
 }
 
 /// How a primitive's surface carries instance colours.
@@ -91,10 +87,7 @@ impl LabeledMesh {
         match self.surfaces[self.triangle_surface[tri] as usize] {
             Surface::Texture { texture } => {
                 let (ua, ub, uc) = (self.uvs[a], self.uvs[b], self.uvs[c]);
-                let uv = [
-                    bary[0] * ua[0] + bary[1] * ub[0] + bary[2] * uc[0],
-                    bary[0] * ua[1] + bary[1] * ub[1] + bary[2] * uc[1],
-                ];
+                let uv = [bary[0] * ua[0] + bary[1] * ub[0] + bary[2] * uc[0], bary[0] * ua[1] + bary[1] * ub[1] + bary[2] * uc[1]];
                 self.textures[texture as usize].sample_nearest(uv)
             }
             Surface::VertexColor { .. } => {
@@ -134,8 +127,7 @@ pub fn read_glb(path: &Path, table: &SemanticTable) -> Result<LabeledMesh> {
     // adversarial input into an error instead of aborting a long run.
     check_images(path)?;
     let p = path.to_path_buf();
-    let imported = std::panic::catch_unwind(move || gltf::import(&p))
-        .map_err(|_| Error::format(path, "the glTF reader crashed on this file; it is malformed"))?;
+    let imported = std::panic::catch_unwind(move || gltf::import(&p)).map_err(|_| Error::format(path, "the glTF reader crashed on this file; it is malformed"))?;
     let (doc, buffers, images) = imported.map_err(|e| Error::format(path, describe_gltf_error(e)))?;
     let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| build(path, &doc, &buffers, &images, table)))
         .map_err(|_| Error::format(path, "malformed mesh data (the reader crashed); the file is corrupt"))?;
@@ -178,13 +170,7 @@ fn describe_gltf_error(e: gltf::Error) -> String {
     }
 }
 
-fn build(
-    path: &Path,
-    doc: &gltf::Document,
-    buffers: &[gltf::buffer::Data],
-    images: &[gltf::image::Data],
-    table: &SemanticTable,
-) -> Result<LabeledMesh> {
+fn build(path: &Path, doc: &gltf::Document, buffers: &[gltf::buffer::Data], images: &[gltf::image::Data], table: &SemanticTable) -> Result<LabeledMesh> {
     let mut out = LabeledMesh::default();
     out.textures = images.iter().map(to_rgb8).collect::<std::result::Result<_, _>>().map_err(|m| Error::format(path, m))?;
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
@@ -260,14 +246,7 @@ fn to_rgb8(img: &gltf::image::Data) -> std::result::Result<Texture, String> {
     Ok(Texture { width: w, height: h, rgb })
 }
 
-fn add_primitive(
-    path: &Path,
-    out: &mut LabeledMesh,
-    prim: &gltf::Primitive,
-    world: &[[f32; 4]; 4],
-    buffers: &[gltf::buffer::Data],
-    table: &SemanticTable,
-) -> Result<()> {
+fn add_primitive(path: &Path, out: &mut LabeledMesh, prim: &gltf::Primitive, world: &[[f32; 4]; 4], buffers: &[gltf::buffer::Data], table: &SemanticTable) -> Result<()> {
     out.stats.primitives += 1;
     let mode = prim.mode();
     if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
@@ -309,7 +288,10 @@ fn add_primitive(
     if let Some(acc) = prim.get(&gltf::Semantic::Colors(0)) {
         use gltf::accessor::{DataType as T, Dimensions as D};
         if !matches!((acc.data_type(), acc.dimensions()), (T::U8 | T::U16 | T::F32, D::Vec3 | D::Vec4)) {
-            return Err(Error::format(path, format!("primitive {} has COLOR_0 of type {:?} {:?}; glTF colours are vec3/vec4 of unsigned byte, short or float", prim.index(), acc.data_type(), acc.dimensions())));
+            return Err(Error::format(
+                path,
+                format!("primitive {} has COLOR_0 of type {:?} {:?}; glTF colours are vec3/vec4 of unsigned byte, short or float", prim.index(), acc.data_type(), acc.dimensions()),
+            ));
         }
     }
     let surface = match (surface, reader.read_colors(0)) {

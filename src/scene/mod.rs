@@ -168,10 +168,7 @@ pub fn load(src: &SceneSource, vocab: &Vocabulary, opts: &LoadOptions) -> Result
         return Err(Error::Config(format!("voxel size {} m is outside (0.005, 1]", opts.voxel_size)));
     }
     if !src.txt.exists() {
-        return Err(Error::format(
-            &src.txt,
-            format!("missing semantic descriptor for {}; HM3DSem scenes need <scene>.semantic.txt beside the .semantic.glb", src.glb.display()),
-        ));
+        return Err(Error::format(&src.txt, format!("missing semantic descriptor for {}; HM3DSem scenes need <scene>.semantic.txt beside the .semantic.glb", src.glb.display())));
     }
     let table = SemanticTable::parse(&crate::io::read_text(&src.txt)?, &src.txt)?;
     let mesh = read_glb(&src.glb, &table)?;

@@ -46,9 +46,7 @@ impl SemanticTable {
         let bad = |line: usize, msg: String| Error::Parse { path: path.to_path_buf(), line, msg };
         match lines.next() {
             Some((_, h)) if h.contains(HEADER_TAG) => {}
-            Some((_, h)) => {
-                return Err(bad(1, format!("header {:?} does not contain {HEADER_TAG:?}; is this an HM3DSem semantic.txt?", h.trim_end())))
-            }
+            Some((_, h)) => return Err(bad(1, format!("header {:?} does not contain {HEADER_TAG:?}; is this an HM3DSem semantic.txt?", h.trim_end()))),
             None => return Err(bad(1, "empty file".into())),
         }
         let mut table = SemanticTable::default();

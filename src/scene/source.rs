@@ -26,17 +26,10 @@ impl SceneSource {
     /// The scene whose GLB is `glb`; the descriptor is the sibling `<id>.semantic.txt`.
     pub fn from_glb(glb: &Path) -> Result<Self> {
         let name = glb.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let id = name
-            .strip_suffix(".semantic.glb")
-            .ok_or_else(|| Error::format(glb, "expected a file named <scene>.semantic.glb"))?
-            .to_string();
+        let id = name.strip_suffix(".semantic.glb").ok_or_else(|| Error::format(glb, "expected a file named <scene>.semantic.glb"))?.to_string();
         let dir = glb.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         let folder = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| id.clone());
-        let split = dir
-            .parent()
-            .and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-            .filter(|s| SPLITS.contains(&s.as_str()));
+        let split = dir.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).filter(|s| SPLITS.contains(&s.as_str()));
         Ok(SceneSource { txt: dir.join(format!("{id}.semantic.txt")), glb: glb.to_path_buf(), id, folder, split })
     }
 }
@@ -57,11 +50,7 @@ pub fn discover(path: &Path) -> Result<Vec<SceneSource>> {
         roots.push(path.to_path_buf()); // a folder of scene folders
     }
     for root in roots {
-        let mut dirs: Vec<PathBuf> = fs::read_dir(&root)
-            .map_err(|e| Error::io(&root, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.is_dir())
-            .collect();
+        let mut dirs: Vec<PathBuf> = fs::read_dir(&root).map_err(|e| Error::io(&root, e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect();
         dirs.sort();
         for d in dirs {
             if let Some(s) = scene_in_folder(&d)? {
@@ -70,10 +59,7 @@ pub fn discover(path: &Path) -> Result<Vec<SceneSource>> {
         }
     }
     if out.is_empty() {
-        return Err(Error::format(
-            path,
-            "no scene found: expected a <scene>.semantic.glb, a folder holding one, or a dataset root with train/val/minival scene folders",
-        ));
+        return Err(Error::format(path, "no scene found: expected a <scene>.semantic.glb, a folder holding one, or a dataset root with train/val/minival scene folders"));
     }
     Ok(out)
 }

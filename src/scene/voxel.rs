@@ -111,9 +111,7 @@ pub fn voxelize(mesh: &LabeledMesh, table: &SemanticTable, size: f32) -> Result<
     }
     let total = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
     if total > MAX_VOXELS {
-        return Err(format!(
-            "scene bounds {lo:?}..{hi:?} need {total} voxels at {size} m (limit {MAX_VOXELS}); use a coarser voxel size"
-        ));
+        return Err(format!("scene bounds {lo:?}..{hi:?} need {total} voxels at {size} m (limit {MAX_VOXELS}); use a coarser voxel size"));
     }
     let mut grid = VoxelGrid::new(origin, size, dims);
     let mut best = vec![u8::MAX; total];
@@ -143,7 +141,13 @@ pub fn voxelize(mesh: &LabeledMesh, table: &SemanticTable, size: f32) -> Result<
         }
         // Walk the two axes across the dominant normal axis; along it, only voxels between the
         // plane heights at the cell's corners can overlap.
-        let k = if n[0].abs() >= n[1].abs() && n[0].abs() >= n[2].abs() { 0 } else if n[1].abs() >= n[2].abs() { 1 } else { 2 };
+        let k = if n[0].abs() >= n[1].abs() && n[0].abs() >= n[2].abs() {
+            0
+        } else if n[1].abs() >= n[2].abs() {
+            1
+        } else {
+            2
+        };
         let (i_ax, j_ax) = ((k + 1) % 3, (k + 2) % 3);
         let d = dot(n, p[0]);
         for a in vlo[i_ax]..=vhi[i_ax] {
@@ -317,12 +321,7 @@ mod tests {
     }
 
     fn table() -> SemanticTable {
-        SemanticTable::from_entries([crate::scene::semantic_txt::SemanticEntry {
-            id: 7,
-            color: 0x112233,
-            raw_name: "wall".into(),
-            region: 0,
-        }])
+        SemanticTable::from_entries([crate::scene::semantic_txt::SemanticEntry { id: 7, color: 0x112233, raw_name: "wall".into(), region: 0 }])
     }
 
     #[test]
@@ -331,10 +330,7 @@ mod tests {
         // must form an 8-connected chain with no gaps (rays must not pass between them).
         let (a, b) = ([0.0f32, 0.0, 0.0], [3.2f32, 0.0, 2.4]);
         let h = 2.5;
-        let mesh = single_color_mesh(&[
-            [a, b, [b[0], h, b[2]]],
-            [a, [b[0], h, b[2]], [a[0], h, a[2]]],
-        ]);
+        let mesh = single_color_mesh(&[[a, b, [b[0], h, b[2]]], [a, [b[0], h, b[2]], [a[0], h, a[2]]]]);
         let (g, _) = voxelize(&mesh, &table(), 0.05).unwrap();
         let y = g.voxel_of([1.0, 1.2, 1.0]).unwrap()[1];
         // Walk along the wall: every sample point on it lies in an occupied voxel.

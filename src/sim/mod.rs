@@ -104,10 +104,7 @@ impl NavGrid {
         // Erode by the agent radius: a cell is free if no blocked cell lies within the radius.
         let r = agent.radius / g.size;
         let ri = r.ceil() as isize;
-        let disk: Vec<(isize, isize)> = (-ri..=ri)
-            .flat_map(|dz| (-ri..=ri).map(move |dx| (dx, dz)))
-            .filter(|&(dx, dz)| ((dx * dx + dz * dz) as f32) <= r * r)
-            .collect();
+        let disk: Vec<(isize, isize)> = (-ri..=ri).flat_map(|dz| (-ri..=ri).map(move |dx| (dx, dz))).filter(|&(dx, dz)| ((dx * dx + dz * dz) as f32) <= r * r).collect();
         let mut free = standable.clone();
         for z in 0..d as isize {
             for x in 0..w as isize {
@@ -131,11 +128,7 @@ impl NavGrid {
     pub fn cell_of(&self, x: f32, z: f32) -> Option<usize> {
         let i = ((x - self.origin[0]) / self.cell).floor();
         let j = ((z - self.origin[1]) / self.cell).floor();
-        if i >= 0.0 && j >= 0.0 && (i as usize) < self.width && (j as usize) < self.depth {
-            Some(j as usize * self.width + i as usize)
-        } else {
-            None
-        }
+        if i >= 0.0 && j >= 0.0 && (i as usize) < self.width && (j as usize) < self.depth { Some(j as usize * self.width + i as usize) } else { None }
     }
 
     /// World centre `(x, z)` of a cell.
@@ -163,7 +156,9 @@ impl NavGrid {
     /// In how many of the headings the turn actions reach from `pose` a forward step succeeds.
     pub fn stepping_headings(&self, pose: Pose, agent: &AgentConfig) -> usize {
         let headings = (360.0 / agent.turn_degrees.max(1.0)).round().max(1.0) as usize;
-        (0..headings).filter(|&k| !self.step(Pose { heading: wrap_angle(pose.heading + (k as f32 * agent.turn_degrees).to_radians()), ..pose }, Action::MoveForward, agent).1).count()
+        (0..headings)
+            .filter(|&k| !self.step(Pose { heading: wrap_angle(pose.heading + (k as f32 * agent.turn_degrees).to_radians()), ..pose }, Action::MoveForward, agent).1)
+            .count()
     }
 
     /// Applies `action` to `pose`; returns the new pose and whether a forward move was blocked

@@ -155,8 +155,20 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
         let step_z: isize = if dz > 0.0 { 1 } else { -1 };
         let t_delta_x = if dx != 0.0 { s / dx.abs() } else { f32::INFINITY };
         let t_delta_z = if dz != 0.0 { s / dz.abs() } else { f32::INFINITY };
-        let mut t_next_x = if dx > 0.0 { ((ix + 1) as f32 - gx) * s / dx } else if dx < 0.0 { (gx - ix as f32) * s / -dx } else { f32::INFINITY };
-        let mut t_next_z = if dz > 0.0 { ((iz + 1) as f32 - gz) * s / dz } else if dz < 0.0 { (gz - iz as f32) * s / -dz } else { f32::INFINITY };
+        let mut t_next_x = if dx > 0.0 {
+            ((ix + 1) as f32 - gx) * s / dx
+        } else if dx < 0.0 {
+            (gx - ix as f32) * s / -dx
+        } else {
+            f32::INFINITY
+        };
+        let mut t_next_z = if dz > 0.0 {
+            ((iz + 1) as f32 - gz) * s / dz
+        } else if dz < 0.0 {
+            (gz - iz as f32) * s / -dz
+        } else {
+            f32::INFINITY
+        };
         let mut t_in = 0.0f32;
         while remaining > 0 && t_in < t_max {
             if ix < 0 || iz < 0 || ix as usize >= scene.dims[0] || iz as usize >= scene.dims[2] {
@@ -198,14 +210,7 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
                     hit[v] = true;
                     remaining -= 1;
                     if t_hit >= t_min && t_hit <= t_max {
-                        out.push(Hit {
-                            x: pose.x + dx * t_hit,
-                            y: cam_y + k * t_hit,
-                            z: pose.z + dz * t_hit,
-                            id,
-                            depth: t_hit / nu,
-                            pixel: (v * w + u) as u32,
-                        });
+                        out.push(Hit { x: pose.x + dx * t_hit, y: cam_y + k * t_hit, z: pose.z + dz * t_hit, id, depth: t_hit / nu, pixel: (v * w + u) as u32 });
                     }
                 }
             }

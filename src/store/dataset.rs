@@ -143,14 +143,14 @@ impl Dataset {
         let text = crate::io::read_text(&path)?;
         let manifest: Manifest = serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a valid manifest: {e}")))?;
         if manifest.format != MANIFEST_FORMAT || manifest.format_version != MANIFEST_VERSION {
-            return Err(Error::format(
-                &path,
-                format!("format {} v{}; this build reads {MANIFEST_FORMAT} v{MANIFEST_VERSION}", manifest.format, manifest.format_version),
-            ));
+            return Err(Error::format(&path, format!("format {} v{}; this build reads {MANIFEST_FORMAT} v{MANIFEST_VERSION}", manifest.format, manifest.format_version)));
         }
         for (i, e) in manifest.episodes.iter().enumerate() {
             if !is_plain_file_name(&e.shard) || e.steps.is_empty() {
-                return Err(Error::format(&path, format!("episode record {i} ({} #{}) is malformed (shard {:?} must be a plain file name under shards/)", e.scene, e.episode, e.shard)));
+                return Err(Error::format(
+                    &path,
+                    format!("episode record {i} ({} #{}) is malformed (shard {:?} must be a plain file name under shards/)", e.scene, e.episode, e.shard),
+                ));
             }
         }
         for s in &manifest.scenes {
@@ -231,8 +231,7 @@ impl Dataset {
     pub fn read_episode(&self, i: usize) -> Result<EpisodeMaps> {
         let bytes = self.read_record(i)?;
         let e = &self.manifest.episodes[i];
-        let maps = decode_record(&bytes)
-            .map_err(|m| Error::format(self.shard_path(&e.shard), format!("record {i} episode {} (scene {}): {m}", e.episode, e.scene)))?;
+        let maps = decode_record(&bytes).map_err(|m| Error::format(self.shard_path(&e.shard), format!("record {i} episode {} (scene {}): {m}", e.episode, e.scene)))?;
         if maps.steps != e.steps {
             return Err(Error::format(self.shard_path(&e.shard), format!("record {i}: snapshot steps differ from the manifest")));
         }
@@ -245,10 +244,7 @@ impl Dataset {
     /// Dense `(N + 2) × M × M` u8 input map of a sample.
     pub fn sample_dense(&self, s: SampleRef) -> Result<Vec<u8>> {
         let maps = self.read_episode(s.episode)?;
-        maps.snapshots
-            .get(s.snapshot)
-            .map(|m| m.to_dense())
-            .ok_or_else(|| Error::Config(format!("episode {} has no snapshot {}", s.episode, s.snapshot)))
+        maps.snapshots.get(s.snapshot).map(|m| m.to_dense()).ok_or_else(|| Error::Config(format!("episode {} has no snapshot {}", s.episode, s.snapshot)))
     }
 
     /// Checks every record's checksum and decodes it; returns the number of records checked.
@@ -263,7 +259,10 @@ impl Dataset {
         let path = self.root.join("manifest.json");
         let v = &self.manifest.vocab;
         if crate::vocab::category_hash(v.categories.iter().map(String::as_str), &v.other) != v.hash {
-            return Err(Error::format(&path, "the vocabulary's category names do not match the hash recorded beside them (a name was changed or corrupted); regenerate the dataset"));
+            return Err(Error::format(
+                &path,
+                "the vocabulary's category names do not match the hash recorded beside them (a name was changed or corrupted); regenerate the dataset",
+            ));
         }
         // config.json (absent in merged folders) must describe the same generation as the manifest
         let cfg_path = self.root.join("config.json");

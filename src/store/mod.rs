@@ -91,12 +91,7 @@ pub struct RecordEncoder {
 }
 
 fn encode_plane(out: &mut Vec<u8>, cur: &[u8], prev: Option<&[u8]>) {
-    let changed: Vec<(usize, u8)> = cur
-        .iter()
-        .enumerate()
-        .filter(|&(i, &v)| prev.map(|p| p[i] != v).unwrap_or(v != 0))
-        .map(|(i, &v)| (i, v))
-        .collect();
+    let changed: Vec<(usize, u8)> = cur.iter().enumerate().filter(|&(i, &v)| prev.map(|p| p[i] != v).unwrap_or(v != 0)).map(|(i, &v)| (i, v)).collect();
     put_varint(out, changed.len() as u64);
     let mut last = 0usize;
     for (i, v) in changed {
@@ -109,8 +104,7 @@ fn encode_plane(out: &mut Vec<u8>, cur: &[u8], prev: Option<&[u8]>) {
 fn encode_map(out: &mut Vec<u8>, cur: &CategoricalMap, prev: Option<&CategoricalMap>) {
     encode_plane(out, &cur.obstacle, prev.map(|p| p.obstacle.as_slice()));
     encode_plane(out, &cur.explored, prev.map(|p| p.explored.as_slice()));
-    let entries: Vec<(u32, u16, u8)> =
-        cur.semantic_sorted().into_iter().filter(|&(c, k, v)| prev.and_then(|p| p.semantic.get(&(c, k)).copied()) != Some(v)).collect();
+    let entries: Vec<(u32, u16, u8)> = cur.semantic_sorted().into_iter().filter(|&(c, k, v)| prev.and_then(|p| p.semantic.get(&(c, k)).copied()) != Some(v)).collect();
     put_varint(out, entries.len() as u64);
     let mut last = 0u32;
     for (c, k, v) in entries {

@@ -74,9 +74,7 @@ pub fn shape_for(name: &str, mpcat40: &str) -> Shape {
         "blanket" => Some(s(0.8, 0.6, 0.06, Mount::Surface, Block, false)),
         "lamp" | "table lamp" | "bedside lamp" => Some(s(0.3, 0.3, 0.5, Mount::Surface, Block, false)),
         "ceiling lamp" | "light fixture" | "ceiling fan" => Some(s(0.5, 0.5, 0.25, Mount::Ceiling, Block, false)),
-        "ceiling vent" | "vent" | "air vent" | "ventilation" | "smoke detector" | "fire alarm" | "sensor" | "alarm" => {
-            Some(s(0.3, 0.3, 0.06, Mount::Ceiling, Block, false))
-        }
+        "ceiling vent" | "vent" | "air vent" | "ventilation" | "smoke detector" | "fire alarm" | "sensor" | "alarm" => Some(s(0.3, 0.3, 0.06, Mount::Ceiling, Block, false)),
         "wall lamp" => Some(s(0.25, 0.2, 0.3, Mount::Wall { center: 1.8 }, Block, false)),
         "cabinet" | "bathroom cabinet" | "sink cabinet" => Some(s(0.8, 0.45, 0.85, BACKED, Block, true)),
         "kitchen cabinet" | "kitchen lower cabinet" | "kitchen counter" => Some(s(1.2, 0.6, 0.9, BACKED, Block, true)),
@@ -224,9 +222,7 @@ fn receptacles(name: &str) -> &'static [&'static str] {
         "book" => &["shelf", "rack", "desk", "nightstand"],
         "lamp" | "table lamp" => &["nightstand", "desk", "dresser", "table"],
         "pillow" | "cushion" | "blanket" => &["bed", "sofa"],
-        "kitchen appliance" | "appliance" | "plate" | "cup" | "bowl" | "bottle" | "can" | "container" => {
-            &["kitchen cabinet", "kitchen lower cabinet", "table"]
-        }
+        "kitchen appliance" | "appliance" | "plate" | "cup" | "bowl" | "bottle" | "can" | "container" => &["kitchen cabinet", "kitchen lower cabinet", "table"],
         "cosmetics" | "bathroom accessory" | "toilet paper" => &["bathroom cabinet", "cabinet"],
         "vase" | "flower vase" | "candle" | "ornament" | "decoration" | "flowerpot" => &["table", "shelf", "dresser", "cabinet"],
         _ => &[],
@@ -278,13 +274,7 @@ impl<'r, 'a> Furnishing<'r, 'a> {
         let floor = existing
             .iter()
             .filter(|b| b.min[1] <= 0.01)
-            .map(|b| Footprint {
-                rect: Rect { x0: b.min[0], z0: b.min[2], x1: b.max[0], z1: b.max[2] },
-                top: b.max[1],
-                support: false,
-                name: String::new(),
-                on_top: vec![],
-            })
+            .map(|b| Footprint { rect: Rect { x0: b.min[0], z0: b.min[2], x1: b.max[0], z1: b.max[2] }, top: b.max[1], support: false, name: String::new(), on_top: vec![] })
             .collect();
         Furnishing { room, keep_out, floor, wall_items: vec![], ceiling: vec![], solids: existing.to_vec() }
     }
@@ -293,7 +283,10 @@ impl<'r, 'a> Furnishing<'r, 'a> {
     fn floor_free(&self, rect: &Rect) -> bool {
         let r = self.room.interior;
         let grown = rect.shrink(-0.05);
-        rect.x0 >= r.x0 && rect.x1 <= r.x1 && rect.z0 >= r.z0 && rect.z1 <= r.z1
+        rect.x0 >= r.x0
+            && rect.x1 <= r.x1
+            && rect.z0 >= r.z0
+            && rect.z1 <= r.z1
             && !self.keep_out.iter().any(|k| k.overlaps(rect))
             && !self.floor.iter().any(|f| f.rect.overlaps(&grown))
     }
@@ -476,7 +469,13 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
     let singles: Vec<usize> = (0..requests.len()).filter(|&i| !used[i]).collect();
     let rank = |r: &Request| match r.shape.mount {
         Mount::Floor { .. } => 0,
-        Mount::Wall { .. } => if r.name == "towel" { 2 } else { 1 },
+        Mount::Wall { .. } => {
+            if r.name == "towel" {
+                2
+            } else {
+                1
+            }
+        }
         Mount::Ceiling => 3,
         Mount::Surface => 4,
     };
@@ -811,7 +810,10 @@ fn room_navigable(room: &RoomSpace, floor: &[Footprint]) -> bool {
         .flat_map(|j| (0..nx).map(move |i| (i, j)))
         .map(|(i, j)| {
             let (x, z) = centre(i, j);
-            x - r.x0 > LANE_CLEARANCE && r.x1 - x > LANE_CLEARANCE && z - r.z0 > LANE_CLEARANCE && r.z1 - z > LANE_CLEARANCE
+            x - r.x0 > LANE_CLEARANCE
+                && r.x1 - x > LANE_CLEARANCE
+                && z - r.z0 > LANE_CLEARANCE
+                && r.z1 - z > LANE_CLEARANCE
                 && floor.iter().all(|f| f.rect.distance(x, z) > LANE_CLEARANCE)
         })
         .collect();
@@ -880,7 +882,6 @@ fn room_navigable(room: &RoomSpace, floor: &[Footprint]) -> bool {
         })
     })
 }
-
 
 /// A small object on a support: the receptacles its category belongs on first, then any.
 fn place_on_surface(rng: &mut ChaCha8Rng, st: &mut Furnishing, name: &str, w: f32, d: f32, h: f32) -> Option<Aabb> {

@@ -166,9 +166,7 @@ pub fn glb_container(json_bytes: &[u8], bin: &[u8]) -> Vec<u8> {
 pub fn encode_png(w: u32, h: u32, rgb: &[u8]) -> Vec<u8> {
     use image::ImageEncoder;
     let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
-        .expect("encoding an in-memory RGB8 image cannot fail");
+    image::codecs::png::PngEncoder::new(&mut out).write_image(rgb, w, h, image::ExtendedColorType::Rgb8).expect("encoding an in-memory RGB8 image cannot fail");
     out
 }
 
@@ -178,10 +176,16 @@ fn f32_bytes(v: &[f32]) -> Vec<u8> {
 
 /// Corners are numbered by bits (x: 1, y: 2, z: 4); 12 triangles, outward winding in world space.
 const BOX_TRIANGLES: [[u32; 3]; 12] = [
-    [0, 2, 3], [0, 3, 1], // -z
-    [4, 5, 7], [4, 7, 6], // +z
-    [0, 4, 6], [0, 6, 2], // -x
-    [1, 3, 7], [1, 7, 5], // +x
-    [0, 1, 5], [0, 5, 4], // -y
-    [2, 6, 7], [2, 7, 3], // +y
+    [0, 2, 3],
+    [0, 3, 1], // -z
+    [4, 5, 7],
+    [4, 7, 6], // +z
+    [0, 4, 6],
+    [0, 6, 2], // -x
+    [1, 3, 7],
+    [1, 7, 5], // +x
+    [0, 1, 5],
+    [0, 5, 4], // -y
+    [2, 6, 7],
+    [2, 7, 3], // +y
 ];

@@ -173,27 +173,18 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
             if b - a < 1e-3 {
                 continue;
             }
-            let bx = if wall.along_x {
-                Aabb { min: [a, y0, wall.at - t], max: [b, y1, wall.at + t] }
-            } else {
-                Aabb { min: [wall.at - t, y0, a], max: [wall.at + t, y1, b] }
-            };
+            let bx = if wall.along_x { Aabb { min: [a, y0, wall.at - t], max: [b, y1, wall.at + t] } } else { Aabb { min: [wall.at - t, y0, a], max: [wall.at + t, y1, b] } };
             add_instance(&mut instances, &mut colors, &mut rng, raw, None, wall.room, vec![bx]);
         }
     }
     // Contents.
     let wanted = choose_contents(&mut rng, &types, &plan, vocab);
-    let room_doors: Vec<Vec<([f32; 2], f32)>> =
-        (0..plan.rooms.len()).map(|r| plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect()).collect();
+    let room_doors: Vec<Vec<([f32; 2], f32)>> = (0..plan.rooms.len()).map(|r| plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| (d.center, d.width)).collect()).collect();
     let space = |r: usize| RoomSpace { interior: plan.rooms[r].shrink(t), height: wall_height, doors: &room_doors[r], kind: types[r] };
     for r in 0..plan.rooms.len() {
         let room = space(r);
         let mine: Vec<&(usize, String, String, String)> = wanted.iter().filter(|w| w.0 == r).collect();
-        let requests: Vec<Request> = mine
-            .iter()
-            .enumerate()
-            .map(|(i, (_, cat, _, mp))| Request { tag: i, name: cat.clone(), shape: shape_for(cat, mp) })
-            .collect();
+        let requests: Vec<Request> = mine.iter().enumerate().map(|(i, (_, cat, _, mp))| Request { tag: i, name: cat.clone(), shape: shape_for(cat, mp) }).collect();
         for Placement { tag, boxes } in furnish::furnish(&mut rng, &room, &[], &requests) {
             let (_, cat, raw, _) = mine[tag];
             add_instance(&mut instances, &mut colors, &mut rng, raw, Some(cat.clone()), r, boxes);
@@ -230,9 +221,21 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
             }
             let removable = |i: &InstanceInfo| i.bounds.min[1] <= 0.01 && i.category.as_deref().is_some_and(|c| !OBJECTNAV_GOALS.contains(&c));
             let Some(r) = (0..plan.rooms.len()).max_by_key(|&r| instances.iter().filter(|i| i.region == r as i32 && removable(i)).count()) else { break };
-            let Some(k) = (0..instances.len()).filter(|&k| instances[k].region == r as i32 && removable(&instances[k])).max_by(|&a, &b| instances[a].bounds.floor_area().total_cmp(&instances[b].bounds.floor_area())) else { break };
+            let Some(k) = (0..instances.len())
+                .filter(|&k| instances[k].region == r as i32 && removable(&instances[k]))
+                .max_by(|&a, &b| instances[a].bounds.floor_area().total_cmp(&instances[b].bounds.floor_area()))
+            else {
+                break;
+            };
             let base = instances.remove(k).bounds;
-            instances.retain(|i| !(i.region == r as i32 && (i.bounds.min[1] - base.max[1]).abs() < 0.02 && i.bounds.min[0] >= base.min[0] - 1e-3 && i.bounds.max[0] <= base.max[0] + 1e-3 && i.bounds.min[2] >= base.min[2] - 1e-3 && i.bounds.max[2] <= base.max[2] + 1e-3));
+            instances.retain(|i| {
+                !(i.region == r as i32
+                    && (i.bounds.min[1] - base.max[1]).abs() < 0.02
+                    && i.bounds.min[0] >= base.min[0] - 1e-3
+                    && i.bounds.max[0] <= base.max[0] + 1e-3
+                    && i.bounds.min[2] >= base.min[2] - 1e-3
+                    && i.bounds.max[2] <= base.max[2] + 1e-3)
+            });
             placed = [1.0f32, 0.7].iter().any(|&scale| try_room(&mut instances, &mut rng, r, scale));
         }
     }
@@ -248,26 +251,13 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         index,
         wall_height,
         footprint: plan.footprint,
-        rooms: plan
-            .rooms
-            .iter()
-            .enumerate()
-            .map(|(i, r)| RoomInfo { region: i as i32, room_type: types[i].to_string(), rect: *r })
-            .collect(),
+        rooms: plan.rooms.iter().enumerate().map(|(i, r)| RoomInfo { region: i as i32, room_type: types[i].to_string(), rect: *r }).collect(),
         doors: plan.doors,
         instances,
     }
 }
 
-fn add_instance(
-    instances: &mut Vec<InstanceInfo>,
-    colors: &mut HashSet<u32>,
-    rng: &mut ChaCha8Rng,
-    raw: &str,
-    category: Option<String>,
-    region: usize,
-    boxes: Vec<Aabb>,
-) {
+fn add_instance(instances: &mut Vec<InstanceInfo>, colors: &mut HashSet<u32>, rng: &mut ChaCha8Rng, raw: &str, category: Option<String>, region: usize, boxes: Vec<Aabb>) {
     let color = loop {
         let c = rng.random_range(1..0x100_0000u32);
         if colors.insert(c) {
@@ -275,15 +265,7 @@ fn add_instance(
         }
     };
     let bounds = union(&boxes);
-    instances.push(InstanceInfo {
-        id: instances.len() as u16 + 1,
-        raw_name: raw.to_string(),
-        category,
-        region: region as i32,
-        color: format!("{color:06X}"),
-        bounds,
-        boxes,
-    });
+    instances.push(InstanceInfo { id: instances.len() as u16 + 1, raw_name: raw.to_string(), category, region: region as i32, color: format!("{color:06X}"), bounds, boxes });
 }
 
 fn union(boxes: &[Aabb]) -> Aabb {
@@ -393,11 +375,7 @@ impl House {
         let parts: Vec<glb_writer::Part> = self
             .instances
             .iter()
-            .map(|i| glb_writer::Part {
-                node: i.region as usize,
-                color: u32::from_str_radix(&i.color, 16).expect("colours are 6 hex digits"),
-                boxes: &i.boxes,
-            })
+            .map(|i| glb_writer::Part { node: i.region as usize, color: u32::from_str_radix(&i.color, 16).expect("colours are 6 hex digits"), boxes: &i.boxes })
             .collect();
         glb_writer::write_glb(&names, &offsets, &parts)
     }

@@ -90,14 +90,18 @@ pub fn sample_mix(rng: &mut ChaCha8Rng, rooms: Option<usize>) -> RoomMix {
         None => {
             let total: u32 = mixes.iter().map(|m| m.1).sum();
             let mut x = rng.random_range(0..total);
-            mixes.iter().find(|m| {
-                if x < m.1 {
-                    true
-                } else {
-                    x -= m.1;
-                    false
-                }
-            }).expect("x < total").0
+            mixes
+                .iter()
+                .find(|m| {
+                    if x < m.1 {
+                        true
+                    } else {
+                        x -= m.1;
+                        false
+                    }
+                })
+                .expect("x < total")
+                .0
         }
         Some(n) => {
             let dist = |m: &RoomMix| (m.iter().sum::<usize>() as i64 - n as i64).abs();
@@ -260,7 +264,7 @@ fn area(rng: &mut ChaCha8Rng, ty: &str, scale: f32) -> f32 {
 fn min_len(ty: &str) -> f32 {
     match ty {
         "bathroom" | "laundry" => 1.8,
-        "bedroom" => 2.9, // a bed and a lane beside it
+        "bedroom" => 2.9,     // a bed and a lane beside it
         "dining_room" => 3.2, // a table with chairs on both sides
         _ => MIN_ROOM,
     }
@@ -649,15 +653,11 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
     }
     let shared = shared_edges(&l.rooms);
     let f = |v: i32| v as f32 * U;
-    let mut walls: Vec<Wall> = shared
-        .iter()
-        .map(|s| Wall { along_x: s.along_x, at: f(s.at), from: f(s.lo), to: f(s.hi), openings: vec![], room: s.a })
-        .collect();
+    let mut walls: Vec<Wall> = shared.iter().map(|s| Wall { along_x: s.along_x, at: f(s.at), from: f(s.lo), to: f(s.hi), openings: vec![], room: s.a }).collect();
     // Exterior walls: every room edge less the parts it shares.
     for (i, r) in l.rooms.iter().enumerate() {
         for (along_x, at, lo, hi) in [(true, r.z0, r.x0, r.x1), (true, r.z1, r.x0, r.x1), (false, r.x0, r.z0, r.z1), (false, r.x1, r.z0, r.z1)] {
-            let mut cover: Vec<(i32, i32)> =
-                shared.iter().filter(|s| (s.a == i || s.b == i) && s.along_x == along_x && s.at == at).map(|s| (s.lo, s.hi)).collect();
+            let mut cover: Vec<(i32, i32)> = shared.iter().filter(|s| (s.a == i || s.b == i) && s.along_x == along_x && s.at == at).map(|s| (s.lo, s.hi)).collect();
             cover.sort();
             let mut cursor = lo;
             for (a, b) in cover.into_iter().chain(std::iter::once((hi, hi))) {
@@ -678,10 +678,8 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         if reach.iter().all(|&r| r) {
             break;
         }
-        let extra = shared
-            .iter()
-            .filter(|s| reach[s.a] != reach[s.b] && f(s.hi - s.lo) >= 1.35)
-            .max_by_key(|s| (l.types[s.a] == "hallway" || l.types[s.b] == "hallway", s.hi - s.lo));
+        let extra =
+            shared.iter().filter(|s| reach[s.a] != reach[s.b] && f(s.hi - s.lo) >= 1.35).max_by_key(|s| (l.types[s.a] == "hallway" || l.types[s.b] == "hallway", s.hi - s.lo));
         match extra {
             Some(s) => links.push((s.a, s.b, Link::Door)),
             None => break, // cannot happen: the layout's rooms touch along ≥ 1.8 m (tested)
@@ -716,12 +714,7 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         w.openings.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     let rooms: Vec<Rect> = l.rooms.iter().map(|r| Rect { x0: f(r.x0), z0: f(r.z0), x1: f(r.x1), z1: f(r.z1) }).collect();
-    let footprint = Rect {
-        x0: 0.0,
-        z0: 0.0,
-        x1: rooms.iter().map(|r| r.x1).fold(0.0, f32::max),
-        z1: rooms.iter().map(|r| r.z1).fold(0.0, f32::max),
-    };
+    let footprint = Rect { x0: 0.0, z0: 0.0, x1: rooms.iter().map(|r| r.x1).fold(0.0, f32::max), z1: rooms.iter().map(|r| r.z1).fold(0.0, f32::max) };
     Plan { footprint, rooms, types: l.types, entrance: l.hub, walls, doors }
 }
 
@@ -822,7 +815,10 @@ mod tests {
                     assert!(!others.is_empty() && others.iter().all(|o| matches!(*o, "hallway" | "bedroom")), "seed {seed}: bathroom {r} opens to {others:?}");
                 }
                 if *t == "garage" {
-                    assert!(others.iter().all(|o| matches!(*o, "laundry" | "kitchen" | "garage" | "hallway" | "living_room" | "rec_room" | "dining_room")), "seed {seed}: {others:?}");
+                    assert!(
+                        others.iter().all(|o| matches!(*o, "laundry" | "kitchen" | "garage" | "hallway" | "living_room" | "rec_room" | "dining_room")),
+                        "seed {seed}: {others:?}"
+                    );
                 }
             }
             if plan.types.contains(&"kitchen") && plan.types.contains(&"dining_room") {

@@ -58,9 +58,21 @@ pub(super) fn plot(path: &Path, steps: &[(usize, f64)], metrics: &[EpochMetrics]
     crate::render::chart(path, 960, 400, |root| {
         let font = crate::render::plot_font();
         let (left, right) = root.split_horizontally(480);
-        let mut chart = ChartBuilder::on(&left).caption("loss", (font, 18)).margin(10).x_label_area_size(36).y_label_area_size(56).build_cartesian_2d(0f64..max_step, y_lo..y_hi)?;
-        chart.configure_mesh().x_desc("step").y_desc("BCE").x_label_formatter(&|x| format!("{x:.0}")).light_line_style(WHITE).label_style((font, 13)).axis_desc_style((font, 14)).draw()?;
-        chart.draw_series(LineSeries::new(steps.iter().map(|&(s, l)| (s as f64, l)), grey.stroke_width(1)))?.label("train, per step").legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey.stroke_width(2)));
+        let mut chart =
+            ChartBuilder::on(&left).caption("loss", (font, 18)).margin(10).x_label_area_size(36).y_label_area_size(56).build_cartesian_2d(0f64..max_step, y_lo..y_hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("BCE")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .light_line_style(WHITE)
+            .label_style((font, 13))
+            .axis_desc_style((font, 14))
+            .draw()?;
+        chart
+            .draw_series(LineSeries::new(steps.iter().map(|&(s, l)| (s as f64, l)), grey.stroke_width(1)))?
+            .label("train, per step")
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey.stroke_width(2)));
         // An epoch's last record holds its mean loss; the others are mid-epoch validations.
         let epoch_ends: Vec<&EpochMetrics> = metrics.iter().enumerate().filter(|(i, m)| metrics.get(i + 1).is_none_or(|n| n.epoch != m.epoch)).map(|(_, m)| m).collect();
         chart
@@ -69,7 +81,10 @@ pub(super) fn plot(path: &Path, steps: &[(usize, f64)], metrics: &[EpochMetrics]
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(2)));
         let val: Vec<(f64, f64)> = metrics.iter().filter_map(|m| Some((m.step as f64, m.val_loss?))).collect();
         if !val.is_empty() {
-            chart.draw_series(LineSeries::new(val, orange.stroke_width(2)).point_size(3))?.label("validation").legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], orange.stroke_width(2)));
+            chart
+                .draw_series(LineSeries::new(val, orange.stroke_width(2)).point_size(3))?
+                .label("validation")
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], orange.stroke_width(2)));
         }
         // The base rate of each epoch's targets, across that epoch's steps.
         let mut from = 0.0;
@@ -85,13 +100,33 @@ pub(super) fn plot(path: &Path, steps: &[(usize, f64)], metrics: &[EpochMetrics]
         chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.3)).label_font((font, 13)).draw()?;
 
         let r_hi = ratios.iter().map(|r| r.1).fold(2.0f64, f64::max) * 1.1;
-        let mut chart = ChartBuilder::on(&right).caption("validation AP ÷ chance AP", (font, 18)).margin(10).x_label_area_size(36).y_label_area_size(44).build_cartesian_2d(0f64..max_step, 0f64..r_hi)?;
-        chart.configure_mesh().x_desc("step").y_desc("× chance").x_label_formatter(&|x| format!("{x:.0}")).y_label_formatter(&|y| format!("{y:.1}")).light_line_style(WHITE).label_style((font, 13)).axis_desc_style((font, 14)).draw()?;
-        chart.draw_series(DashedLineSeries::new([(0.0, 1.0), (max_step, 1.0)], 8, 5, BLACK.mix(0.5).stroke_width(1)))?.label("chance").legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(1)));
+        let mut chart = ChartBuilder::on(&right)
+            .caption("validation AP ÷ chance AP", (font, 18))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0f64..max_step, 0f64..r_hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("× chance")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.1}"))
+            .light_line_style(WHITE)
+            .label_style((font, 13))
+            .axis_desc_style((font, 14))
+            .draw()?;
+        chart
+            .draw_series(DashedLineSeries::new([(0.0, 1.0), (max_step, 1.0)], 8, 5, BLACK.mix(0.5).stroke_width(1)))?
+            .label("chance")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.5).stroke_width(1)));
         if ratios.is_empty() {
             right.draw(&Text::new("no validation AP yet (no val split, or no targets in it)", (70, 190), (font, 14).into_font().color(&BLACK)))?;
         } else {
-            chart.draw_series(LineSeries::new(ratios.iter().copied(), orange.stroke_width(2)).point_size(3))?.label("validation").legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], orange.stroke_width(2)));
+            chart
+                .draw_series(LineSeries::new(ratios.iter().copied(), orange.stroke_width(2)).point_size(3))?
+                .label("validation")
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], orange.stroke_width(2)));
         }
         chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.3)).label_font((font, 13)).draw()?;
         Ok(())

@@ -9,10 +9,10 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::DataConfig;
 use crate::embed::langmap::ClassWeights;
 pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_sparse};
 use crate::mapping::CategoricalMap;
-use super::DataConfig;
 use crate::model::ModelConfig;
 use crate::store::{EpisodeMaps, SampleRef};
 
@@ -374,7 +374,14 @@ mod tests {
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 40) as u32, 0), 255);
         last.semantic.insert(((36 * m + 44) as u32, 2), 255);
-        let maps = EpisodeMaps { frame, categories: 4, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let maps = EpisodeMaps {
+            frame,
+            categories: 4,
+            steps: vec![0, 1],
+            snapshots: vec![input, last.clone()],
+            ground_truth: last,
+            trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }],
+        };
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let goals = |choice: GoalChoice| {
             let data = DataConfig { goals: choice, augment: still, ..DataConfig::default() };
@@ -403,7 +410,14 @@ mod tests {
         }
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 34) as u32, 0), 255);
-        let maps = EpisodeMaps { frame, categories: 3, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let maps = EpisodeMaps {
+            frame,
+            categories: 3,
+            steps: vec![0, 1],
+            snapshots: vec![input, last.clone()],
+            ground_truth: last,
+            trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }],
+        };
         let model = ModelConfig { crop: 48, ..ModelConfig::default() };
         let shown = DataConfig { augment: AugmentConfig { rotate: false, ..AugmentConfig::default() }, ..DataConfig::default() };
         let hidden = DataConfig { hide_goal: 1.0, ..shown.clone() };
@@ -441,7 +455,14 @@ mod tests {
         let mut last = input.clone();
         let hidden = (ar + 17) * m + ac + 33;
         last.semantic.insert((hidden as u32, 1), 255);
-        let maps = EpisodeMaps { frame, categories: 3, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let maps = EpisodeMaps {
+            frame,
+            categories: 3,
+            steps: vec![0, 1],
+            snapshots: vec![input, last.clone()],
+            ground_truth: last,
+            trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }],
+        };
         let data = DataConfig { augment: AugmentConfig { flip: false, rotate: false, random_crop: false }, ..DataConfig::default() };
         let model = ModelConfig { crop: 40, input_stride: 2, ..ModelConfig::default() };
         let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 3], &mut ChaCha8Rng::seed_from_u64(1));
@@ -472,7 +493,14 @@ mod tests {
         let goal = 30 * m + m / 2 + 2;
         let mut last = input.clone();
         last.semantic.insert((goal as u32, 1), 255);
-        let maps = EpisodeMaps { frame, categories: 2, steps: vec![0, 1], snapshots: vec![input, last.clone()], ground_truth: last, trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let maps = EpisodeMaps {
+            frame,
+            categories: 2,
+            steps: vec![0, 1],
+            snapshots: vec![input, last.clone()],
+            ground_truth: last,
+            trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }],
+        };
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };

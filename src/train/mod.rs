@@ -54,7 +54,19 @@ pub struct OptimConfig {
 
 impl Default for OptimConfig {
     fn default() -> Self {
-        OptimConfig { epochs: 20, batch_size: 8, lr: 1e-4, min_lr: 0.0, weight_decay: 1e-4, warmup_steps: 0, grad_clip: None, pos_weight: None, seed: 0, overfit_batches: None, eval_every: None }
+        OptimConfig {
+            epochs: 20,
+            batch_size: 8,
+            lr: 1e-4,
+            min_lr: 0.0,
+            weight_decay: 1e-4,
+            warmup_steps: 0,
+            grad_clip: None,
+            pos_weight: None,
+            seed: 0,
+            overfit_batches: None,
+            eval_every: None,
+        }
     }
 }
 
@@ -316,10 +328,7 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     cfg.model.validate()?;
     let m = ds.manifest.config.get("map").and_then(|v| v.get("size")).and_then(|v| v.as_u64()).unwrap_or(0) as usize;
     if cfg.model.window() > m {
-        return Err(Error::Config(format!(
-            "model.crop × model.input_stride ({} × {}) is larger than the dataset's maps ({m})",
-            cfg.model.crop, cfg.model.input_stride
-        )));
+        return Err(Error::Config(format!("model.crop × model.input_stride ({} × {}) is larger than the dataset's maps ({m})", cfg.model.crop, cfg.model.input_stride)));
     }
     if table.dim != cfg.model.embed_dim {
         return Err(Error::Config(format!(
@@ -338,7 +347,10 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
         return Err(Error::Config("optim.batch_size and optim.epochs must be ≥ 1 and optim.lr in (0, 1]".into()));
     }
     if cfg.data.goals == GoalChoice::NotInView && cfg.data.target.is_visible() {
-        return Err(Error::Config(format!("data.goals = \"not_in_view\" leaves nothing to copy for data.target = {:?}: use data.goals = \"any\" with the copy tasks", cfg.data.target)));
+        return Err(Error::Config(format!(
+            "data.goals = \"not_in_view\" leaves nothing to copy for data.target = {:?}: use data.goals = \"any\" with the copy tasks",
+            cfg.data.target
+        )));
     }
     if !(0.0..=1.0).contains(&cfg.data.hide_goal) {
         return Err(Error::Config(format!("data.hide_goal is {} but is a probability: set it in [0, 1] (0 = off)", cfg.data.hide_goal)));
@@ -350,7 +362,10 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
         return Err(Error::Config(format!("data.target_radius is {} m: set it in [0, 5] metres (0 = off)", cfg.data.target_radius)));
     }
     if cfg.data.target_radius > 0.0 && cfg.data.target.is_visible() {
-        return Err(Error::Config(format!("data.target_radius widens PEANUT-style targets; the copy task data.target = {:?} has its own dilation: set data.target_radius = 0", cfg.data.target)));
+        return Err(Error::Config(format!(
+            "data.target_radius widens PEANUT-style targets; the copy task data.target = {:?} has its own dilation: set data.target_radius = 0",
+            cfg.data.target
+        )));
     }
     if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
         return Err(Error::Config(format!("data.hide_goal hides what the copy task data.target = {:?} copies: set data.hide_goal = 0 with the copy tasks", cfg.data.target)));
@@ -478,10 +493,7 @@ pub fn epoch_batches(cfg: &TrainConfig, train: &[SampleRef], epoch: usize) -> Ve
     if !overfit {
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.optim.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
     }
-    order
-        .chunks(cfg.optim.batch_size)
-        .map(|ch| ch.iter().map(|&i| (train[i], cfg.optim.seed.wrapping_mul(1_000_003) ^ (draw_epoch << 32) ^ i as u64)).collect())
-        .collect()
+    order.chunks(cfg.optim.batch_size).map(|ch| ch.iter().map(|&i| (train[i], cfg.optim.seed.wrapping_mul(1_000_003) ^ (draw_epoch << 32) ^ i as u64)).collect()).collect()
 }
 
 /// The validation batches (`val` split, centre crops, fixed seeds) and the config they are
@@ -536,7 +548,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let op = resume_dir.join(&st.dir).join("optimizer.bpk");
         optim = optim.load(&op).map_err(|e| Error::format(&op, format!("cannot read the optimizer state: {e:?}")))?;
         if let Some(k) = kernel.as_mut() {
-            let time = st.patch_kernel_time.ok_or_else(|| Error::format(resume_dir.join("state.json"), "this resume state was written by a GPU run; resume it with the same --device"))?;
+            let time =
+                st.patch_kernel_time.ok_or_else(|| Error::format(resume_dir.join("state.json"), "this resume state was written by a GPU run; resume it with the same --device"))?;
             load_kernel_moments(k, &resume_dir.join(&st.dir).join("patch_adam.safetensors"), time)?;
         }
     }
@@ -612,14 +625,32 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 seen += b.n;
                 step += 1;
                 if job.progress && (step % 10 == 0 || step == stop) {
-                    eprintln!("fit: epoch {epoch} step {step}/{total} loss {lv:.5} lr {:.2e} {:.2} samples/s", learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64());
+                    eprintln!(
+                        "fit: epoch {epoch} step {step}/{total} loss {lv:.5} lr {:.2e} {:.2} samples/s",
+                        learning_rate(&cfg.optim, step, total),
+                        seen as f64 / te.elapsed().as_secs_f64()
+                    );
                 }
                 let end_of_epoch = step % steps_per_epoch == 0 || step == stop;
                 if cfg.optim.eval_every.is_some_and(|e| e > 0 && step % e == 0) && !end_of_epoch && !val.is_empty() && cfg.optim.overfit_batches.is_none() {
                     let v = evaluate(slot.as_ref().expect("the model is in its slot"), kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?;
-                    mid.push(EpochMetrics::new(epoch, step, &losses, targets, Some(v), learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64()));
+                    mid.push(EpochMetrics::new(
+                        epoch,
+                        step,
+                        &losses,
+                        targets,
+                        Some(v),
+                        learning_rate(&cfg.optim, step, total),
+                        seen as f64 / te.elapsed().as_secs_f64(),
+                        t0.elapsed().as_secs_f64(),
+                    ));
                     if job.progress {
-                        eprintln!("fit: step {step} val loss {:.5} AP {} (chance {})", v.loss, v.ap.map_or("–".into(), |a| format!("{a:.4}")), v.chance_ap.map_or("–".into(), |a| format!("{a:.4}")));
+                        eprintln!(
+                            "fit: step {step} val loss {:.5} AP {} (chance {})",
+                            v.loss,
+                            v.ap.map_or("–".into(), |a| format!("{a:.4}")),
+                            v.chance_ap.map_or("–".into(), |a| format!("{a:.4}"))
+                        );
                     }
                 }
             }
@@ -640,7 +671,11 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         metrics.append(&mut mid);
         report.base_rate_loss = targets.base_rate_loss();
         report.floor_loss = targets.floor_loss();
-        let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() { None } else { Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?) };
+        let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() {
+            None
+        } else {
+            Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?)
+        };
         let val_loss = val_scores.map(|v| v.loss);
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
         checkpoint::save(&model, &job.out.join("last.safetensors"))?;
@@ -649,7 +684,16 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
             best = score;
             checkpoint::save(&model, &job.out.join("best.safetensors"))?;
         }
-        let record = EpochMetrics::new(epoch, step, &losses, targets, val_scores, learning_rate(&cfg.optim, step, total), seen as f64 / te.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64());
+        let record = EpochMetrics::new(
+            epoch,
+            step,
+            &losses,
+            targets,
+            val_scores,
+            learning_rate(&cfg.optim, step, total),
+            seen as f64 / te.elapsed().as_secs_f64(),
+            t0.elapsed().as_secs_f64(),
+        );
         metrics.push(record);
         let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
         crate::io::write_atomic(&job.out.join("metrics.jsonl"), lines.as_bytes())?;
@@ -718,7 +762,15 @@ struct StepContext<'a> {
 /// One step's BCE loss and the model's gradients for batch `b` (`inputs`: planes, targets,
 /// goals). On CPU the patch embedding and attention run as host kernels and the patch kernel
 /// takes its own AdamW step here (when the loss is finite); on GPU burn runs throughout.
-fn loss_and_grads(ctx: &StepContext, model: &GoalPredictor, b: &Batch, inputs: (Tensor<4>, Tensor<4>, Tensor<2>), kernel: Option<&mut PatchKernel>, step: usize, lr: f64) -> Result<(f64, GradientsParams)> {
+fn loss_and_grads(
+    ctx: &StepContext,
+    model: &GoalPredictor,
+    b: &Batch,
+    inputs: (Tensor<4>, Tensor<4>, Tensor<2>),
+    kernel: Option<&mut PatchKernel>,
+    step: usize,
+    lr: f64,
+) -> Result<(f64, GradientsParams)> {
     let (x, y, g) = inputs;
     let (cfg, pos_weight) = (ctx.cfg, ctx.cfg.optim.pos_weight);
     Ok(match (kernel, &b.plan) {

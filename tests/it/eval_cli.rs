@@ -18,7 +18,8 @@ fn tiny_run_with(dir: &Path, input_stride: usize) -> (std::path::PathBuf, std::p
     let mut cfg = TrainConfig::default();
     cfg.data.dir = data.clone();
     cfg.data.table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
-    cfg.model = ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], input_stride, ..Default::default() };
+    cfg.model =
+        ovexp::model::ModelConfig { patch_dim: 32, hidden: 16, heads: 2, feed_forward: 32, dropout: 0.0, crop: 96, decoder_channels: [16, 8], input_stride, ..Default::default() };
     cfg.optim.batch_size = 4;
     cfg.optim.epochs = 1;
     let run = dir.join("run");
@@ -121,7 +122,21 @@ fn episodes_of_checkpoints_that_share_a_stem_name_their_run() {
         std::fs::copy(run.join(f), twin.join(f)).unwrap();
     }
     let out = dir.path().join("eval");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), twin.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--out", out.to_str().unwrap()]);
+    let o = eval(&[
+        "checkpoints",
+        run.to_str().unwrap(),
+        twin.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--offline-cases",
+        "3",
+        "--renders",
+        "0",
+        "--max-steps",
+        "40",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let run_name = format!("{}/epoch-000", run.file_name().unwrap().to_str().unwrap());
@@ -193,7 +208,9 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     // seen-goal cases than without it; --baselines-only scores no checkpoint
     let seen_cases = |extra: &[&str]| {
         let o = dir.path().join(format!("eval-niv-{}", extra.len()));
-        let a = [&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "50", "--renders", "0", "--baselines-only", "--out", o.to_str().unwrap()][..], extra].concat();
+        let a =
+            [&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "50", "--renders", "0", "--baselines-only", "--out", o.to_str().unwrap()][..], extra]
+                .concat();
         let t = eval(&a);
         assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
         let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("eval.json")).unwrap()).unwrap();
@@ -213,7 +230,13 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
         let src = ovexp::scene::source::discover(&scene).unwrap().remove(0);
         let sc = ovexp::scene::load(&src, v, &Default::default()).unwrap();
         let w = ovexp::eval::nav::NavWorld::new("x", &sc, v.len(), &Default::default());
-        w.present().into_iter().filter_map(|k| match k { ovexp::eval::nav::GoalClass::Category(k) => Some(v.categories()[k as usize].name.clone()), _ => None }).collect()
+        w.present()
+            .into_iter()
+            .filter_map(|k| match k {
+                ovexp::eval::nav::GoalClass::Category(k) => Some(v.categories()[k as usize].name.clone()),
+                _ => None,
+            })
+            .collect()
     };
     let goal = present.first().expect("a category in the house").clone();
     let table = ovexp::embed::EmbeddingTable::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors")).unwrap();
@@ -223,7 +246,23 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let s = scene.to_str().unwrap();
     let ckpt = run.join("last.safetensors");
     let c = ckpt.to_str().unwrap();
-    let o = eval(&["episode", "--scene", s, "--goal", &goal, "--checkpoint", c, "--goal-vector", vector.to_str().unwrap(), "--every", "20", "--max-steps", "60", "--out", ep.to_str().unwrap()]);
+    let o = eval(&[
+        "episode",
+        "--scene",
+        s,
+        "--goal",
+        &goal,
+        "--checkpoint",
+        c,
+        "--goal-vector",
+        vector.to_str().unwrap(),
+        "--every",
+        "20",
+        "--max-steps",
+        "60",
+        "--out",
+        ep.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in ["episode.png", "trace.jsonl", "result.json", "frame-0020.png"] {
         assert!(ep.join(f).exists(), "{f}");
@@ -270,18 +309,35 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let cells = nav.navigable_cells();
     let (x, z) = nav.center(cells[cells.len() / 2]);
     let h = 0.7f64;
-    let ep = |id: &str, x: f32, z: f32, cat: &str| serde_json::json!({
-        "episode_id": id, "scene_id": format!("hm3d/val/00800-{0}/{0}.basis.glb", src.id),
-        "start_position": [x, nav.floor, z], "start_rotation": [0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()],
-        "object_category": cat, "info": {"geodesic_distance": 3.0}
-    });
+    let ep = |id: &str, x: f32, z: f32, cat: &str| {
+        serde_json::json!({
+            "episode_id": id, "scene_id": format!("hm3d/val/00800-{0}/{0}.basis.glb", src.id),
+            "start_position": [x, nav.floor, z], "start_rotation": [0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()],
+            "object_category": cat, "info": {"geodesic_distance": 3.0}
+        })
+    };
     let file = serde_json::json!({"episodes": [ep("0", x, z, "chair"), ep("1", 1e4, 1e4, "chair"), ep("2", x, z, "unicorn")], "category_to_task_category_id": {"chair": 0}});
     let path = dir.path().join("val.json.gz");
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     gz.write_all(file.to_string().as_bytes()).unwrap();
     std::fs::write(&path, gz.finish().unwrap()).unwrap();
     let out = dir.path().join("eval");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--habitat-episodes", path.to_str().unwrap(), "--scenes", data.join("houses").to_str().unwrap(), "--max-steps", "40", "--offline-cases", "2", "--renders", "0", "--out", out.to_str().unwrap()]);
+    let o = eval(&[
+        "checkpoints",
+        run.to_str().unwrap(),
+        "--habitat-episodes",
+        path.to_str().unwrap(),
+        "--scenes",
+        data.join("houses").to_str().unwrap(),
+        "--max-steps",
+        "40",
+        "--offline-cases",
+        "2",
+        "--renders",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let eps = report["episodes"].as_array().unwrap();

@@ -35,7 +35,15 @@ fn the_factory_explorer_and_the_fbe_baseline_take_the_same_path_while_no_goal_is
         // in view), seeded so that its explorer gets the factory episode's explorer seed.
         let ncfg = NavConfig { max_steps: cfg.steps, ..NavConfig::default() };
         let w = NavWorld::new(&id, &sc, vocab.len(), &ncfg);
-        let ep = NavEpisode { scene: id.clone(), id: episode, start: out.entry.start, goal: GoalClass::Unseen(u16::MAX), goal_name: "absent".into(), split: "seen".into(), shortest: 1.0 };
+        let ep = NavEpisode {
+            scene: id.clone(),
+            id: episode,
+            start: out.entry.start,
+            goal: GoalClass::Unseen(u16::MAX),
+            goal_name: "absent".into(),
+            split: "seen".into(),
+            shortest: 1.0,
+        };
         let seed = out.entry.seed ^ ovexp::io::hash64(format!("{id}/{episode}").as_bytes());
         let fbe = run_episode(&w, &ep, &GoalPolicy::Frontier, &[], &ncfg, seed, true);
         assert_eq!(fbe.trajectory.len(), factory_path.len());

@@ -23,11 +23,7 @@ fn job(out: &Path, houses: usize) -> GenerateJob {
 }
 
 fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(dir.join("shards"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .map(|p| (p.file_name().unwrap().into(), std::fs::read(&p).unwrap()))
-        .collect();
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("shards")).unwrap().map(|e| e.unwrap().path()).map(|p| (p.file_name().unwrap().into(), std::fs::read(&p).unwrap())).collect();
     v.push(("manifest.json".into(), std::fs::read(dir.join("manifest.json")).unwrap()));
     v.sort();
     v

@@ -100,14 +100,7 @@ fn a_loader_panic_fails_fit_and_writes_no_checkpoint_for_that_epoch() {
     let cfg_path = data.path().join("c.toml");
     std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
     let run = data.path().join("run");
-    let o = Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
-        .arg("fit")
-        .arg(&cfg_path)
-        .arg("--out")
-        .arg(&run)
-        .env("OVEXP_FAULT_LOADER_PANIC", "1:1")
-        .output()
-        .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ovexp-train")).arg("fit").arg(&cfg_path).arg("--out").arg(&run).env("OVEXP_FAULT_LOADER_PANIC", "1:1").output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("loader thread panicked in epoch 1") && err.contains("injected loader fault"), "{err}");

@@ -99,12 +99,8 @@ fn raw_vertex_colours_and_unknown_colours_are_reported() {
 fn malformed_inputs_give_errors_that_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let good = two_primitive_glb([1.0, 0.0, 0.0, 1.0]);
-    let cases: Vec<(&str, Vec<u8>)> = vec![
-        ("empty", vec![]),
-        ("garbage", b"this is not a glb file at all".to_vec()),
-        ("truncated", good[..good.len() / 2].to_vec()),
-        ("truncated_header", good[..10].to_vec()),
-    ];
+    let cases: Vec<(&str, Vec<u8>)> =
+        vec![("empty", vec![]), ("garbage", b"this is not a glb file at all".to_vec()), ("truncated", good[..good.len() / 2].to_vec()), ("truncated_header", good[..10].to_vec())];
     for (name, bytes) in cases {
         write_scene(dir.path(), name, &bytes, TXT);
         let e = load(dir.path(), name).expect_err(name).to_string();
@@ -152,8 +148,7 @@ fn discover_accepts_folder_glb_path_and_dataset_root() {
     write_scene(&root.path().join("train/00001-AAAAAAAAAAA"), "AAAAAAAAAAA", &glb, TXT);
     write_scene(&root.path().join("val/00800-BBBBBBBBBBB"), "BBBBBBBBBBB", &glb, TXT);
     let all = scene::discover(root.path()).unwrap();
-    assert_eq!(all.iter().map(|s| (s.id.as_str(), s.split.as_deref())).collect::<Vec<_>>(),
-        vec![("AAAAAAAAAAA", Some("train")), ("BBBBBBBBBBB", Some("val"))]);
+    assert_eq!(all.iter().map(|s| (s.id.as_str(), s.split.as_deref())).collect::<Vec<_>>(), vec![("AAAAAAAAAAA", Some("train")), ("BBBBBBBBBBB", Some("val"))]);
     let one = scene::discover(&root.path().join("val/00800-BBBBBBBBBBB")).unwrap();
     assert_eq!(one[0].folder, "00800-BBBBBBBBBBB");
     let by_file = scene::discover(&root.path().join("val/00800-BBBBBBBBBBB/BBBBBBBBBBB.semantic.glb")).unwrap();

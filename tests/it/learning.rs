@@ -60,7 +60,14 @@ fn one_batch_is_overfit_far_below_its_start_and_the_base_rate_loss() {
     // steps close ~75 % of it on the version-2 houses (300 steps closed 48 %; 69 % on version 1).
     let (excess, room) = (last - r.floor_loss, r.base_rate_loss - r.floor_loss);
     let closed = 1.0 - excess / room;
-    assert!(room > 0.0 && closed >= 0.5, "one batch: loss {last:.5} closes {:.0} % of the gap from the base rate {:.5} to the floor {:.5} (first {:.5})", 100.0 * closed, r.base_rate_loss, r.floor_loss, r.first_loss);
+    assert!(
+        room > 0.0 && closed >= 0.5,
+        "one batch: loss {last:.5} closes {:.0} % of the gap from the base rate {:.5} to the floor {:.5} (first {:.5})",
+        100.0 * closed,
+        r.base_rate_loss,
+        r.floor_loss,
+        r.first_loss
+    );
     assert!(m[0]["val_loss"].is_null(), "no validation while overfitting");
 }
 

@@ -255,7 +255,20 @@ fn host_steps_equal_autodiff(affinity_channels: usize) {
     use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
     use ovexp::train::bce_with_logits;
     let device = Device::flex().autodiff();
-    let cfg = ModelConfig { embed_dim: 8, patch: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, dropout: 0.0, crop: 32, affinity_channels, affinity_rank: 2, ..ModelConfig::default() }.with_patch(8);
+    let cfg = ModelConfig {
+        embed_dim: 8,
+        patch: 8,
+        patch_dim: 16,
+        hidden: 8,
+        heads: 2,
+        feed_forward: 16,
+        dropout: 0.0,
+        crop: 32,
+        affinity_channels,
+        affinity_rank: 2,
+        ..ModelConfig::default()
+    }
+    .with_patch(8);
     let init = cfg.init_seeded(11, &device);
     let table_v: Vec<f32> = (0..5 * 8).map(|i| ((i * 37 % 11) as f32 - 5.0) / 10.0).collect();
     let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [5, 8]), &device);

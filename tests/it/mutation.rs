@@ -351,7 +351,17 @@ fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
     put("merge_part", "one-scene", &std::fs::read(dir.path().join("part/manifest.json")).unwrap());
     // a three-name embedding table
-    let table = ovexp::embed::EmbeddingTable::new(vec!["chair".into(), "bed".into(), "other".into()], (0..12).map(|i| i as f32 / 12.0).collect(), 4, "seed", "0", "{}", false, "make_seeds").unwrap();
+    let table = ovexp::embed::EmbeddingTable::new(
+        vec!["chair".into(), "bed".into(), "other".into()],
+        (0..12).map(|i| i as f32 / 12.0).collect(),
+        4,
+        "seed",
+        "0",
+        "{}",
+        false,
+        "make_seeds",
+    )
+    .unwrap();
     put("embedding_table", "three", &table.to_bytes());
     // a small checkpoint (the fuzz target's configuration)
     let cfg = ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
@@ -388,7 +398,12 @@ fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
     for (target, name, _) in fuzz_seeds() {
         let path = root.join(target).join(format!("seed-{name}"));
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}; regenerate with write_fuzz_seed_corpus", path.display()));
-        let f = work.path().join(match target { "glb" => "s.semantic.glb", "objectnav_episodes" => "val.json.gz", "train_toml" => "c.toml", _ => "s.bin" });
+        let f = work.path().join(match target {
+            "glb" => "s.semantic.glb",
+            "objectnav_episodes" => "val.json.gz",
+            "train_toml" => "c.toml",
+            _ => "s.bin",
+        });
         std::fs::write(&f, &bytes).unwrap();
         let ok = match target {
             "semantic_txt" => ovexp::scene::semantic_txt::SemanticTable::parse(&String::from_utf8_lossy(&bytes), &f).is_ok(),
@@ -405,7 +420,8 @@ fn committed_fuzz_seeds_are_accepted_by_their_parsers() {
             "merge_part" => serde_json::from_slice::<serde_json::Value>(&bytes).is_ok_and(|v| v["part"].is_string() && v["scenes"][0]["shard"].is_string()),
             "embedding_table" => ovexp::embed::EmbeddingTable::from_bytes(&bytes).is_ok(),
             "checkpoint" => {
-                let cfg = ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
+                let cfg =
+                    ovexp::model::ModelConfig { embed_dim: 8, patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 32, decoder_channels: [8, 4], ..Default::default() };
                 ovexp::model::checkpoint::load(&f, &cfg, &burn::tensor::Device::flex()).is_ok()
             }
             "train_toml" => ovexp::train::TrainConfig::load(&f).is_ok(),

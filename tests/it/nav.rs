@@ -34,7 +34,10 @@ fn frontier_agent_finds_chairs_and_stops_within_success_distance() {
     assert_eq!(eps.len(), 6);
     let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, false)).collect();
     for (e, r) in eps.iter().zip(&results) {
-        eprintln!("shortest {:.2} → success {} stop {} steps {} path {:.2} dtg {:.2} spl {:.2}", e.shortest, r.success, r.called_stop, r.steps, r.path_length, r.distance_to_goal, r.spl);
+        eprintln!(
+            "shortest {:.2} → success {} stop {} steps {} path {:.2} dtg {:.2} spl {:.2}",
+            e.shortest, r.success, r.called_stop, r.steps, r.path_length, r.distance_to_goal, r.spl
+        );
         if r.success {
             assert_eq!(r.distance_to_goal, 0.0);
             assert!(r.spl > 0.0 && r.spl <= 1.0 && r.path_length + 1e-6 >= e.shortest as f64 * 0.9, "{r:?}");
@@ -96,7 +99,15 @@ fn absent_and_unreachable_goals_give_no_episodes_and_failed_runs_not_panics() {
     assert!(w.episodes(&[(absent, "x".into(), "seen".into())], 3, 0, &cfg).is_empty());
     assert!(w.distance_to_success(absent, &cfg).iter().all(|d| d.is_infinite()));
     let start = w.nav.center(w.nav.navigable_cells()[0]);
-    let e = NavEpisode { scene: "h0".into(), id: 9, start: Pose { x: start.0, z: start.1, heading: 0.0 }, goal: absent, goal_name: "x".into(), split: "seen".into(), shortest: f32::INFINITY };
+    let e = NavEpisode {
+        scene: "h0".into(),
+        id: 9,
+        start: Pose { x: start.0, z: start.1, heading: 0.0 },
+        goal: absent,
+        goal_name: "x".into(),
+        split: "seen".into(),
+        shortest: f32::INFINITY,
+    };
     let r = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false);
     assert!(!r.success && r.spl == 0.0 && r.steps <= 60);
     serde_json::to_string(&r).expect("an unreachable episode still serialises");

@@ -90,10 +90,18 @@ fn main_component(nav: &ovexp::sim::NavGrid) -> Vec<bool> {
             n += 1;
             let (x, z) = (c % nav.width, c / nav.width);
             let mut near = Vec::new();
-            if x > 0 { near.push(c - 1) }
-            if x + 1 < nav.width { near.push(c + 1) }
-            if z > 0 { near.push(c - nav.width) }
-            if z + 1 < nav.depth { near.push(c + nav.width) }
+            if x > 0 {
+                near.push(c - 1)
+            }
+            if x + 1 < nav.width {
+                near.push(c + 1)
+            }
+            if z > 0 {
+                near.push(c - nav.width)
+            }
+            if z + 1 < nav.depth {
+                near.push(c + nav.width)
+            }
             for k in near {
                 if nav.navigable[k] && label[k] == usize::MAX {
                     label[k] = id;

@@ -50,7 +50,9 @@ fn bad_configs_fail_before_training() {
     tiny_dataset(data.path());
     let run = |cfg: TrainConfig| {
         let out = tempfile::tempdir().unwrap();
-        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string()
+        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded())
+            .unwrap_err()
+            .to_string()
     };
     let mut c = tiny_config(data.path());
     c.model.crop = 100;
@@ -85,14 +87,24 @@ fn bad_configs_fail_before_training() {
     }
     // an unknown backend, and ndarray (burn-ndarray, kept selectable) runs a step
     let out = tempfile::tempdir().unwrap();
-    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "tpu".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    let e = ovexp::train::fit(
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "tpu".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("unknown device"), "{e}");
-    ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "ndarray".into() }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "ndarray".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap();
     // the open-vocabulary setting trains without its held-out goals
     let mut c = tiny_config(data.path());
     c.data.exclude = Some("objectnav6".into());
     let out = tempfile::tempdir().unwrap();
-    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded())
+        .unwrap();
 }
 
 /// Separate processes, as a user runs it (burn's device RNG is per process; tests in this binary
@@ -108,14 +120,7 @@ fn resume_equals_an_uninterrupted_run() {
     let cfg_path = data.path().join("tiny.toml");
     std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
     let fit = |out: &Path, extra: &[&str]| {
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
-            .arg("fit")
-            .arg(&cfg_path)
-            .arg("--out")
-            .arg(out)
-            .args(extra)
-            .output()
-            .unwrap();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train")).arg("fit").arg(&cfg_path).arg("--out").arg(out).args(extra).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let full = tempfile::tempdir().unwrap();
@@ -139,12 +144,18 @@ fn resume_equals_an_uninterrupted_run() {
     let text = std::fs::read_to_string(&m).unwrap();
     std::fs::write(&m, text.replacen("\"epoch\"", "\"ep0ch", 1)).unwrap();
     let c2 = cfg.clone();
-    let e = ovexp::train::fit(&FitJob { config: c2, out: damaged.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    let e =
+        ovexp::train::fit(&FitJob { config: c2, out: damaged.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded())
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("metrics.jsonl") && e.contains("line 1"), "{e}");
     // a different config is refused
     let mut other = cfg.clone();
     other.optim.lr = 1e-2;
-    let e = ovexp::train::fit(&FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    let e =
+        ovexp::train::fit(&FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded())
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("different config"), "{e}");
 }
 
@@ -219,7 +230,12 @@ fn a_second_fit_into_the_same_folder_is_refused_with_the_holders_pid() {
     tiny_dataset(data.path());
     let out = tempfile::tempdir().unwrap();
     let _lock = ovexp::io::DirLock::acquire(out.path()).unwrap();
-    let e = ovexp::train::fit(&FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap_err().to_string();
+    let e = ovexp::train::fit(
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains(&std::process::id().to_string()) && e.contains("in use"), "{e}");
 }
 
@@ -233,11 +249,7 @@ fn a_run_trained_with_relative_paths_is_found_from_another_folder() {
     let mut cfg = tiny_config(Path::new("data"));
     cfg.data.table = PathBuf::from("table.safetensors");
     std::fs::write(root.path().join("tiny.toml"), toml::to_string(&cfg).unwrap()).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
-        .args(["fit", "tiny.toml", "--out", "run", "--max-steps", "1"])
-        .current_dir(root.path())
-        .output()
-        .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train")).args(["fit", "tiny.toml", "--out", "run", "--max-steps", "1"]).current_dir(root.path()).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.path().join("run/config.json")).unwrap()).unwrap();
     let dir = PathBuf::from(meta["train"]["data"]["dir"].as_str().unwrap());
@@ -267,7 +279,17 @@ fn a_dataset_of_another_vocabulary_is_refused_naming_both_hashes() {
     // The CLI takes --vocab and fails the same way, exit code 1.
     let cfg = out.path().join("fit.toml");
     std::fs::write(&cfg, toml::to_string(&tiny_config(data.path())).unwrap()).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train")).arg("fit").arg(&cfg).arg("--out").arg(out.path().join("run")).arg("--max-steps").arg("1").arg("--vocab").arg(&file).output().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ovexp-train"))
+        .arg("fit")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(out.path().join("run"))
+        .arg("--max-steps")
+        .arg("1")
+        .arg("--vocab")
+        .arg(&file)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains(misc.hash()));
 }
