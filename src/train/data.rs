@@ -349,8 +349,22 @@ mod tests {
         }
     }
 
-    /// A 64 × 64 map of `categories` classes whose left half is explored: `(m, frame, map)`.
-    fn half_explored(categories: usize) -> (usize, MapFrame, CategoricalMap) {
+    /// An episode of one input snapshot: `input`, then `last` as the final map and the ground
+    /// truth, the agent at the origin.
+    fn one_input_episode(input: CategoricalMap, last: CategoricalMap) -> EpisodeMaps {
+        let (frame, categories) = (input.frame, input.categories);
+        EpisodeMaps {
+            frame,
+            categories,
+            steps: vec![0, 1],
+            snapshots: vec![input, last.clone()],
+            ground_truth: last,
+            trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }],
+        }
+    }
+
+    /// A 64 × 64 map of `categories` classes whose left half is explored: `(m, map)`.
+    fn half_explored(categories: usize) -> (usize, CategoricalMap) {
         let m = 64;
         let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
         let mut input = CategoricalMap::new(frame, categories);
@@ -359,7 +373,7 @@ mod tests {
                 input.explored[r * m + c] = 255;
             }
         }
-        (m, frame, input)
+        (m, input)
     }
 
     /// An input showing categories 0 and 1 in the explored half, a final map that adds hidden
@@ -367,21 +381,13 @@ mod tests {
     /// `not_in_view` goals are only ever 2, with `any` both 0 and 2 come up.
     #[test]
     fn not_in_view_goals_are_never_categories_the_input_shows() {
-        use crate::sim::Pose;
-        let (m, frame, mut input) = half_explored(4);
+        let (m, mut input) = half_explored(4);
         input.semantic.insert(((30 * m + 20) as u32, 0), 255);
         input.semantic.insert(((34 * m + 10) as u32, 1), 255);
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 40) as u32, 0), 255);
         last.semantic.insert(((36 * m + 44) as u32, 2), 255);
-        let maps = EpisodeMaps {
-            frame,
-            categories: 4,
-            steps: vec![0, 1],
-            snapshots: vec![input, last.clone()],
-            ground_truth: last,
-            trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }],
-        };
+        let maps = one_input_episode(input, last);
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let goals = |choice: GoalChoice| {
             let data = DataConfig { goals: choice, augment: still, ..DataConfig::default() };
@@ -403,21 +409,14 @@ mod tests {
     /// do), with the same crop, goal and target as without hiding; other categories stay.
     #[test]
     fn hidden_goals_are_other_on_the_input_and_keep_their_target() {
-        let (m, frame, mut input) = half_explored(3);
+        let (m, mut input) = half_explored(3);
         for r in 28..32 {
             input.semantic.insert(((r * m + 30) as u32, 0), 255);
             input.semantic.insert(((r * m + 24) as u32, 1), 255);
         }
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 34) as u32, 0), 255);
-        let maps = EpisodeMaps {
-            frame,
-            categories: 3,
-            steps: vec![0, 1],
-            snapshots: vec![input, last.clone()],
-            ground_truth: last,
-            trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }],
-        };
+        let maps = one_input_episode(input, last);
         let model = ModelConfig { crop: 48, ..ModelConfig::default() };
         let shown = DataConfig { augment: AugmentConfig { rotate: false, ..AugmentConfig::default() }, ..DataConfig::default() };
         let hidden = DataConfig { hide_goal: 1.0, ..shown.clone() };
@@ -441,7 +440,6 @@ mod tests {
     /// weight lands there too.
     #[test]
     fn a_strided_crop_keeps_a_one_cell_goal_at_half_its_offset() {
-        use crate::sim::Pose;
         let m = 96;
         let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 };
         let mut input = CategoricalMap::new(frame, 3);
@@ -455,14 +453,7 @@ mod tests {
         let mut last = input.clone();
         let hidden = (ar + 17) * m + ac + 33;
         last.semantic.insert((hidden as u32, 1), 255);
-        let maps = EpisodeMaps {
-            frame,
-            categories: 3,
-            steps: vec![0, 1],
-            snapshots: vec![input, last.clone()],
-            ground_truth: last,
-            trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }],
-        };
+        let maps = one_input_episode(input, last);
         let data = DataConfig { augment: AugmentConfig { flip: false, rotate: false, random_crop: false }, ..DataConfig::default() };
         let model = ModelConfig { crop: 40, input_stride: 2, ..ModelConfig::default() };
         let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 3], &mut ChaCha8Rng::seed_from_u64(1));
@@ -489,18 +480,11 @@ mod tests {
     /// within 10 cells is a positive, nothing explored or farther is.
     #[test]
     fn a_widened_target_is_the_unexplored_disk_around_the_goal() {
-        let (m, frame, input) = half_explored(2);
+        let (m, input) = half_explored(2);
         let goal = 30 * m + m / 2 + 2;
         let mut last = input.clone();
         last.semantic.insert((goal as u32, 1), 255);
-        let maps = EpisodeMaps {
-            frame,
-            categories: 2,
-            steps: vec![0, 1],
-            snapshots: vec![input, last.clone()],
-            ground_truth: last,
-            trajectory: vec![crate::sim::Pose { x: 0.0, z: 0.0, heading: 0.0 }],
-        };
+        let maps = one_input_episode(input, last);
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
