@@ -48,6 +48,11 @@ enum Command {
         /// detector would already have it); unseen-split goals never are.
         #[arg(long)]
         goals_not_in_view: bool,
+        /// Also score the room oracles offline: Eq. 6 on `p(goal | room type)` with every room's
+        /// type known, and with only the rooms already entered known (a diagnostic ceiling;
+        /// procedural houses only).
+        #[arg(long)]
+        room_oracle: bool,
         /// Scene split to evaluate on.
         #[arg(long, default_value = "val")]
         split: String,
@@ -160,6 +165,7 @@ fn main() -> ExitCode {
             baselines_only,
             ap_window,
             goals_not_in_view,
+            room_oracle,
             split,
             out,
             renders,
@@ -201,6 +207,7 @@ fn main() -> ExitCode {
                 baselines_only,
                 ap_window,
                 goals_not_in_view,
+                room_oracle,
                 out: out.clone(),
                 seed,
                 renders,

@@ -12,6 +12,7 @@ pub mod offline;
 pub mod policy;
 pub mod prior;
 pub mod report;
+pub mod rooms;
 pub mod stats;
 pub mod watch;
 
@@ -49,6 +50,8 @@ pub struct CheckpointsJob {
     pub ap_window: Option<f32>,
     /// Offline cases only where the goal is not yet on the input map ([`offline::cases`]).
     pub goals_not_in_view: bool,
+    /// Score the room oracles offline too ([`rooms`]; procedural houses only).
+    pub room_oracle: bool,
     pub out: PathBuf,
     pub seed: u64,
     /// Episode renders to write for the last checkpoint.
@@ -234,7 +237,10 @@ fn ap_window((cell, size): (f32, usize), metres: Option<f32>, largest: usize) ->
 /// The held-out scenes (the dataset's `job.split`, or the Habitat episode file's scenes) with
 /// the episode set when Habitat episodes are used; a scene that fails is reported and skipped
 /// (its reason in the third value).
-fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>)> {
+/// With `job.room_oracle`, also the room types of the procedural houses among them ([`rooms`]).
+#[allow(clippy::type_complexity)]
+fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>, RoomTypes)> {
+    let mut room_types = RoomTypes::new();
     let (mut scenes, mut skipped, habitat) = match &job.habitat {
         Some((file, dir)) => {
             let (set, loaded, sk) = habitat_scenes(file, dir, vocab)?;
@@ -247,10 +253,19 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
         let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
         let loaded = scene::source::discover(&source).and_then(|src| {
             let src = src.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
-            scene::load(&src, vocab, &LoadOptions::default())
+            let types = match src.glb.parent() {
+                Some(dir) if job.room_oracle => rooms::read_room_types(dir)?,
+                _ => None,
+            };
+            Ok((scene::load(&src, vocab, &LoadOptions::default())?, types))
         });
         match loaded {
-            Ok(sc) => scenes.push((s.id.clone(), sc)),
+            Ok((sc, types)) => {
+                if let Some(t) = types {
+                    room_types.insert(s.id.clone(), t);
+                }
+                scenes.push((s.id.clone(), sc));
+            }
             Err(e) => {
                 eprintln!("eval: skipping scene {}: {e}", s.id);
                 skipped.push(format!("{}: {e}", s.id));
@@ -266,8 +281,11 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
             format!("no loadable scene in split {:?} to evaluate on (skipped: {}); generate more scenes or pass --split", job.split, skipped.len()),
         ));
     }
-    Ok((scenes, habitat, skipped))
+    Ok((scenes, habitat, skipped, room_types))
 }
+
+/// Room type by region, by scene id.
+type RoomTypes = std::collections::HashMap<String, std::collections::HashMap<i32, String>>;
 
 /// The navigation worlds (one per scene and floor) and the closed-loop episodes on them: the
 /// Habitat episodes converted (those that cannot be are added to `skipped`), or `job.episodes`
@@ -334,7 +352,14 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
-    let (scenes, habitat, mut skipped) = held_out_scenes(job, &ds, vocab)?;
+    let (scenes, habitat, mut skipped, room_types) = held_out_scenes(job, &ds, vocab)?;
+    if job.room_oracle {
+        if let Some((id, _)) = scenes.iter().find(|(id, _)| !room_types.contains_key(id)) {
+            return Err(Error::Config(format!(
+                "--room-oracle: scene {id} has no <id>.layout.json (room types); the room oracles need procedural houses (ovexp-data synth / generate)"
+            )));
+        }
+    }
     let categories = ds.manifest.vocab.categories.len();
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
@@ -394,6 +419,17 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     n_episodes += oracle_nav.len();
     summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
     results.extend(oracle_nav);
+    if job.room_oracle {
+        let columns: std::collections::HashMap<&str, Vec<(f32, f32, i32)>> = scenes.iter().map(|(id, sc)| (id.as_str(), rooms::floor_columns(sc))).collect();
+        for knowledge in [rooms::RoomKnowledge::All, rooms::RoomKnowledge::Entered] {
+            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &e.goal_name, &room_types[&w.id], &columns[w.id.as_str()], knowledge);
+            let res = run_nav(&GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
+            n_episodes += res.len();
+            let off = score_offline(offline::Method::Rooms { prior: &prior, types: &room_types, knowledge })?;
+            summarise(&mut rows, knowledge.method_name(), None, &res, &off);
+            results.extend(res);
+        }
+    }
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
     for (ci, path) in checkpoints.iter().enumerate().filter(|_| !job.baselines_only) {

@@ -10,6 +10,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use super::prior::CooccurrencePrior;
+use super::rooms::RoomKnowledge;
 use crate::embed::EmbeddingTable;
 use crate::embed::langmap::ClassWeights;
 use crate::embed::warp::{Warp, warp_sparse};
@@ -174,6 +175,9 @@ pub enum GoalPolicy<'a> {
     /// agent's map until seen); every other cell gets [`ORACLE_FLOOR`], so once the goal's cells
     /// are all explored it falls back to the nearest unexplored cell.
     Oracle,
+    /// A room oracle ([`super::rooms`], a diagnostic ceiling): Eq. 6 on `p(goal | room type)`
+    /// of the rooms it knows. Its goal input is [`super::rooms::goal_input`].
+    Rooms(RoomKnowledge),
 }
 
 /// The probability the [`GoalPolicy::Oracle`] gives cells without the goal.
@@ -187,6 +191,7 @@ impl GoalPolicy<'_> {
             GoalPolicy::Prior(_) => "cooccurrence".into(),
             GoalPolicy::Random => "random".into(),
             GoalPolicy::Oracle => "ground_truth".into(),
+            GoalPolicy::Rooms(k) => k.method_name().into(),
         }
     }
 
@@ -197,6 +202,7 @@ impl GoalPolicy<'_> {
             GoalPolicy::Model(p) => Some(p.probabilities(map, center, goal)),
             GoalPolicy::Prior(prior) => Some(prior.probabilities(map, goal, CELLS)),
             GoalPolicy::Oracle => Some(oracle_probabilities(map, goal)),
+            GoalPolicy::Rooms(k) => Some(super::rooms::probabilities(map, goal, *k)),
             GoalPolicy::Frontier | GoalPolicy::Random => None,
         }
     }
@@ -240,7 +246,7 @@ pub fn long_term_goal(
 ) -> (Option<usize>, Option<Vec<f32>>) {
     let side = grid.side;
     match policy {
-        GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle => {
+        GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
             let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal).expect("a predicting policy");
             let cp = coarse_probabilities(&prob, map.frame.size, side);
             (select_long_term_goal(&cp, &grid.passable, &grid.explored, side, side, agent, grid.cell, lambda), Some(prob))

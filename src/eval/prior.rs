@@ -69,12 +69,7 @@ impl CooccurrencePrior {
     /// the role a goal embedding plays for a checkpoint). A goal the room statistics never
     /// list gets only its own channel (the prior is then FBE until the goal is in view).
     pub fn goal_weights(&self, name: &str) -> Result<Vec<f32>> {
-        let goal = match self.vocab.find(name) {
-            Some((l @ (Label::Category(_) | Label::Unseen(_)), _)) => l,
-            _ => {
-                return Err(Error::Config(format!("goal {name:?} is not a category of vocabulary {}", self.vocab.name())));
-            }
-        };
+        let goal = self.goal_label(name)?;
         let mut w = vec![0f32; self.categories.len()];
         for (k, cat) in self.categories.iter().enumerate() {
             let Some((label, _)) = self.vocab.find(cat) else {
@@ -95,6 +90,26 @@ impl CooccurrencePrior {
             }
         }
         Ok(w)
+    }
+
+    fn goal_label(&self, name: &str) -> Result<Label> {
+        match self.vocab.find(name) {
+            Some((l @ (Label::Category(_) | Label::Unseen(_)), _)) => Ok(l),
+            _ => Err(Error::Config(format!("goal {name:?} is not a category of vocabulary {}", self.vocab.name()))),
+        }
+    }
+
+    /// `p(goal | room type)`: the chance that a room of type `room` holds the goal (0 for a
+    /// room type the statistics do not list).
+    pub fn presence(&self, room: &str, goal: &str) -> Result<f32> {
+        let goal = self.goal_label(goal)?;
+        Ok(self.rooms.get(room).and_then(|p| p.get(&goal)).copied().unwrap_or(0.0))
+    }
+
+    /// The mean of [`Self::presence`] over the room types (room types equally likely).
+    pub fn mean_presence(&self, goal: &str) -> Result<f32> {
+        let goal = self.goal_label(goal)?;
+        Ok(self.rooms.values().map(|p| p.get(&goal).copied().unwrap_or(0.0)).sum::<f32>() / self.rooms.len().max(1) as f32)
     }
 
     /// Goal probabilities over the whole map (`M × M`, row-major) for goal weights `weights`

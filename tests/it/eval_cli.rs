@@ -296,6 +296,52 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
+/// `--room-oracle` adds both room oracles, offline on the same cases as FBE and in closed loop on
+/// the same episodes; knowing every room's type never ranks the goal's cells worse than chance;
+/// a held-out scene without a layout (no room types) is a clear error before anything runs.
+#[test]
+fn room_oracles_score_on_the_same_cases_and_need_house_layouts() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = tiny_run(dir.path());
+    let (r, out) = (run.to_str().unwrap(), dir.path().join("eval-rooms"));
+    let args =
+        ["checkpoints", r, "--split", "train", "--episodes", "2", "--offline-cases", "40", "--renders", "0", "--baselines-only", "--room-oracle", "--out", out.to_str().unwrap()];
+    let o = eval(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let rows = rep["rows"].as_array().unwrap();
+    let row = |m: &str, split: &str| rows.iter().find(|r| r["method"] == m && r["split"] == split).unwrap_or_else(|| panic!("no {m} {split} row"));
+    for split in ["seen", "unseen"] {
+        let fbe = row("fbe", split);
+        for m in ["room_oracle_all", "room_oracle_entered"] {
+            let mine = row(m, split);
+            assert_eq!(mine["offline"]["cases"], fbe["offline"]["cases"], "{mine}");
+            assert!(mine["offline"]["hit_rate_vs_fbe"].is_object(), "paired with FBE: {mine}");
+            assert_eq!(mine["nav"]["episodes"], fbe["nav"]["episodes"], "{mine}");
+        }
+        let all = &row("room_oracle_all", split)["offline"];
+        if all["cases"].as_u64().unwrap() > 0 && all["chance_ap"].as_f64().unwrap() > 0.0 {
+            assert!(all["average_precision"].as_f64().unwrap() >= all["chance_ap"].as_f64().unwrap(), "{all}");
+        }
+    }
+    // a house without its layout: refused, naming the scene and what is missing
+    let layout = walk(&data.join("houses/train")).into_iter().find(|p| p.to_string_lossy().ends_with(".layout.json")).expect("a training house layout");
+    std::fs::remove_file(&layout).unwrap();
+    let bad = eval(&args);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(1), "{err}");
+    assert!(err.contains("layout.json") && err.contains("--room-oracle"), "{err}");
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
+    }
+    out
+}
+
 #[test]
 fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported() {
     use std::io::Write;

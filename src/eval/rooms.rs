@@ -1,0 +1,215 @@
+//! Room oracles: what knowing the rooms is worth to Eq. 6 — a diagnostic ceiling, not a policy
+//! an agent could run. They read a procedural house's `<id>.layout.json` (room type per region)
+//! and the scene's floor voxels (region per cell), and predict for every cell the chance that a
+//! room of its type holds the goal, `p(g | type)` from the room statistics the houses are drawn
+//! from ([`CooccurrencePrior::presence`]).
+//!
+//! - [`RoomKnowledge::All`]: every room's type is known, unexplored rooms included, and cells
+//!   outside the house get 0 (the footprint is known too).
+//! - [`RoomKnowledge::Entered`]: only rooms with at least [`ENTERED_M2`] of explored floor on
+//!   the input map are known (about what a perfect room classifier could tell from the map);
+//!   every other cell, inside the house or not, gets the mean `p(g | type)` over room types.
+//!
+//! Scored offline like any method (`ovexp-eval checkpoints --room-oracle`), they say whether a
+//! predictor that inferred the rooms could reach a hit rate, before a model is trained for it.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use super::prior::CooccurrencePrior;
+use crate::mapping::CategoricalMap;
+use crate::scene::Scene;
+use crate::{Error, Result};
+
+/// Explored floor (m²) that makes a room count as entered for [`RoomKnowledge::Entered`]:
+/// enough to have seen some of its furniture. Fixed before any measurement.
+pub const ENTERED_M2: f32 = 1.0;
+
+/// Which rooms the oracle knows the type of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RoomKnowledge {
+    All,
+    Entered,
+}
+
+impl RoomKnowledge {
+    /// The method's row name in the eval table.
+    pub fn method_name(self) -> &'static str {
+        match self {
+            RoomKnowledge::All => "room_oracle_all",
+            RoomKnowledge::Entered => "room_oracle_entered",
+        }
+    }
+}
+
+/// Room type of every region of a procedural house, from the `*.layout.json` in `scene_dir`
+/// (`None` when the folder has none: a real HM3DSem scene has no room types).
+pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>> {
+    let entries = std::fs::read_dir(scene_dir).map_err(|e| Error::io(scene_dir, e))?;
+    let Some(path) = entries.filter_map(|e| e.ok().map(|e| e.path())).find(|p| p.to_string_lossy().ends_with(".layout.json")) else {
+        return Ok(None);
+    };
+    #[derive(serde::Deserialize)]
+    struct Room {
+        region: i32,
+        room_type: String,
+    }
+    #[derive(serde::Deserialize)]
+    struct Layout {
+        rooms: Vec<Room>,
+    }
+    let layout: Layout =
+        serde_json::from_str(&crate::io::read_text(&path)?).map_err(|e| Error::format(&path, format!("not a house layout (rooms with region and room_type): {e}")))?;
+    Ok(Some(layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect()))
+}
+
+/// The floor columns of the scene's rooms on its lowest floor, `(x, z, region)` in world
+/// metres: the centres of the voxel columns holding an instance named `floor`.
+pub fn floor_columns(scene: &Scene) -> Vec<(f32, f32, i32)> {
+    let floor_region: HashMap<u16, i32> = scene.objects.iter().filter(|o| o.raw_name == "floor").map(|o| (o.id, o.region)).collect();
+    let g = &scene.grid;
+    let level = (((scene.lowest_floor() - g.origin[1]) / g.size).floor().max(0.0) as usize).min(g.dims[1].saturating_sub(1));
+    let (lo, hi) = (level.saturating_sub(3), (level + 3).min(g.dims[1]));
+    let mut out = Vec::new();
+    for z in 0..g.dims[2] {
+        for x in 0..g.dims[0] {
+            if let Some(&r) = g.column(x, z)[lo..hi].iter().find_map(|v| floor_region.get(v)) {
+                out.push((g.origin[0] + (x as f32 + 0.5) * g.size, g.origin[2] + (z as f32 + 0.5) * g.size, r));
+            }
+        }
+    }
+    out
+}
+
+/// A room oracle's goal input for goal `goal` (what a goal embedding is to a checkpoint):
+/// `[fallback, x, z, region, p, x, z, region, p, …]` — for every floor column its world
+/// position, region and `p(goal | type)` of its room, and first the probability of cells the
+/// oracle knows nothing about (`knowledge`: 0 for `All`, the mean presence for `Entered`).
+pub fn goal_input(prior: &CooccurrencePrior, goal: &str, types: &HashMap<i32, String>, columns: &[(f32, f32, i32)], knowledge: RoomKnowledge) -> Result<Vec<f32>> {
+    let mut by_region: HashMap<i32, f32> = HashMap::new();
+    for (&r, t) in types {
+        by_region.insert(r, prior.presence(t, goal)?);
+    }
+    let fallback = match knowledge {
+        RoomKnowledge::All => 0.0,
+        RoomKnowledge::Entered => prior.mean_presence(goal)?,
+    };
+    let mut out = Vec::with_capacity(1 + 4 * columns.len());
+    out.push(fallback);
+    for &(x, z, r) in columns {
+        out.extend([x, z, r as f32, by_region.get(&r).copied().unwrap_or(fallback)]);
+    }
+    Ok(out)
+}
+
+/// The room oracle's goal probabilities over the map (`M × M`) of input `map` from its goal
+/// input ([`goal_input`]): each cell takes `p(goal | type)` of its room if `knowledge` admits
+/// the room (see the module docs), else the fallback.
+pub fn probabilities(map: &CategoricalMap, input: &[f32], knowledge: RoomKnowledge) -> Vec<f32> {
+    let Some((&fallback, columns)) = input.split_first() else {
+        return vec![0.0; map.frame.size * map.frame.size];
+    };
+    let mut out = vec![fallback; map.frame.size * map.frame.size];
+    let cells: Vec<(usize, i32, f32)> = columns.chunks_exact(4).filter_map(|c| map.frame.cell_of(c[0], c[1]).map(|cell| (cell as usize, c[2] as i32, c[3]))).collect();
+    let known = |r: i32| knowledge == RoomKnowledge::All || entered_area(map, &cells, r) >= ENTERED_M2;
+    let mut decided: HashMap<i32, bool> = HashMap::new();
+    for &(cell, r, p) in &cells {
+        if *decided.entry(r).or_insert_with(|| known(r)) {
+            out[cell] = p;
+        }
+    }
+    out
+}
+
+/// Explored floor (m²) of region `r` on `map` (each map cell counted once).
+fn entered_area(map: &CategoricalMap, cells: &[(usize, i32, f32)], r: i32) -> f32 {
+    let mut seen = std::collections::HashSet::new();
+    let n = cells.iter().filter(|&&(c, rr, _)| rr == r && map.explored[c] > 0 && seen.insert(c)).count();
+    n as f32 * map.frame.cell * map.frame.cell
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::MapFrame;
+    use crate::vocab::Vocabulary;
+
+    fn prior() -> CooccurrencePrior {
+        let v = Vocabulary::embedded();
+        let cats: Vec<String> = v.categories().iter().map(|c| c.name.clone()).collect();
+        CooccurrencePrior::from_room_stats(v, &cats, Default::default())
+    }
+
+    /// Two rooms side by side, a bathroom (region 0, left half: x < 0) and a bedroom (region 1,
+    /// right half) on a 10 m map of 0.25 m cells; the agent has explored the left half only.
+    fn two_rooms() -> (HashMap<i32, String>, Vec<(f32, f32, i32)>, CategoricalMap) {
+        let m = 40;
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.25 };
+        let mut columns = Vec::new();
+        for r in 0..m {
+            for c in 0..m {
+                let (x, z) = ((c as f32 + 0.5) * 0.25 - 5.0, (r as f32 + 0.5) * 0.25 - 5.0);
+                columns.push((x, z, if x < 0.0 { 0 } else { 1 }));
+            }
+        }
+        let mut map = CategoricalMap::new(frame, Vocabulary::embedded().categories().len());
+        for (i, e) in map.explored.iter_mut().enumerate() {
+            *e = if i % m < m / 2 { 255 } else { 0 };
+        }
+        (HashMap::from([(0, "bathroom".to_string()), (1, "bedroom".to_string())]), columns, map)
+    }
+
+    fn oracle(goal: &str, columns: &[(f32, f32, i32)], knowledge: RoomKnowledge) -> Vec<f32> {
+        let (types, _, map) = two_rooms();
+        probabilities(&map, &goal_input(&prior(), goal, &types, columns, knowledge).unwrap(), knowledge)
+    }
+
+    #[test]
+    fn knowing_all_rooms_ranks_a_toilet_in_the_bathroom_and_a_bed_in_the_bedroom() {
+        let p = prior();
+        let (_, columns, _) = two_rooms();
+        let toilet = oracle("toilet", &columns, RoomKnowledge::All);
+        let bed = oracle("bed", &columns, RoomKnowledge::All);
+        let (left, right) = (0, 39);
+        assert!(toilet[left] > 3.0 * toilet[right], "{} {}", toilet[left], toilet[right]);
+        assert!(bed[right] > 3.0 * bed[left], "{} {}", bed[right], bed[left]);
+        assert!((toilet[left] - p.presence("bathroom", "toilet").unwrap()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn an_unentered_room_gets_the_mean_presence_not_its_type() {
+        let p = prior();
+        let (_, columns, _) = two_rooms();
+        let bed = oracle("bed", &columns, RoomKnowledge::Entered);
+        let mean = p.mean_presence("bed").unwrap();
+        assert!((bed[39] - mean).abs() < 1e-6, "{} {mean}", bed[39]);
+        assert!((bed[0] - p.presence("bathroom", "bed").unwrap()).abs() < 1e-6);
+        // cells outside every room are not given away either
+        let inside: Vec<_> = columns.iter().copied().filter(|c| c.0 > -4.5).collect();
+        assert!((oracle("bed", &inside, RoomKnowledge::Entered)[0] - mean).abs() < 1e-6);
+        assert_eq!(oracle("bed", &inside, RoomKnowledge::All)[0], 0.0);
+    }
+
+    #[test]
+    fn the_floor_columns_of_a_procedural_house_lie_in_their_room_rectangles() {
+        let v = Vocabulary::embedded();
+        let house = crate::synth::generate(7, 0, v);
+        let dir = tempfile::tempdir().unwrap();
+        let scene_dir = house.write(dir.path()).unwrap();
+        let src = crate::scene::source::discover(&scene_dir).unwrap().into_iter().next().unwrap();
+        let scene = crate::scene::load(&src, v, &Default::default()).unwrap();
+        let types = read_room_types(&scene_dir).unwrap().expect("a procedural house has a layout");
+        assert_eq!(types.len(), house.rooms.len());
+        let columns = floor_columns(&scene);
+        for room in &house.rooms {
+            assert_eq!(types[&room.region], room.room_type);
+            let mine: Vec<_> = columns.iter().filter(|c| c.2 == room.region).collect();
+            let area = (room.rect.x1 - room.rect.x0) * (room.rect.z1 - room.rect.z0);
+            let g = scene.grid.size;
+            assert!((mine.len() as f32 * g * g - area).abs() < 0.1 * area, "room {}: {} columns for {area} m²", room.region, mine.len());
+            let r = &room.rect;
+            assert!(mine.iter().all(|c| c.0 > r.x0 - g && c.0 < r.x1 + g && c.1 > r.z0 - g && c.1 < r.z1 + g), "room {}", room.region);
+        }
+        assert!(read_room_types(dir.path()).unwrap().is_none(), "no layout in the parent folder");
+    }
+}
