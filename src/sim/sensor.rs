@@ -151,24 +151,8 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
             continue;
         }
         let (mut ix, mut iz) = (gx.floor() as isize, gz.floor() as isize);
-        let step_x: isize = if dx > 0.0 { 1 } else { -1 };
-        let step_z: isize = if dz > 0.0 { 1 } else { -1 };
-        let t_delta_x = if dx != 0.0 { s / dx.abs() } else { f32::INFINITY };
-        let t_delta_z = if dz != 0.0 { s / dz.abs() } else { f32::INFINITY };
-        let mut t_next_x = if dx > 0.0 {
-            ((ix + 1) as f32 - gx) * s / dx
-        } else if dx < 0.0 {
-            (gx - ix as f32) * s / -dx
-        } else {
-            f32::INFINITY
-        };
-        let mut t_next_z = if dz > 0.0 {
-            ((iz + 1) as f32 - gz) * s / dz
-        } else if dz < 0.0 {
-            (gz - iz as f32) * s / -dz
-        } else {
-            f32::INFINITY
-        };
+        let (step_x, t_delta_x, mut t_next_x) = dda_axis(gx, dx, s);
+        let (step_z, t_delta_z, mut t_next_z) = dda_axis(gz, dz, s);
         let mut t_in = 0.0f32;
         while remaining > 0 && t_in < t_max {
             if ix < 0 || iz < 0 || ix as usize >= scene.dims[0] || iz as usize >= scene.dims[2] {
@@ -223,6 +207,21 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
                 t_next_z += t_delta_z;
             }
         }
+    }
+}
+
+/// One axis of a 2D DDA from grid coordinate `g` (cells) along direction component `d` over
+/// cells of `size` metres: the cell step, the ray length per cell crossed, and the ray length to
+/// the first cell boundary (infinite along an axis the ray does not move on).
+#[inline]
+fn dda_axis(g: f32, d: f32, size: f32) -> (isize, f32, f32) {
+    let i = g.floor();
+    if d > 0.0 {
+        (1, size / d, (i + 1.0 - g) * size / d)
+    } else if d < 0.0 {
+        (-1, size / -d, (g - i) * size / -d)
+    } else {
+        (-1, f32::INFINITY, f32::INFINITY)
     }
 }
 
