@@ -18,7 +18,7 @@ use std::path::Path;
 
 use super::prior::CooccurrencePrior;
 use crate::mapping::CategoricalMap;
-use crate::scene::Scene;
+use crate::scene::{RegionGrid, Scene};
 use crate::{Error, Result};
 
 /// Explored floor (m²) that makes a room count as entered for [`RoomKnowledge::Entered`]:
@@ -64,21 +64,9 @@ pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>>
 }
 
 /// The floor columns of the scene's rooms on its lowest floor, `(x, z, region)` in world
-/// metres: the centres of the voxel columns holding an instance named `floor`.
+/// metres ([`RegionGrid::columns`]).
 pub fn floor_columns(scene: &Scene) -> Vec<(f32, f32, i32)> {
-    let floor_region: HashMap<u16, i32> = scene.objects.iter().filter(|o| o.raw_name == "floor").map(|o| (o.id, o.region)).collect();
-    let g = &scene.grid;
-    let level = (((scene.lowest_floor() - g.origin[1]) / g.size).floor().max(0.0) as usize).min(g.dims[1].saturating_sub(1));
-    let (lo, hi) = (level.saturating_sub(3), (level + 3).min(g.dims[1]));
-    let mut out = Vec::new();
-    for z in 0..g.dims[2] {
-        for x in 0..g.dims[0] {
-            if let Some(&r) = g.column(x, z)[lo..hi].iter().find_map(|v| floor_region.get(v)) {
-                out.push((g.origin[0] + (x as f32 + 0.5) * g.size, g.origin[2] + (z as f32 + 0.5) * g.size, r));
-            }
-        }
-    }
-    out
+    RegionGrid::of(scene).columns()
 }
 
 /// A room oracle's goal input for goal `goal` (what a goal embedding is to a checkpoint):
@@ -191,24 +179,15 @@ mod tests {
     }
 
     #[test]
-    fn the_floor_columns_of_a_procedural_house_lie_in_their_room_rectangles() {
+    fn a_procedural_house_folder_gives_its_room_types_and_others_none() {
         let v = Vocabulary::embedded();
         let house = crate::synth::generate(7, 0, v);
         let dir = tempfile::tempdir().unwrap();
         let scene_dir = house.write(dir.path()).unwrap();
-        let src = crate::scene::source::discover(&scene_dir).unwrap().into_iter().next().unwrap();
-        let scene = crate::scene::load(&src, v, &Default::default()).unwrap();
         let types = read_room_types(&scene_dir).unwrap().expect("a procedural house has a layout");
         assert_eq!(types.len(), house.rooms.len());
-        let columns = floor_columns(&scene);
         for room in &house.rooms {
             assert_eq!(types[&room.region], room.room_type);
-            let mine: Vec<_> = columns.iter().filter(|c| c.2 == room.region).collect();
-            let area = (room.rect.x1 - room.rect.x0) * (room.rect.z1 - room.rect.z0);
-            let g = scene.grid.size;
-            assert!((mine.len() as f32 * g * g - area).abs() < 0.1 * area, "room {}: {} columns for {area} m²", room.region, mine.len());
-            let r = &room.rect;
-            assert!(mine.iter().all(|c| c.0 > r.x0 - g && c.0 < r.x1 + g && c.1 > r.z0 - g && c.1 < r.z1 + g), "room {}", room.region);
         }
         assert!(read_room_types(dir.path()).unwrap().is_none(), "no layout in the parent folder");
     }

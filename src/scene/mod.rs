@@ -10,11 +10,13 @@
 //! is in the Habitat world frame: `y` is height, the floor plan is the `x`–`z` plane.
 
 pub mod glb;
+pub mod regions;
 pub mod semantic_txt;
 pub mod source;
 pub mod voxel;
 
 pub use glb::{LabeledMesh, read_glb};
+pub use regions::RegionGrid;
 pub use semantic_txt::{SemanticEntry, SemanticTable};
 pub use source::{SceneSource, discover};
 pub use voxel::{EMPTY, VoxelGrid, VoxelizeReport, voxelize};

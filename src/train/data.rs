@@ -9,12 +9,81 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
 use super::DataConfig;
 use crate::embed::langmap::ClassWeights;
 pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_sparse};
 use crate::mapping::CategoricalMap;
 use crate::model::ModelConfig;
+use crate::scene::RegionGrid;
+use crate::store::Dataset;
 use crate::store::{EpisodeMaps, SampleRef};
+use crate::{Error, Result};
+
+/// What every sample of a run is prepared with besides its config: the categories removed from
+/// the inputs (`data.exclude`) and, with `data.target_room`, the floor regions of the dataset's
+/// scenes.
+#[derive(Debug, Clone, Default)]
+pub struct SampleSetup {
+    pub excluded: Vec<bool>,
+    /// Floor regions by scene id (empty unless `data.target_room > 0`).
+    pub rooms: HashMap<String, RegionGrid>,
+}
+
+impl SampleSetup {
+    /// The setup for `cfg` on `ds`: with `data.target_room > 0` every scene of the dataset is
+    /// loaded for its floor regions (in parallel); one that fails is reported and its samples
+    /// get no room target; none loading is an error.
+    pub fn load(cfg: &super::TrainConfig, ds: &Dataset, excluded: Vec<bool>, vocab: &crate::vocab::Vocabulary) -> Result<Self> {
+        if cfg.data.target_room <= 0.0 {
+            return Ok(SampleSetup { excluded, rooms: HashMap::new() });
+        }
+        let loaded: Vec<(String, Result<RegionGrid>)> = ds
+            .manifest
+            .scenes
+            .par_iter()
+            .filter(|s| s.status == "ok")
+            .map(|s| {
+                let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
+                let grid = crate::scene::source::discover(&source).and_then(|src| {
+                    let src = src.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
+                    Ok(RegionGrid::of(&crate::scene::load(&src, vocab, &Default::default())?))
+                });
+                (s.id.clone(), grid)
+            })
+            .collect();
+        let mut rooms = HashMap::new();
+        let mut failed = Vec::new();
+        for (id, grid) in loaded {
+            match grid {
+                Ok(g) => {
+                    rooms.insert(id, g);
+                }
+                Err(e) => {
+                    eprintln!("fit: data.target_room: scene {id} does not load, its samples get no room target: {e}");
+                    failed.push(id);
+                }
+            }
+        }
+        if rooms.is_empty() {
+            return Err(Error::format(
+                ds.root.join("manifest.json"),
+                format!("data.target_room needs the dataset's scenes, and none of them loads ({} failed); set data.target_room = 0", failed.len()),
+            ));
+        }
+        Ok(SampleSetup { excluded, rooms })
+    }
+
+    /// The floor region of every cell of sample `s`'s maps, if its scene's regions are loaded.
+    pub fn regions(&self, ds: &Dataset, s: SampleRef, maps: &EpisodeMaps) -> Option<Vec<i16>> {
+        let scene = &ds.manifest.episodes.get(s.episode)?.scene;
+        self.rooms.get(scene).map(|g| g.raster(maps.frame))
+    }
+}
 
 /// Where targets come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -159,6 +228,22 @@ fn widen(plane: &mut [f32], m: usize, c: usize, radius: isize, v: f32, explored:
     }
 }
 
+/// Raises the unexplored cells of every floor region that holds one of `goal`'s cells in
+/// `source` to at least `v` ([`super::DataConfig::target_room`]).
+fn widen_to_rooms(plane: &mut [f32], source: &CategoricalMap, goal: u16, regions: &[i16], explored: &[u8], v: f32) {
+    let mut rooms: Vec<i16> = source.semantic.iter().filter(|&(&(_, k), &w)| k == goal && w > 0).map(|(&(c, _), _)| regions[c as usize]).filter(|&r| r >= 0).collect();
+    rooms.sort_unstable();
+    rooms.dedup();
+    if rooms.is_empty() {
+        return;
+    }
+    for (i, p) in plane.iter_mut().enumerate() {
+        if explored[i] == 0 && *p < v && rooms.binary_search(&regions[i]).is_ok() {
+            *p = v;
+        }
+    }
+}
+
 /// Removes `excluded` categories from a map (open-vocabulary setting): their cells become `other`.
 pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> CategoricalMap {
     let mut m = map.clone();
@@ -167,7 +252,9 @@ pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> Categorica
 }
 
 /// Prepares sample `s` of `maps` with its own RNG (deterministic per sample, epoch and seed).
-pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &DataConfig, excluded: &[bool], rng: &mut ChaCha8Rng) -> Prepared {
+/// `regions` (the floor region of every map cell, [`SampleSetup::regions`]) is needed for
+/// `data.target_room` only; without it the sample gets no room target.
+pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &DataConfig, excluded: &[bool], regions: Option<&[i16]>, rng: &mut ChaCha8Rng) -> Prepared {
     let (target, aug, crop, stride) = (data.target, &data.augment, model.crop, model.input_stride);
     let input = &maps.snapshots[s.snapshot];
     let source = match target {
@@ -213,6 +300,9 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
         } else if wanted && (visible || input.explored[c as usize] == 0) {
             plane[c as usize] = v as f32 / 255.0;
         }
+    }
+    if let Some(regions) = regions.filter(|_| data.target_room > 0.0) {
+        widen_to_rooms(&mut plane, source, goal, regions, &input.explored, data.target_room as f32);
     }
     if visible {
         plane = dilate_max(&plane, m, crop_patch_half(crop) * stride);
@@ -394,7 +484,7 @@ mod tests {
             let mut seen = std::collections::BTreeSet::new();
             for seed in 0..40 {
                 let model = ModelConfig { crop: 48, ..ModelConfig::default() };
-                let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 4], &mut ChaCha8Rng::seed_from_u64(seed));
+                let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 4], None, &mut ChaCha8Rng::seed_from_u64(seed));
                 // the target holds the goal's hidden cells, never nothing when the goal is 0 or 2
                 assert!(p.target.iter().any(|&v| v > 0.0) || ![0, 2].contains(&p.goal), "goal {}", p.goal);
                 seen.insert(p.goal);
@@ -423,8 +513,8 @@ mod tests {
         let other = 3u16;
         for seed in 0..10 {
             let sample = SampleRef { episode: 0, snapshot: 0 };
-            let a = prepare(&maps, sample, &model, &shown, &[false; 3], &mut ChaCha8Rng::seed_from_u64(seed));
-            let b = prepare(&maps, sample, &model, &hidden, &[false; 3], &mut ChaCha8Rng::seed_from_u64(seed));
+            let a = prepare(&maps, sample, &model, &shown, &[false; 3], None, &mut ChaCha8Rng::seed_from_u64(seed));
+            let b = prepare(&maps, sample, &model, &hidden, &[false; 3], None, &mut ChaCha8Rng::seed_from_u64(seed));
             assert_eq!(a.goal, 0, "the only hidden goal");
             assert_eq!((a.goal, &a.target, &a.planes), (b.goal, &b.target, &b.planes));
             let mass = |p: &Prepared, k: u16| p.entries.iter().filter(|e| e.1 == k).map(|e| e.2).sum::<f32>();
@@ -456,7 +546,7 @@ mod tests {
         let maps = one_input_episode(input, last);
         let data = DataConfig { augment: AugmentConfig { flip: false, rotate: false, random_crop: false }, ..DataConfig::default() };
         let model = ModelConfig { crop: 40, input_stride: 2, ..ModelConfig::default() };
-        let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 3], &mut ChaCha8Rng::seed_from_u64(1));
+        let p = prepare(&maps, SampleRef { episode: 0, snapshot: 0 }, &model, &data, &[false; 3], None, &mut ChaCha8Rng::seed_from_u64(1));
         assert_eq!(p.goal, 1);
         let crop = 40;
         let at = |dr: f32, dc: f32| ((crop as f32 / 2.0 + dr / 2.0).floor() as usize, (crop as f32 / 2.0 + dc / 2.0).floor() as usize);
@@ -489,7 +579,7 @@ mod tests {
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
         let data = DataConfig { target_radius: 0.5, augment: still, ..DataConfig::default() };
-        let p = prepare(&maps, sample, &model, &data, &[false; 2], &mut ChaCha8Rng::seed_from_u64(3));
+        let p = prepare(&maps, sample, &model, &data, &[false; 2], None, &mut ChaCha8Rng::seed_from_u64(3));
         assert_eq!(p.goal, 1);
         let (gr, gc) = ((goal / m) as isize, (goal % m) as isize);
         for (i, &v) in p.target.iter().enumerate() {
@@ -497,7 +587,48 @@ mod tests {
             let near = (r - gr).pow(2) + (c - gc).pow(2) <= 100;
             assert_eq!(v > 0.0, near && c >= (m / 2) as isize, "cell {r},{c}: {v}");
         }
-        let plain = prepare(&maps, sample, &model, &DataConfig { augment: still, ..DataConfig::default() }, &[false; 2], &mut ChaCha8Rng::seed_from_u64(3));
+        let plain = prepare(&maps, sample, &model, &DataConfig { augment: still, ..DataConfig::default() }, &[false; 2], None, &mut ChaCha8Rng::seed_from_u64(3));
         assert_eq!(plain.target.iter().filter(|&&v| v > 0.0).count(), 1, "off: the goal's own cell");
+    }
+
+    /// `target_room = 0.5`: three rooms, rows 0–19 (region 0), rows 20–63 left of column 48
+    /// (region 1, half explored) and right of it (region 2); the hidden goal lies in region 1.
+    /// Every unexplored cell of region 1 gets 0.5, the goal's own cell keeps 1, nothing explored
+    /// or in another room is a positive; without regions there is no room target.
+    #[test]
+    fn a_room_target_covers_the_unexplored_floor_of_the_goals_room() {
+        let (m, input) = half_explored(2);
+        let goal = 30 * m + m / 2 + 2;
+        let mut last = input.clone();
+        last.semantic.insert((goal as u32, 1), 255);
+        let maps = one_input_episode(input, last);
+        let region = |i: usize| {
+            if i / m < 20 {
+                0i16
+            } else if i % m < 48 {
+                1
+            } else {
+                2
+            }
+        };
+        let regions: Vec<i16> = (0..m * m).map(region).collect();
+        let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
+        let model = ModelConfig { crop: 64, ..ModelConfig::default() };
+        let sample = SampleRef { episode: 0, snapshot: 0 };
+        let data = DataConfig { target_room: 0.5, augment: still, ..DataConfig::default() };
+        let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&regions), &mut ChaCha8Rng::seed_from_u64(3));
+        assert_eq!(p.goal, 1);
+        for (i, &v) in p.target.iter().enumerate() {
+            let want = if i == goal {
+                1.0
+            } else if region(i) == 1 && i % m >= m / 2 {
+                0.5
+            } else {
+                0.0
+            };
+            assert!((v - want).abs() < 1e-6, "cell {},{}: {v} (want {want})", i / m, i % m);
+        }
+        let none = prepare(&maps, sample, &model, &data, &[false; 2], None, &mut ChaCha8Rng::seed_from_u64(3));
+        assert_eq!(none.target.iter().filter(|&&v| v > 0.0).count(), 1, "no regions: the goal's own cell");
     }
 }

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use safetensors::Dtype;
 use serde::Serialize;
 
-use super::data::{Prepared, prepare};
+use super::data::{Prepared, SampleSetup, prepare};
 use super::{TrainConfig, epoch_batches, training_samples, validate, validation_batches};
 use crate::embed::EmbeddingTable;
 use crate::store::{Dataset, SampleRef};
@@ -61,7 +61,7 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
     let ds = Dataset::open(&cfg.data.dir)?;
     ds.require_vocabulary(vocab)?;
     let table = EmbeddingTable::load(&cfg.data.table)?;
-    let excluded = validate(cfg, &ds, &table, vocab)?;
+    let setup = validate(cfg, &ds, &table, vocab)?;
     if cfg.data.goal_noise > 0.0 {
         return Err(Error::Config(format!(
             "data.goal_noise = {} perturbs the goal embeddings, which an export stores as goal ids: export with data.goal_noise = 0 and add the noise in the PyTorch trainer",
@@ -82,7 +82,7 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
     let mut report = ExportReport::default();
     let k = names.len() + 1;
     report.bytes += write(&job.out.join("table.safetensors"), &[("classes", Dtype::F32, vec![k, table.dim], f32_bytes(&classes))])?;
-    let (c, exclude) = (cfg.model.crop, &excluded);
+    let (c, exclude) = (cfg.model.crop, &setup);
     let mut step = 0;
     'epochs: for epoch in 0..cfg.optim.epochs {
         for batch in epoch_batches(cfg, &train, epoch) {
@@ -126,13 +126,13 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
 }
 
 /// The prepared samples of one batch, exactly as `fit` prepares them.
-pub fn prepare_batch(ds: &Dataset, batch: &[(SampleRef, u64)], cfg: &TrainConfig, excluded: &[bool]) -> Result<Vec<Prepared>> {
+pub fn prepare_batch(ds: &Dataset, batch: &[(SampleRef, u64)], cfg: &TrainConfig, setup: &SampleSetup) -> Result<Vec<Prepared>> {
     batch
         .par_iter()
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, &cfg.model, &cfg.data, excluded, &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.regions(ds, s, &maps).as_deref(), &mut rng))
         })
         .collect()
 }

@@ -100,6 +100,11 @@ pub struct DataConfig {
     /// goal puts the agent within reach of it (the success distance is 1 m), instead of the
     /// object's own cells alone.
     pub target_radius: f64,
+    /// Target value (0 = off, ours) given to the unexplored floor of the rooms that hold the
+    /// goal's target cells, which keep their own values where higher: the target becomes the
+    /// goal's room, what pays in closed loop (README, "Room oracles"). The rooms come from the
+    /// scenes' floor regions ([`crate::scene::RegionGrid`]), loaded when training starts.
+    pub target_room: f64,
     pub augment: AugmentConfig,
 }
 
@@ -114,6 +119,7 @@ impl Default for DataConfig {
             hide_goal: 0.0,
             goal_noise: 0.0,
             target_radius: 0.0,
+            target_room: 0.0,
             augment: AugmentConfig::default(),
         }
     }
@@ -324,7 +330,7 @@ impl Batch {
 }
 
 /// Checks a config against its data before any training, naming what is wrong.
-pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: &Vocabulary) -> Result<Vec<bool>> {
+pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: &Vocabulary) -> Result<data::SampleSetup> {
     cfg.model.validate()?;
     let m = ds.manifest.config.get("map").and_then(|v| v.get("size")).and_then(|v| v.as_u64()).unwrap_or(0) as usize;
     if cfg.model.window() > m {
@@ -367,6 +373,15 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
             cfg.data.target
         )));
     }
+    if !(0.0..=1.0).contains(&cfg.data.target_room) {
+        return Err(Error::Config(format!("data.target_room is {}: set the room cells' target value in [0, 1] (0 = off)", cfg.data.target_room)));
+    }
+    if cfg.data.target_room > 0.0 && cfg.data.target.is_visible() {
+        return Err(Error::Config(format!(
+            "data.target_room extends PEANUT-style targets to the goal's room; the copy task data.target = {:?} has none: set data.target_room = 0",
+            cfg.data.target
+        )));
+    }
     if cfg.data.hide_goal > 0.0 && cfg.data.target.is_visible() {
         return Err(Error::Config(format!("data.hide_goal hides what the copy task data.target = {:?} copies: set data.hide_goal = 0 with the copy tasks", cfg.data.target)));
     }
@@ -378,16 +393,16 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
             }
         }
     }
-    Ok(excluded)
+    data::SampleSetup::load(cfg, ds, excluded, vocab)
 }
 
-fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, excluded: &[bool], table: &EmbeddingTable, names: &[String], kernel: bool) -> Result<Batch> {
+fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, setup: &data::SampleSetup, table: &EmbeddingTable, names: &[String], kernel: bool) -> Result<Batch> {
     let prepared: Vec<Result<data::Prepared>> = refs
         .par_iter()
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, &cfg.model, &cfg.data, excluded, &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.regions(ds, s, &maps).as_deref(), &mut rng))
         })
         .collect();
     let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), n: 0 };
@@ -519,7 +534,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let ds = Dataset::open(&cfg.data.dir)?;
     ds.require_vocabulary(vocab)?;
     let table = EmbeddingTable::load(&cfg.data.table)?;
-    let excluded = validate(cfg, &ds, &table, vocab)?;
+    let setup = validate(cfg, &ds, &table, vocab)?;
     let names = ds.manifest.vocab.categories.clone();
     let train = training_samples(cfg, &ds)?;
     let val: Vec<SampleRef> = ds.samples(Some("val"));
@@ -586,12 +601,12 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let mut slot = Some(model);
         let mut mid: Vec<EpochMetrics> = Vec::new();
         std::thread::scope(|scope| -> Result<()> {
-            let (batches, ds, excluded, table, names) = (&batches, &ds, &excluded, &table, &names);
+            let (batches, ds, setup, table, names) = (&batches, &ds, &setup, &table, &names);
             // `tx` moves into the producer, so the queue closes when the epoch's batches are sent.
             let producer = scope.spawn(move || {
                 for (i, b) in batches.iter().enumerate() {
                     loader_fault_point(epoch, i);
-                    if tx.send(load_batch(ds, b, cfg, excluded, table, names, use_kernel)).is_err() {
+                    if tx.send(load_batch(ds, b, cfg, setup, table, names, use_kernel)).is_err() {
                         break;
                     }
                 }
@@ -633,7 +648,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                 }
                 let end_of_epoch = step % steps_per_epoch == 0 || step == stop;
                 if cfg.optim.eval_every.is_some_and(|e| e > 0 && step % e == 0) && !end_of_epoch && !val.is_empty() && cfg.optim.overfit_batches.is_none() {
-                    let v = evaluate(slot.as_ref().expect("the model is in its slot"), kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?;
+                    let v = evaluate(slot.as_ref().expect("the model is in its slot"), kernel.as_mut(), &ds, &val, cfg, &setup, &table, &names, &classes, &base_device)?;
                     mid.push(EpochMetrics::new(
                         epoch,
                         step,
@@ -674,7 +689,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         let val_scores = if val.is_empty() || cfg.optim.overfit_batches.is_some() {
             None
         } else {
-            Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &excluded, &table, &names, &classes, &base_device)?)
+            Some(evaluate(&model, kernel.as_mut(), &ds, &val, cfg, &setup, &table, &names, &classes, &base_device)?)
         };
         let val_loss = val_scores.map(|v| v.loss);
         checkpoint::save(&model, &job.out.join(format!("epoch-{epoch:03}.safetensors")))?;
@@ -924,7 +939,7 @@ fn evaluate(
     ds: &Dataset,
     val: &[SampleRef],
     cfg: &TrainConfig,
-    excluded: &[bool],
+    setup: &data::SampleSetup,
     table: &EmbeddingTable,
     names: &[String],
     classes: &[f32],
@@ -940,7 +955,7 @@ fn evaluate(
     let mut n = 0usize;
     let (mut ap, mut chance, mut scored) = (0.0, 0.0, 0usize);
     for refs in &batches {
-        let mut b = load_batch(ds, refs, &vcfg, excluded, table, names, kernel.is_some())?;
+        let mut b = load_batch(ds, refs, &vcfg, setup, table, names, kernel.is_some())?;
         let explored: Vec<f32> = b.planes.chunks(c * c).skip(1).step_by(2).flatten().copied().collect();
         let target = b.target.clone();
         let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
