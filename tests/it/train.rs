@@ -75,6 +75,13 @@ fn bad_configs_fail_before_training() {
     let mut c = tiny_config(data.path());
     c.data.target_radius = f64::NAN;
     assert!(run(c).contains("data.target_radius is NaN m"));
+    let mut c = tiny_config(data.path());
+    c.data.target_room = 2.0;
+    assert!(run(c).contains("data.target_room is 2"));
+    let mut c = tiny_config(data.path());
+    c.data.target_room = 0.5;
+    c.data.target = ovexp::train::data::TargetKind::VisibleGoal;
+    assert!(run(c).contains("set data.target_room = 0"));
     // TOML errors name the file
     let f = data.path().join("bad.toml");
     std::fs::write(&f, "[model]\ncrop = \"big\"\n").unwrap();
@@ -292,4 +299,35 @@ fn a_dataset_of_another_vocabulary_is_refused_naming_both_hashes() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains(misc.hash()));
+}
+
+/// `data.target_room`: `validate` loads every scene's floor regions, and the samples `fit`
+/// trains on gain target cells (the goal's room) without losing any: each sample's target is at
+/// least the plain one everywhere, larger somewhere in some sample, and its goal is the same.
+#[test]
+fn a_room_target_adds_the_goals_room_to_the_samples_fit_trains_on() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let ds = ovexp::store::Dataset::open(data.path()).unwrap();
+    let plain = tiny_config(data.path());
+    let mut room = plain.clone();
+    room.data.target_room = 0.5;
+    let table = ovexp::embed::EmbeddingTable::load(&plain.data.table).unwrap();
+    let setup_plain = ovexp::train::validate(&plain, &ds, &table, Vocabulary::embedded()).unwrap();
+    let setup_room = ovexp::train::validate(&room, &ds, &table, Vocabulary::embedded()).unwrap();
+    assert!(setup_plain.rooms.is_empty());
+    assert_eq!(setup_room.rooms.len(), ds.manifest.scenes.len(), "every scene's regions");
+    let train = ovexp::train::training_samples(&plain, &ds).unwrap();
+    let (mut gained, mut samples) = (0, 0);
+    for batch in ovexp::train::epoch_batches(&plain, &train, 0).iter().take(3) {
+        let a = ovexp::train::export::prepare_batch(&ds, batch, &plain, &setup_plain).unwrap();
+        let b = ovexp::train::export::prepare_batch(&ds, batch, &room, &setup_room).unwrap();
+        for (a, b) in a.iter().zip(&b) {
+            assert_eq!(a.goal, b.goal);
+            assert!(a.target.iter().zip(&b.target).all(|(x, y)| y >= x));
+            gained += b.target.iter().zip(&a.target).any(|(y, x)| y > x) as usize;
+            samples += 1;
+        }
+    }
+    assert!(gained > 0, "no sample of {samples} gained a room target");
 }
