@@ -44,7 +44,7 @@ fn inputs(ds: &Dataset, samples: &[SampleRef], crop: usize, patch: usize, offset
             let s = samples[((offset + i) * 37) % samples.len()];
             let maps = ds.read_episode(s.episode).expect("readable dataset");
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((offset + i) as u64);
-            prepare(&maps, s, &ovexp::model::ModelConfig { crop, ..Default::default() }, &ovexp::train::DataConfig::default(), &vec![false; k - 1], &mut rng)
+            prepare(&maps, s, &ovexp::model::ModelConfig { crop, ..Default::default() }, &ovexp::train::DataConfig::default(), &vec![false; k - 1], None, &mut rng)
         })
         .collect();
     let mut x = Inputs { planes: Vec::new(), sparse: SparseClasses::default(), targets: Vec::new() };
