@@ -250,14 +250,12 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
     };
     for s in ds.manifest.scenes.iter().filter(|s| habitat.is_none() && s.split == job.split && s.status == "ok") {
         // sources are recorded relative to the dataset folder when they lie inside it
-        let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
-        let loaded = scene::source::discover(&source).and_then(|src| {
-            let src = src.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
+        let loaded = ds.load_scene(s, vocab).and_then(|(src, sc)| {
             let types = match src.glb.parent() {
                 Some(dir) if job.room_oracle => rooms::read_room_types(dir)?,
                 _ => None,
             };
-            Ok((scene::load(&src, vocab, &LoadOptions::default())?, types))
+            Ok((sc, types))
         });
         match loaded {
             Ok((sc, types)) => {
@@ -352,13 +350,15 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
-    let (scenes, habitat, mut skipped, room_types) = held_out_scenes(job, &ds, vocab)?;
-    if job.room_oracle {
-        if let Some((id, _)) = scenes.iter().find(|(id, _)| !room_types.contains_key(id)) {
+    let (scenes, habitat, mut skipped, mut room_types) = held_out_scenes(job, &ds, vocab)?;
+    let mut houses = std::collections::HashMap::new();
+    for (id, sc) in scenes.iter().filter(|_| job.room_oracle) {
+        let Some(types) = room_types.remove(id) else {
             return Err(Error::Config(format!(
                 "--room-oracle: scene {id} has no <id>.layout.json (room types); the room oracles need procedural houses (ovexp-data synth / generate)"
             )));
-        }
+        };
+        houses.insert(id.clone(), rooms::House::new(sc, types));
     }
     let categories = ds.manifest.vocab.categories.len();
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
@@ -420,12 +420,11 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
     results.extend(oracle_nav);
     if job.room_oracle {
-        let columns: std::collections::HashMap<&str, Vec<(f32, f32, i32)>> = scenes.iter().map(|(id, sc)| (id.as_str(), rooms::floor_columns(sc))).collect();
         for knowledge in [rooms::RoomKnowledge::All, rooms::RoomKnowledge::Entered] {
-            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &e.goal_name, &room_types[&w.id], &columns[w.id.as_str()], knowledge);
+            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &e.goal_name, &houses[&w.id], knowledge);
             let res = run_nav(&GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
             n_episodes += res.len();
-            let off = score_offline(offline::Method::Rooms { prior: &prior, types: &room_types, knowledge })?;
+            let off = score_offline(offline::Method::Rooms { prior: &prior, houses: &houses, knowledge })?;
             summarise(&mut rows, knowledge.method_name(), None, &res, &off);
             results.extend(res);
         }

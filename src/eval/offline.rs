@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::nav::{GoalClass, NavConfig, goal_cells};
 use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
 use super::prior::CooccurrencePrior;
-use super::rooms::{RoomKnowledge, floor_columns, goal_input};
+use super::rooms::{House, RoomKnowledge, goal_input};
 use super::stats::{self, Interval};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
@@ -40,11 +40,6 @@ impl<'a> Truth<'a> {
     pub fn cells(&self, scene: &str, frame: MapFrame) -> Option<HashMap<GoalClass, Vec<u32>>> {
         let s = self.scenes.get(scene)?;
         Some(goal_cells(s, frame, &self.map, s.lowest_floor()))
-    }
-
-    /// The loaded scene `scene`, if any.
-    pub fn scene(&self, scene: &str) -> Option<&Scene> {
-        self.scenes.get(scene).copied()
     }
 }
 
@@ -261,10 +256,10 @@ pub enum Method<'a> {
     Policy(GoalPolicy<'a>),
     /// The ground-truth goal cells as the prediction.
     GroundTruth,
-    /// A room oracle ([`super::rooms`]): the room types of each scene (by scene id, region).
+    /// A room oracle ([`super::rooms`]) with what it knows of each house (by scene id).
     Rooms {
         prior: &'a CooccurrencePrior,
-        types: &'a HashMap<String, HashMap<i32, String>>,
+        houses: &'a HashMap<String, House>,
         knowledge: RoomKnowledge,
     },
 }
@@ -276,7 +271,6 @@ pub enum Method<'a> {
 pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Method, seed: u64, crop: usize, lambda: f32) -> Result<Vec<CaseScore>> {
     let mut out = Vec::with_capacity(cases.len());
     let mut cache = None;
-    let mut columns: HashMap<String, Vec<(f32, f32, i32)>> = HashMap::new();
     for (ci, case) in cases.iter().enumerate() {
         if !read_episode(ds, truth, case.sample.episode, &mut cache)? {
             continue;
@@ -300,13 +294,12 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 let cp = coarse_probabilities(&p, m, grid.side);
                 (select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, lambda), None)
             }
-            Method::Rooms { prior, types, knowledge } => {
+            Method::Rooms { prior, houses, knowledge } => {
                 let scene = &ds.manifest.episodes[case.sample.episode].scene;
-                let (Some(types), Some(sc)) = (types.get(scene), truth.scene(scene)) else {
+                let Some(house) = houses.get(scene) else {
                     return Err(crate::Error::Config(format!("the room oracle has no room types for scene {scene}: it needs procedural houses (their <id>.layout.json)")));
                 };
-                let cols = columns.entry(scene.clone()).or_insert_with(|| floor_columns(sc));
-                let goal = goal_input(prior, &case.goal_name, types, cols, *knowledge)?;
+                let goal = goal_input(prior, &case.goal_name, house, *knowledge)?;
                 long_term_goal(&GoalPolicy::Rooms(*knowledge), input, &grid, agent, &goal, lambda, &mut rng)
             }
             Method::Policy(policy) => {

@@ -13,7 +13,7 @@
 //! Scored offline like any method (`ovexp-eval checkpoints --room-oracle`), they say whether a
 //! predictor that inferred the rooms could reach a hit rate, before a model is trained for it.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use super::prior::CooccurrencePrior;
@@ -63,28 +63,36 @@ pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>>
     Ok(Some(layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect()))
 }
 
-/// The floor columns of the scene's rooms on its lowest floor, `(x, z, region)` in world
-/// metres ([`RegionGrid::columns`]).
-pub fn floor_columns(scene: &Scene) -> Vec<(f32, f32, i32)> {
-    RegionGrid::of(scene).columns()
+/// What a room oracle knows of one house: its room type by region and its floor columns
+/// `(x, z, region)` in world metres ([`RegionGrid::columns`]).
+pub struct House {
+    pub types: HashMap<i32, String>,
+    pub columns: Vec<(f32, f32, i32)>,
+}
+
+impl House {
+    /// The oracle's view of `scene` with room types `types` ([`read_room_types`]).
+    pub fn new(scene: &Scene, types: HashMap<i32, String>) -> Self {
+        House { types, columns: RegionGrid::of(scene).columns() }
+    }
 }
 
 /// A room oracle's goal input for goal `goal` (what a goal embedding is to a checkpoint):
-/// `[fallback, x, z, region, p, x, z, region, p, …]` — for every floor column its world
-/// position, region and `p(goal | type)` of its room, and first the probability of cells the
-/// oracle knows nothing about (`knowledge`: 0 for `All`, the mean presence for `Entered`).
-pub fn goal_input(prior: &CooccurrencePrior, goal: &str, types: &HashMap<i32, String>, columns: &[(f32, f32, i32)], knowledge: RoomKnowledge) -> Result<Vec<f32>> {
+/// `[fallback, x, z, region, p, x, z, region, p, …]` — for every floor column of `house` its
+/// world position, region and `p(goal | type)` of its room, and first the probability of cells
+/// the oracle knows nothing about (`knowledge`: 0 for `All`, the mean presence for `Entered`).
+pub fn goal_input(prior: &CooccurrencePrior, goal: &str, house: &House, knowledge: RoomKnowledge) -> Result<Vec<f32>> {
     let mut by_region: HashMap<i32, f32> = HashMap::new();
-    for (&r, t) in types {
+    for (&r, t) in &house.types {
         by_region.insert(r, prior.presence(t, goal)?);
     }
     let fallback = match knowledge {
         RoomKnowledge::All => 0.0,
         RoomKnowledge::Entered => prior.mean_presence(goal)?,
     };
-    let mut out = Vec::with_capacity(1 + 4 * columns.len());
+    let mut out = Vec::with_capacity(1 + 4 * house.columns.len());
     out.push(fallback);
-    for &(x, z, r) in columns {
+    for &(x, z, r) in &house.columns {
         out.extend([x, z, r as f32, by_region.get(&r).copied().unwrap_or(fallback)]);
     }
     Ok(out)
@@ -99,21 +107,27 @@ pub fn probabilities(map: &CategoricalMap, input: &[f32], knowledge: RoomKnowled
     };
     let mut out = vec![fallback; map.frame.size * map.frame.size];
     let cells: Vec<(usize, i32, f32)> = columns.chunks_exact(4).filter_map(|c| map.frame.cell_of(c[0], c[1]).map(|cell| (cell as usize, c[2] as i32, c[3]))).collect();
-    let known = |r: i32| knowledge == RoomKnowledge::All || entered_area(map, &cells, r) >= ENTERED_M2;
-    let mut decided: HashMap<i32, bool> = HashMap::new();
+    let known: HashSet<i32> = match knowledge {
+        RoomKnowledge::All => cells.iter().map(|c| c.1).collect(),
+        RoomKnowledge::Entered => {
+            // explored floor per region, each (map cell, region) counted once
+            let cell_area = map.frame.cell * map.frame.cell;
+            let mut counted = HashSet::new();
+            let mut area: HashMap<i32, f32> = HashMap::new();
+            for &(c, r, _) in &cells {
+                if map.explored[c] > 0 && counted.insert((c, r)) {
+                    *area.entry(r).or_default() += cell_area;
+                }
+            }
+            area.into_iter().filter(|&(_, a)| a >= ENTERED_M2).map(|(r, _)| r).collect()
+        }
+    };
     for &(cell, r, p) in &cells {
-        if *decided.entry(r).or_insert_with(|| known(r)) {
+        if known.contains(&r) {
             out[cell] = p;
         }
     }
     out
-}
-
-/// Explored floor (m²) of region `r` on `map` (each map cell counted once).
-fn entered_area(map: &CategoricalMap, cells: &[(usize, i32, f32)], r: i32) -> f32 {
-    let mut seen = std::collections::HashSet::new();
-    let n = cells.iter().filter(|&&(c, rr, _)| rr == r && map.explored[c] > 0 && seen.insert(c)).count();
-    n as f32 * map.frame.cell * map.frame.cell
 }
 
 #[cfg(test)]
@@ -149,7 +163,8 @@ mod tests {
 
     fn oracle(goal: &str, columns: &[(f32, f32, i32)], knowledge: RoomKnowledge) -> Vec<f32> {
         let (types, _, map) = two_rooms();
-        probabilities(&map, &goal_input(&prior(), goal, &types, columns, knowledge).unwrap(), knowledge)
+        let house = House { types, columns: columns.to_vec() };
+        probabilities(&map, &goal_input(&prior(), goal, &house, knowledge).unwrap(), knowledge)
     }
 
     #[test]

@@ -10,7 +10,6 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
@@ -42,20 +41,8 @@ impl SampleSetup {
         if cfg.data.target_room <= 0.0 {
             return Ok(SampleSetup { excluded, rooms: HashMap::new() });
         }
-        let loaded: Vec<(String, Result<RegionGrid>)> = ds
-            .manifest
-            .scenes
-            .par_iter()
-            .filter(|s| s.status == "ok")
-            .map(|s| {
-                let source = if Path::new(&s.source).is_relative() { ds.root.join(&s.source) } else { PathBuf::from(&s.source) };
-                let grid = crate::scene::source::discover(&source).and_then(|src| {
-                    let src = src.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
-                    Ok(RegionGrid::of(&crate::scene::load(&src, vocab, &Default::default())?))
-                });
-                (s.id.clone(), grid)
-            })
-            .collect();
+        let loaded: Vec<(String, Result<RegionGrid>)> =
+            ds.manifest.scenes.par_iter().filter(|s| s.status == "ok").map(|s| (s.id.clone(), ds.load_scene(s, vocab).map(|(_, scene)| RegionGrid::of(&scene)))).collect();
         let mut rooms = HashMap::new();
         let mut failed = Vec::new();
         for (id, grid) in loaded {
