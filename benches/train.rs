@@ -122,7 +122,17 @@ fn step(ds: &Dataset, samples: &[SampleRef], crop: usize, c_dim: usize, path: &s
                     let _t = ovexp::model::profile::span("affinity");
                     model.affinity_tokens(planes.clone(), &x.sparse, goal.clone(), table.clone())
                 };
-                let out = host::forward_backward(&model, tok, goal.clone(), affinity, |l| bce_with_logits(l, y.clone(), None), r as u64);
+                let out = host::forward_backward(
+                    &model,
+                    tok,
+                    goal.clone(),
+                    affinity,
+                    |l, _| {
+                        let v = bce_with_logits(l, y.clone(), None);
+                        (v.clone(), v)
+                    },
+                    r as u64,
+                );
                 kernel.backward(&plan, &out.dtokens);
                 kernel.step(1e-4, &opt);
                 model = {

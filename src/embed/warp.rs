@@ -118,14 +118,20 @@ pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)
 
 /// Nearest-neighbour warp of a dense `M × M` plane.
 pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
+    warp_nearest_by(m, w, |cell| plane[cell])
+}
+
+/// Nearest-neighbour warp of an `M × M` map given by `value(cell)` (read only at the cells the
+/// crop lands on; pixels off the map get `T::default()`).
+pub fn warp_nearest_by<T: Copy + Default>(m: usize, w: &Warp, value: impl Fn(usize) -> T) -> Vec<T> {
     let c = w.crop;
-    let mut out = vec![0f32; c * c];
+    let mut out = vec![T::default(); c * c];
     for r in 0..c {
         for col in 0..c {
             let (sy, sx) = w.source(r, col);
             let (yy, xx) = ((sy + 0.5).floor() as i64, (sx + 0.5).floor() as i64);
             if yy >= 0 && xx >= 0 && yy < m as i64 && xx < m as i64 {
-                out[r * c + col] = plane[yy as usize * m + xx as usize];
+                out[r * c + col] = value(yy as usize * m + xx as usize);
             }
         }
     }

@@ -14,12 +14,12 @@
 //! predictor that inferred the rooms could reach a hit rate, before a model is trained for it.
 
 use std::collections::{HashMap, HashSet};
-use std::path::Path;
 
 use super::prior::CooccurrencePrior;
+use crate::Result;
 use crate::mapping::CategoricalMap;
+pub use crate::scene::regions::read_room_types;
 use crate::scene::{RegionGrid, Scene};
-use crate::{Error, Result};
 
 /// Explored floor (m²) that makes a room count as entered for [`RoomKnowledge::Entered`]:
 /// enough to have seen some of its furniture. Fixed before any measurement.
@@ -40,27 +40,6 @@ impl RoomKnowledge {
             RoomKnowledge::Entered => "room_oracle_entered",
         }
     }
-}
-
-/// Room type of every region of a procedural house, from the `*.layout.json` in `scene_dir`
-/// (`None` when the folder has none: a real HM3DSem scene has no room types).
-pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>> {
-    let entries = std::fs::read_dir(scene_dir).map_err(|e| Error::io(scene_dir, e))?;
-    let Some(path) = entries.filter_map(|e| e.ok().map(|e| e.path())).find(|p| p.to_string_lossy().ends_with(".layout.json")) else {
-        return Ok(None);
-    };
-    #[derive(serde::Deserialize)]
-    struct Room {
-        region: i32,
-        room_type: String,
-    }
-    #[derive(serde::Deserialize)]
-    struct Layout {
-        rooms: Vec<Room>,
-    }
-    let layout: Layout =
-        serde_json::from_str(&crate::io::read_text(&path)?).map_err(|e| Error::format(&path, format!("not a house layout (rooms with region and room_type): {e}")))?;
-    Ok(Some(layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect()))
 }
 
 /// What a room oracle knows of one house: its room type by region and its floor columns

@@ -65,6 +65,10 @@ pub fn state_dict(m: &GoalPredictor) -> Vec<(String, Vec<usize>, Vec<f32>)> {
         p!(format!("decoder.{n}.weight"), d.weight);
         p!(format!("decoder.{n}.bias"), d.bias);
     }
+    if let Some(r) = &m.decoder.rooms {
+        p!("decoder.rooms.weight", r.weight);
+        p!("decoder.rooms.bias", r.bias);
+    }
     out
 }
 
@@ -157,5 +161,8 @@ pub fn load(path: &Path, cfg: &ModelConfig, device: &Device) -> Result<GoalPredi
     conv(&mut m.decoder.conv, "decoder.conv")?;
     convt(&mut m.decoder.up1, "decoder.up1")?;
     convt(&mut m.decoder.up2, "decoder.up2")?;
+    if let Some(r) = m.decoder.rooms.as_mut() {
+        conv(r, "decoder.rooms")?;
+    }
     Ok(m)
 }

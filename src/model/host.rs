@@ -51,10 +51,18 @@ fn shape(model: &GoalPredictor, layer: usize, b: usize, n: usize, width: usize, 
 ///
 /// `tokens [B, n, D]` are the patch embeddings without bias, `affinity [B, n, d']` the
 /// model's goal-affinity tokens when it has them ([`GoalPredictor::affinity_tokens`], built on
-/// the same autodiff device so their gradients flow); `loss` maps the logits
-/// `[B, 1, M, M]` to a scalar. `seed` drives the attention dropout (burn's own dropout layers
+/// the same autodiff device so their gradients flow); `loss` maps the goal logits
+/// `[B, 1, M, M]` and the room-type logits `[B, R, M/k, M/k]` (with `model.room_head`) to the
+/// scalar to minimise and the scalar to report (the goal's loss alone). `seed` drives the attention dropout (burn's own dropout layers
 /// use the device's seed).
-pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>, loss: impl FnOnce(Tensor<4>) -> Tensor<1>, seed: u64) -> StepGrads {
+pub fn forward_backward(
+    model: &GoalPredictor,
+    tokens: Tensor<3>,
+    goal: Tensor<2>,
+    affinity: Option<Tensor<3>>,
+    loss: impl FnOnce(Tensor<4>, Option<Tensor<4>>) -> (Tensor<1>, Tensor<1>),
+    seed: u64,
+) -> StepGrads {
     let [b, n, _] = tokens.dims();
     let g = (n as f64).sqrt().round() as usize;
     let tokens = tokens.require_grad();
@@ -81,8 +89,9 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
         z = layer.finish(zl.clone(), cl.clone(), model.gelu);
         cuts.push((zl, cl));
     }
-    let l = loss(model.decode(z, [b, g, g]));
-    let loss_value = host(&l)[0] as f64;
+    let (goal_logits, room_logits) = model.decode_heads(z, [b, g, g]);
+    let (l, reported) = loss(goal_logits, room_logits);
+    let loss_value = host(&reported)[0] as f64;
     drop(fwd);
     // Backward, last segment first (the span includes the attention's, as the forward's does).
     let _bwd = span("dense.bwd");
@@ -117,6 +126,11 @@ pub fn forward_backward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2
 /// # Shapes
 /// tokens `[B, n, D]` (no bias), goal `[B, C]`, affinity `[B, n, d']` → logits `[B, 1, M, M]`.
 pub fn forward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<4> {
+    forward_heads(model, tokens, goal, affinity).0
+}
+
+/// [`forward`] with the room-type logits `[B, R, M/k, M/k]` of [`GoalPredictor::decode_heads`].
+pub fn forward_heads(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> (Tensor<4>, Option<Tensor<4>>) {
     let [b, n, _] = tokens.dims();
     let g = (n as f64).sqrt().round() as usize;
     let mut z = model.condition(tokens + model.patch_embed.bias.val().unsqueeze::<3>(), goal, affinity);
@@ -127,5 +141,5 @@ pub fn forward(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, affini
         let ctx = Tensor::<3>::from_data(TensorData::new(ctx, [b, n, width]), &z.device());
         z = layer.finish(z, ctx, model.gelu);
     }
-    model.decode(z, [b, g, g])
+    model.decode_heads(z, [b, g, g])
 }

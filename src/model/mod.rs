@@ -79,7 +79,18 @@ pub struct ModelConfig {
     /// map at 10 cm — a crop of 240 pixels spans 24 m, a whole house — and its prediction
     /// covers each 2 × 2 block of map cells. The network itself does not change.
     pub input_stride: usize,
+    /// A room-type head (ours, not the paper's): a 1×1 convolution on `decoder.up1`'s output
+    /// that predicts, for every pixel of that grid (`up_strides[1]` input pixels a side: 40 cm
+    /// at 10 cm input), which of the [`ROOM_TYPES`] its room is, unexplored rooms included
+    /// (`decoder.rooms`, `[R, c1, 1, 1]`). It is trained with
+    /// `optim.room_loss` on procedural houses' layouts and is an auxiliary task: the goal
+    /// logits, and so evaluation, never read it. `false` (the default) = the paper's model.
+    pub room_head: bool,
 }
+
+/// The room types the [`ModelConfig::room_head`] predicts, in its channel order: the room types
+/// procedural houses are built from ([`crate::synth::plan::MIX_TYPES`]).
+pub const ROOM_TYPES: [&str; 10] = crate::synth::plan::MIX_TYPES;
 
 impl Default for ModelConfig {
     fn default() -> Self {
@@ -101,6 +112,7 @@ impl Default for ModelConfig {
             affinity_channels: 0,
             affinity_rank: 8,
             input_stride: 1,
+            room_head: false,
         }
     }
 }
@@ -191,17 +203,22 @@ impl ModelConfig {
         if let Some(b) = self.film_gamma_bias {
             gamma.bias = Param::from_tensor(Tensor::<1>::full([self.hidden], b as f32, device));
         }
-        GoalPredictor {
+        let mut m = GoalPredictor {
             patch_embed,
             pos_embed,
             film: Film { h, gamma, beta: Dense::init(self.embed_dim, self.hidden, rng, device) },
             encoder: Encoder { layers: (0..self.layers).map(|_| EncoderLayer::init(self, rng, device)).collect() },
-            decoder: Decoder { conv: Conv::init(c0, self.hidden, 3, rng, device), up1: ConvT::init(c0, c1, self.up_strides[0], rng, device), up2 },
+            decoder: Decoder { conv: Conv::init(c0, self.hidden, 3, rng, device), up1: ConvT::init(c0, c1, self.up_strides[0], rng, device), up2, rooms: None },
             affinity: (self.affinity_channels > 0).then(|| GoalAffinity::init(self, rng, device)),
             patch: p,
             up_strides: self.up_strides,
             gelu: self.activation == "gelu",
+        };
+        // drawn last, so a model without the head has the same initial weights as before it
+        if self.room_head {
+            m.decoder.rooms = Some(Conv::init(ROOM_TYPES.len(), c1, 1, rng, device));
         }
+        m
     }
 }
 
@@ -564,12 +581,14 @@ pub struct Encoder {
     pub layers: Vec<EncoderLayer>,
 }
 
-/// Conv 3×3 + ReLU, ConvT + ReLU, ConvT.
+/// Conv 3×3 + ReLU, ConvT + ReLU, ConvT (the goal logit); with `model.room_head` a 1×1 conv
+/// on the features before the last ConvT (the room-type logits, at that coarser grid).
 #[derive(Module, Debug)]
 pub struct Decoder {
     pub conv: Conv,
     pub up1: ConvT,
     pub up2: ConvT,
+    pub rooms: Option<Conv>,
 }
 
 /// Sparse class weights of a batch, indexed for [`GoalPredictor::forward_sparse`].
@@ -698,6 +717,14 @@ impl GoalPredictor {
     /// `row [E]` (= class·P² + offset in the patch), `value [E, 1]`; goal `[B, C]`;
     /// table `[K, C]` → logits `[B, 1, M, M]`.
     pub fn forward_sparse(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
+        self.forward_sparse_heads(planes, sparse, goal, table).0
+    }
+
+    /// [`Self::forward_sparse`] with the room-type logits of [`Self::decode_heads`].
+    ///
+    /// # Shapes
+    /// as [`Self::forward_sparse`] → goal logits `[B, 1, M, M]`, room-type logits `[B, R, M, M]`.
+    pub fn forward_sparse_heads(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> (Tensor<4>, Option<Tensor<4>>) {
         let w = self.patch_embed.weight.val(); // [C + 2, P², D]
         let [cin, pp, d] = w.dims();
         let p = self.patch;
@@ -719,7 +746,7 @@ impl GoalPredictor {
             Tensor::<2>::zeros([b * g * g, d], &device).select_assign(0, tok, gathered, burn::tensor::IndexingUpdateOp::Add)
         };
         let tokens = tokens.reshape([b, g * g, d]).swap_dims(1, 2).reshape([b, d, g, g]) + dense;
-        self.from_patches(tokens, goal, affinity)
+        self.heads_from_patches(tokens, goal, affinity)
     }
 
     /// The goal-affinity tokens `[B, n, hidden]` of a sparse batch (`None` without
@@ -765,14 +792,26 @@ impl GoalPredictor {
         self.from_tokens(tokens.reshape([b, d, gh * gw]).swap_dims(1, 2), goal, affinity, [b, gh, gw])
     }
 
+    /// [`Self::from_patches`] with the room-type logits.
+    fn heads_from_patches(&self, tokens: Tensor<4>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> (Tensor<4>, Option<Tensor<4>>) {
+        let [b, d, gh, gw] = tokens.dims();
+        let z = self.encode(tokens.reshape([b, d, gh * gw]).swap_dims(1, 2), goal, affinity);
+        self.decode_heads(z, [b, gh, gw])
+    }
+
     /// # Shapes
     /// tokens `[B, n, D]` (with bias), goal `[B, C]` → `[B, 1, h·P, w·P]`.
     fn from_tokens(&self, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
+        self.decode(self.encode(tokens, goal, affinity), [b, gh, gw])
+    }
+
+    /// FiLM and the transformer: tokens `[B, n, D]` (with bias) → `[B, n, d']`.
+    fn encode(&self, tokens: Tensor<3>, goal: Tensor<2>, affinity: Option<Tensor<3>>) -> Tensor<3> {
         let mut z = self.condition(tokens, goal, affinity);
         for layer in &self.encoder.layers {
             z = layer.forward(z, self.gelu);
         }
-        self.decode(z, [b, gh, gw])
+        z
     }
 
     /// Positional embedding and FiLM (Eq. 4), plus the goal-affinity tokens when given.
@@ -794,12 +833,27 @@ impl GoalPredictor {
     ///
     /// # Shapes
     /// z `[B, n, d']` (n = h·w) → logits `[B, 1, h·P, w·P]`.
-    pub fn decode(&self, z: Tensor<3>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
+    pub fn decode(&self, z: Tensor<3>, dims: [usize; 3]) -> Tensor<4> {
+        self.decoder.up2.forward(self.decode_features(z, dims), self.up_strides[1])
+    }
+
+    /// The decoder with the room-type head ([`ModelConfig::room_head`]; `None` without it).
+    ///
+    /// # Shapes
+    /// z `[B, n, d']` (n = h·w) → goal logits `[B, 1, h·P, w·P]`, room-type logits
+    /// `[B, R, h·P/k, w·P/k]` (R = [`ROOM_TYPES`], k = `up_strides[1]`).
+    pub fn decode_heads(&self, z: Tensor<3>, dims: [usize; 3]) -> (Tensor<4>, Option<Tensor<4>>) {
+        let f = self.decode_features(z, dims);
+        let rooms = self.decoder.rooms.as_ref().map(|r| conv2d(f.clone(), r.weight.val(), Some(r.bias.val()), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)));
+        (self.decoder.up2.forward(f, self.up_strides[1]), rooms)
+    }
+
+    /// Conv and the first transposed conv: `[B, n, d']` → `[B, c1, h·P/k2, w·P/k2]`.
+    fn decode_features(&self, z: Tensor<3>, [b, gh, gw]: [usize; 3]) -> Tensor<4> {
         let hidden = z.dims()[2];
         let z = z.swap_dims(1, 2).reshape([b, hidden, gh, gw]); // [B, d', h, h]
         let z = relu(conv2d(z, self.decoder.conv.weight.val(), Some(self.decoder.conv.bias.val()), ConvOptions::new([1, 1], [1, 1], [1, 1], 1)));
-        let z = relu(self.decoder.up1.forward(z, self.up_strides[0]));
-        self.decoder.up2.forward(z, self.up_strides[1])
+        relu(self.decoder.up1.forward(z, self.up_strides[0]))
     }
 }
 
@@ -812,6 +866,37 @@ mod tests {
         v.extend(m.encoder.layers[0].self_attn.in_proj_weight.val().into_data().try_to_vec::<f32>().unwrap());
         v.extend(m.decoder.up2.weight.val().into_data().try_to_vec::<f32>().unwrap());
         v
+    }
+
+    /// The room head: drawn after every other weight (a model without it starts as before),
+    /// logits `[B, R, M/k, M/k]` beside unchanged goal logits, and it round-trips through a
+    /// checkpoint; a checkpoint without it does not load into a model that has one.
+    #[test]
+    fn the_room_head_is_an_extra_output_that_leaves_the_goal_path_alone() {
+        let cfg = ModelConfig { patch_dim: 16, hidden: 8, heads: 2, feed_forward: 16, crop: 64, decoder_channels: [8, 4], dropout: 0.0, ..Default::default() };
+        let head = ModelConfig { room_head: true, ..cfg.clone() };
+        let device = Device::flex();
+        let (a, b) = (cfg.init_seeded(3, &device), head.init_seeded(3, &device));
+        assert_eq!(flat(&a), flat(&b));
+        assert!(a.decoder.rooms.is_none());
+        let map = Tensor::<4>::random([2, cfg.embed_dim + 2, 64, 64], burn::tensor::Distribution::Default, &device);
+        let goal = Tensor::<2>::random([2, cfg.embed_dim], burn::tensor::Distribution::Default, &device);
+        let plain = a.forward(map.clone(), goal.clone());
+        let tokens = conv2d(map, b.patch_embed.torch_weight(), Some(b.patch_embed.bias.val()), ConvOptions::new([16; 2], [0, 0], [1, 1], 1));
+        let (goal_logits, rooms) = b.heads_from_patches(tokens, goal, None);
+        assert_eq!(goal_logits.dims(), [2, 1, 64, 64]);
+        let diff: f32 = (goal_logits - plain).abs().max().into_scalar();
+        assert!(diff < 1e-5, "goal logits changed by {diff}");
+        assert_eq!(rooms.expect("a room head").dims(), [2, ROOM_TYPES.len(), 16, 16]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        checkpoint::save(&b, &path).unwrap();
+        let back = checkpoint::load(&path, &head, &device).unwrap();
+        let w = |m: &GoalPredictor| m.decoder.rooms.as_ref().unwrap().weight.val().into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(w(&back), w(&b));
+        checkpoint::save(&a, &path).unwrap();
+        let e = checkpoint::load(&path, &head, &device).unwrap_err().to_string();
+        assert!(e.contains("decoder.rooms.weight"), "{e}");
     }
 
     #[test]

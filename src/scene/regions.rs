@@ -4,9 +4,11 @@
 //! label floors per region too.
 
 use std::collections::HashMap;
+use std::path::Path;
 
 use super::Scene;
 use crate::mapping::MapFrame;
+use crate::{Error, Result};
 
 /// Region id per floor column (`-1` where no floor instance lies).
 #[derive(Debug, Clone, PartialEq)]
@@ -53,12 +55,28 @@ impl RegionGrid {
     pub fn raster(&self, frame: MapFrame) -> Vec<i16> {
         let m = frame.size;
         let half = m as f32 / 2.0;
-        (0..m * m)
-            .map(|i| {
-                let (r, c) = ((i / m) as f32, (i % m) as f32);
-                self.at(frame.center_x + (c + 0.5 - half) * frame.cell, frame.center_z + (r + 0.5 - half) * frame.cell)
-            })
-            .collect()
+        // the grid is axis-aligned with the frame: a column index per map column, a row index
+        // per map row (as `at` computes them), then a gather
+        let index = |centre: f32, origin: f32, dim: usize| -> Vec<Option<usize>> {
+            (0..m)
+                .map(|i| {
+                    let k = ((centre + (i as f32 + 0.5 - half) * frame.cell - origin) / self.size).floor();
+                    (k >= 0.0 && (k as usize) < dim).then_some(k as usize)
+                })
+                .collect()
+        };
+        let (xs, zs) = (index(frame.center_x, self.origin[0], self.dims[0]), index(frame.center_z, self.origin[1], self.dims[1]));
+        let mut out = vec![-1i16; m * m];
+        for (r, z) in zs.iter().enumerate() {
+            let Some(z) = z else { continue };
+            let row = &self.region[z * self.dims[0]..(z + 1) * self.dims[0]];
+            for (o, x) in out[r * m..(r + 1) * m].iter_mut().zip(&xs) {
+                if let Some(x) = x {
+                    *o = row[*x];
+                }
+            }
+        }
+        out
     }
 
     /// `(x, z, region)` of the centre of every floor column.
@@ -70,6 +88,27 @@ impl RegionGrid {
         }
         out
     }
+}
+
+/// Room type of every region of a procedural house, from the `*.layout.json` in `scene_dir`
+/// (`None` when the folder has none: a real HM3DSem scene has no room types).
+pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>> {
+    let entries = std::fs::read_dir(scene_dir).map_err(|e| Error::io(scene_dir, e))?;
+    let Some(path) = entries.filter_map(|e| e.ok().map(|e| e.path())).find(|p| p.to_string_lossy().ends_with(".layout.json")) else {
+        return Ok(None);
+    };
+    #[derive(serde::Deserialize)]
+    struct Room {
+        region: i32,
+        room_type: String,
+    }
+    #[derive(serde::Deserialize)]
+    struct Layout {
+        rooms: Vec<Room>,
+    }
+    let layout: Layout =
+        serde_json::from_str(&crate::io::read_text(&path)?).map_err(|e| Error::format(&path, format!("not a house layout (rooms with region and room_type): {e}")))?;
+    Ok(Some(layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect()))
 }
 
 #[cfg(test)]
@@ -103,6 +142,27 @@ mod tests {
         for room in &house.rooms {
             let (cx, cz) = (0.5 * (room.rect.x0 + room.rect.x1), 0.5 * (room.rect.z0 + room.rect.z1));
             assert_eq!(raster[frame.cell_of(cx, cz).unwrap() as usize], room.region as i16);
+        }
+    }
+
+    /// The raster's per-axis gather equals [`RegionGrid::at`] at every cell centre, for frames
+    /// off the grid's alignment, coarser and finer than it, and partly off the house.
+    #[test]
+    fn the_raster_equals_the_region_at_every_cell_centre() {
+        let mut region = vec![-1i16; 30 * 20];
+        for (i, r) in region.iter_mut().enumerate() {
+            if i % 7 != 0 {
+                *r = (i % 5) as i16;
+            }
+        }
+        let grid = RegionGrid { origin: [-1.3, 2.1], size: 0.1, dims: [30, 20], region };
+        for (cx, cz, size, cell) in [(0.2, 3.0, 64, 0.05), (-0.9, 2.2, 17, 0.13), (1.7, 4.9, 40, 0.1), (0.0, 0.0, 9, 0.5)] {
+            let frame = MapFrame { center_x: cx, center_z: cz, size, cell };
+            let raster = grid.raster(frame);
+            for (i, &r) in raster.iter().enumerate() {
+                let (x, z) = frame.center(i as u32);
+                assert_eq!(r, grid.at(x, z), "frame {frame:?} cell {i}");
+            }
         }
     }
 }

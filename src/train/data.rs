@@ -15,60 +15,97 @@ use rayon::prelude::*;
 
 use super::DataConfig;
 use crate::embed::langmap::ClassWeights;
-pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_sparse};
+pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_nearest_by, warp_sparse};
 use crate::mapping::CategoricalMap;
-use crate::model::ModelConfig;
+use crate::model::{ModelConfig, ROOM_TYPES};
 use crate::scene::RegionGrid;
 use crate::store::Dataset;
 use crate::store::{EpisodeMaps, SampleRef};
 use crate::{Error, Result};
 
 /// What every sample of a run is prepared with besides its config: the categories removed from
-/// the inputs (`data.exclude`) and, with `data.target_room`, the floor regions of the dataset's
-/// scenes.
+/// the inputs (`data.exclude`) and, with `data.target_room` or `model.room_head`, the floor
+/// regions of the dataset's scenes (and for the room head their room types).
 #[derive(Debug, Clone, Default)]
 pub struct SampleSetup {
     pub excluded: Vec<bool>,
-    /// Floor regions by scene id (empty unless `data.target_room > 0`).
+    /// Floor regions by scene id (empty unless `data.target_room > 0` or `model.room_head`).
     pub rooms: HashMap<String, RegionGrid>,
+    /// Room-type label (index into [`ROOM_TYPES`] + 1) by region, by scene id, from the
+    /// procedural houses' layouts (empty unless `model.room_head`).
+    pub room_types: HashMap<String, HashMap<i16, u8>>,
+}
+
+/// The rooms of one sample's map cells ([`SampleSetup::cell_rooms`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CellRooms {
+    /// Floor region of every map cell (`-1`: none).
+    pub regions: Vec<i16>,
+    /// Room-type label by region (index into [`ROOM_TYPES`] + 1; a region not listed, or
+    /// `-1`, is 0: no room or an unknown type), when the scene has a layout and the model a
+    /// room head.
+    pub labels: Option<HashMap<i16, u8>>,
 }
 
 impl SampleSetup {
-    /// The setup for `cfg` on `ds`: with `data.target_room > 0` every scene of the dataset is
-    /// loaded for its floor regions (in parallel); one that fails is reported and its samples
-    /// get no room target; none loading is an error.
+    /// The setup for `cfg` on `ds`: with `data.target_room > 0` or `model.room_head` every
+    /// scene of the dataset is loaded for its floor regions (in parallel), with the room head
+    /// also its layout's room types; one that fails is reported and its samples get no room
+    /// target or labels; none loading is an error.
     pub fn load(cfg: &super::TrainConfig, ds: &Dataset, excluded: Vec<bool>, vocab: &crate::vocab::Vocabulary) -> Result<Self> {
-        if cfg.data.target_room <= 0.0 {
-            return Ok(SampleSetup { excluded, rooms: HashMap::new() });
+        let head = cfg.model.room_head;
+        if cfg.data.target_room <= 0.0 && !head {
+            return Ok(SampleSetup { excluded, ..Default::default() });
         }
-        let loaded: Vec<(String, Result<RegionGrid>)> =
-            ds.manifest.scenes.par_iter().filter(|s| s.status == "ok").map(|s| (s.id.clone(), ds.load_scene(s, vocab).map(|(_, scene)| RegionGrid::of(&scene)))).collect();
-        let mut rooms = HashMap::new();
+        let what = if head { "model.room_head" } else { "data.target_room" };
+        type Loaded = (RegionGrid, Option<HashMap<i16, u8>>);
+        let load = |s: &crate::store::SceneEntry| -> Result<Loaded> {
+            let (src, scene) = ds.load_scene(s, vocab)?;
+            let types = match src.glb.parent() {
+                Some(dir) if head => crate::scene::regions::read_room_types(dir)?
+                    .map(|t| t.into_iter().map(|(r, ty)| (r.clamp(-1, i16::MAX as i32) as i16, ROOM_TYPES.iter().position(|&k| k == ty).map_or(0, |k| k as u8 + 1))).collect()),
+                _ => None,
+            };
+            Ok((RegionGrid::of(&scene), types))
+        };
+        let loaded: Vec<(String, Result<Loaded>)> = ds.manifest.scenes.par_iter().filter(|s| s.status == "ok").map(|s| (s.id.clone(), load(s))).collect();
+        let mut setup = SampleSetup { excluded, ..Default::default() };
         let mut failed = Vec::new();
         for (id, grid) in loaded {
             match grid {
-                Ok(g) => {
-                    rooms.insert(id, g);
+                Ok((g, types)) => {
+                    if let Some(t) = types {
+                        setup.room_types.insert(id.clone(), t);
+                    }
+                    setup.rooms.insert(id, g);
                 }
                 Err(e) => {
-                    eprintln!("fit: data.target_room: scene {id} does not load, its samples get no room target: {e}");
+                    eprintln!("fit: {what}: scene {id} does not load, its samples get no room target: {e}");
                     failed.push(id);
                 }
             }
         }
-        if rooms.is_empty() {
+        if setup.rooms.is_empty() {
             return Err(Error::format(
                 ds.root.join("manifest.json"),
-                format!("data.target_room needs the dataset's scenes, and none of them loads ({} failed); set data.target_room = 0", failed.len()),
+                format!("{what} needs the dataset's scenes, and none of them loads ({} failed); set {what} off", failed.len()),
             ));
         }
-        Ok(SampleSetup { excluded, rooms })
+        if head && setup.room_types.is_empty() {
+            return Err(Error::format(
+                ds.root.join("manifest.json"),
+                "model.room_head learns room types from procedural houses' <id>.layout.json, and no scene of this dataset has one (real HM3DSem scenes have no room types): set model.room_head = false",
+            ));
+        }
+        Ok(setup)
     }
 
-    /// The floor region of every cell of sample `s`'s maps, if its scene's regions are loaded.
-    pub fn regions(&self, ds: &Dataset, s: SampleRef, maps: &EpisodeMaps) -> Option<Vec<i16>> {
+    /// The floor region (and room-type label) of every cell of sample `s`'s maps, if its
+    /// scene's regions are loaded.
+    pub fn cell_rooms(&self, ds: &Dataset, s: SampleRef, maps: &EpisodeMaps) -> Option<CellRooms> {
         let scene = &ds.manifest.episodes.get(s.episode)?.scene;
-        self.rooms.get(scene).map(|g| g.raster(maps.frame))
+        let regions = self.rooms.get(scene)?.raster(maps.frame);
+        Some(CellRooms { regions, labels: self.room_types.get(scene).cloned() })
     }
 }
 
@@ -130,13 +167,16 @@ impl Default for AugmentConfig {
 }
 
 /// A prepared sample: obstacle and explored planes `[2, c, c]`, the class weights as sparse
-/// `(pixel, class, weight)` entries (N categories, then `other`), target `[c, c]`, the goal.
+/// `(pixel, class, weight)` entries (N categories, then `other`), target `[c, c]`, the goal,
+/// and with room labels ([`CellRooms::labels`]) the room-type label of every pixel `[c, c]`
+/// (empty without).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prepared {
     pub planes: Vec<f32>,
     pub entries: Vec<(u32, u16, f32)>,
     pub target: Vec<f32>,
     pub goal: u16,
+    pub rooms: Vec<u8>,
 }
 
 /// Training's random warp (the evaluation's is the fixed centre crop of [`Warp`]).
@@ -239,9 +279,9 @@ pub fn exclude_categories(map: &CategoricalMap, excluded: &[bool]) -> Categorica
 }
 
 /// Prepares sample `s` of `maps` with its own RNG (deterministic per sample, epoch and seed).
-/// `regions` (the floor region of every map cell, [`SampleSetup::regions`]) is needed for
-/// `data.target_room` only; without it the sample gets no room target.
-pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &DataConfig, excluded: &[bool], regions: Option<&[i16]>, rng: &mut ChaCha8Rng) -> Prepared {
+/// `rooms` (the rooms of every map cell, [`SampleSetup::cell_rooms`]) is needed for
+/// `data.target_room` and the room head's labels only; without it the sample gets neither.
+pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &DataConfig, excluded: &[bool], rooms: Option<&CellRooms>, rng: &mut ChaCha8Rng) -> Prepared {
     let (target, aug, crop, stride) = (data.target, &data.augment, model.crop, model.input_stride);
     let input = &maps.snapshots[s.snapshot];
     let source = match target {
@@ -288,8 +328,8 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
             plane[c as usize] = v as f32 / 255.0;
         }
     }
-    if let Some(regions) = regions.filter(|_| data.target_room > 0.0) {
-        widen_to_rooms(&mut plane, source, goal, regions, &input.explored, data.target_room as f32);
+    if let Some(r) = rooms.filter(|_| data.target_room > 0.0) {
+        widen_to_rooms(&mut plane, source, goal, &r.regions, &input.explored, data.target_room as f32);
     }
     if visible {
         plane = dilate_max(&plane, m, crop_patch_half(crop) * stride);
@@ -307,7 +347,11 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
     }
     let weights = ClassWeights::from_map(&exclude_categories(input, &removed));
     let (planes, entries) = warp_sparse(&weights, &warp);
-    Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal }
+    let rooms = match rooms.filter(|_| model.room_head).and_then(|r| Some((&r.regions, r.labels.as_ref()?))) {
+        Some((regions, labels)) => warp_nearest_by(m, &warp, |cell| labels.get(&regions[cell]).copied().unwrap_or(0)),
+        None => Vec::new(),
+    };
+    Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal, rooms }
 }
 
 #[cfg(test)]
@@ -603,7 +647,7 @@ mod tests {
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
         let data = DataConfig { target_room: 0.5, augment: still, ..DataConfig::default() };
-        let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&regions), &mut ChaCha8Rng::seed_from_u64(3));
+        let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&CellRooms { regions, labels: None }), &mut ChaCha8Rng::seed_from_u64(3));
         assert_eq!(p.goal, 1);
         for (i, &v) in p.target.iter().enumerate() {
             let want = if i == goal {
@@ -617,5 +661,48 @@ mod tests {
         }
         let none = prepare(&maps, sample, &model, &data, &[false; 2], None, &mut ChaCha8Rng::seed_from_u64(3));
         assert_eq!(none.target.iter().filter(|&&v| v > 0.0).count(), 1, "no regions: the goal's own cell");
+    }
+
+    /// `model.room_head`: every pixel of a prepared sample carries the room-type label of the
+    /// region its source cell lies in (0 where the layout lists none), through any flip or
+    /// rotation; without the head, or without labels, a sample has none.
+    #[test]
+    fn room_labels_follow_the_region_under_each_pixel() {
+        let (m, input) = half_explored(2);
+        let mut last = input.clone();
+        last.semantic.insert(((30 * m + 40) as u32, 1), 255);
+        let maps = one_input_episode(input, last);
+        let region = |i: usize| {
+            if i / m < 20 {
+                0i16
+            } else if i % m < 48 {
+                1
+            } else {
+                -1
+            }
+        };
+        let regions: Vec<i16> = (0..m * m).map(region).collect();
+        let labels: HashMap<i16, u8> = [(0, 3), (1, 8)].into();
+        let rooms = CellRooms { regions: regions.clone(), labels: Some(labels.clone()) };
+        let data = DataConfig::default();
+        let model = ModelConfig { crop: 48, room_head: true, ..ModelConfig::default() };
+        let sample = SampleRef { episode: 0, snapshot: 0 };
+        for seed in 0..20 {
+            let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&rooms), &mut ChaCha8Rng::seed_from_u64(seed));
+            // the same draw with the region ids as a plane, warped as targets are
+            let warp = {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let anchor = maps.agent_cell(0).map_or((m as f32 / 2.0, m as f32 / 2.0), |c| ((c / m) as f32, (c % m) as f32));
+                Warp::sample_strided(&mut rng, m, 48, 1, anchor, &data.augment)
+            };
+            let plane: Vec<f32> = regions.iter().map(|&r| (r + 1) as f32).collect();
+            let want: Vec<u8> = warp_nearest(&plane, m, &warp).iter().map(|&r| labels.get(&(r as i16 - 1)).copied().unwrap_or(0)).collect();
+            assert_eq!(p.rooms, want, "seed {seed}");
+            assert!(p.rooms.contains(&3) && p.rooms.contains(&8), "seed {seed}: both rooms are in the crop");
+        }
+        let off = ModelConfig { room_head: false, ..model.clone() };
+        assert!(prepare(&maps, sample, &off, &data, &[false; 2], Some(&rooms), &mut ChaCha8Rng::seed_from_u64(1)).rooms.is_empty());
+        let unlabelled = CellRooms { regions, labels: None };
+        assert!(prepare(&maps, sample, &model, &data, &[false; 2], Some(&unlabelled), &mut ChaCha8Rng::seed_from_u64(1)).rooms.is_empty());
     }
 }

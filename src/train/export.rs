@@ -132,7 +132,7 @@ pub fn prepare_batch(ds: &Dataset, batch: &[(SampleRef, u64)], cfg: &TrainConfig
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.regions(ds, s, &maps).as_deref(), &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.cell_rooms(ds, s, &maps).as_ref(), &mut rng))
         })
         .collect()
 }
@@ -217,6 +217,7 @@ pub fn read_batch(path: &Path) -> Result<Vec<Prepared>> {
             entries: (lo..hi).map(|i| (pixel[i] as u32, class[i] as u16, weight[i])).collect(),
             target: target[b * c * c..(b + 1) * c * c].to_vec(),
             goal: goal[b] as u16,
+            rooms: Vec::new(),
         });
     }
     Ok(out)

@@ -50,6 +50,12 @@ pub struct OptimConfig {
     /// Also validate every this many steps (a line of `metrics.jsonl` each), for learning
     /// curves finer than an epoch. Off by default (validation at every epoch's end).
     pub eval_every: Option<usize>,
+    /// Weight of the room-type head's cross-entropy (`model.room_head` only; ours): the loss
+    /// minimised is BCE + `room_loss` × CE over the pixels with a room-type label. The
+    /// reported train loss is the BCE alone. 0.1 puts the head's gradient within a few times
+    /// the goal's (the CE's gradient reaches every pixel in a room, the BCE's mostly the ~1 %
+    /// that are targets); fixed before any run.
+    pub room_loss: f64,
 }
 
 impl Default for OptimConfig {
@@ -66,6 +72,7 @@ impl Default for OptimConfig {
             seed: 0,
             overfit_batches: None,
             eval_every: None,
+            room_loss: 0.1,
         }
     }
 }
@@ -259,6 +266,10 @@ struct EpochMetrics {
     /// The AP a random ranking of the same cells expects (the fraction that are targets).
     #[serde(default)]
     val_chance_ap: Option<f64>,
+    /// `model.room_head`: the share of labelled pixels unexplored at input time whose room type
+    /// the head ranks first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    val_room_accuracy: Option<f64>,
     lr: f64,
     samples_per_s: f64,
     seconds: f64,
@@ -297,6 +308,36 @@ pub fn learning_rate(o: &OptimConfig, step: usize, total: usize) -> f64 {
     o.min_lr + 0.5 * (o.lr - o.min_lr) * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos())
 }
 
+/// The centre pixel of every `k × k` block of `n` planes `[c, c]`: `[n, c/k, c/k]`.
+fn block_centres<T: Copy>(v: &[T], n: usize, c: usize, k: usize) -> Vec<T> {
+    let side = c / k;
+    let mut out = Vec::with_capacity(n * side * side);
+    for b in 0..n {
+        for r in 0..side {
+            for col in 0..side {
+                out.push(v[b * c * c + (r * k + k / 2) * c + col * k + k / 2]);
+            }
+        }
+    }
+    out
+}
+
+/// Cross-entropy of room-type logits `[B, R, h, w]` against one-hot targets `[B, R, h, w]`
+/// (all-zero where a pixel has no label), mean over the `count` labelled pixels.
+pub fn room_cross_entropy(logits: Tensor<4>, onehot: Tensor<4>, count: usize) -> Tensor<1> {
+    (burn::tensor::activation::log_softmax(logits, 1) * onehot).sum().neg() / count.max(1) as f32
+}
+
+/// The step's objective and its reported loss (the goal's BCE): BCE + `weight` × the room
+/// head's cross-entropy when the model has a head and the batch labels.
+fn objective(goal: Tensor<4>, rooms: Option<Tensor<4>>, y: Tensor<4>, targets: Option<(Tensor<4>, usize)>, pos_weight: Option<f64>, weight: f64) -> (Tensor<1>, Tensor<1>) {
+    let bce = bce_with_logits(goal, y, pos_weight);
+    match (rooms, targets) {
+        (Some(logits), Some((onehot, count))) if weight > 0.0 && count > 0 => (bce.clone() + room_cross_entropy(logits, onehot, count) * weight as f32, bce),
+        _ => (bce.clone(), bce),
+    }
+}
+
 /// BCE with logits on float targets, mean over cells; optional `pos_weight`.
 pub fn bce_with_logits(logits: Tensor<4>, target: Tensor<4>, pos_weight: Option<f64>) -> Tensor<1> {
     let neg_log_sig = log_sigmoid(logits.clone()).neg(); // softplus(−x)
@@ -314,10 +355,35 @@ struct Batch {
     plan: Option<PatchPlan>,
     target: Vec<f32>,
     goal: Vec<f32>,
+    /// Room-type labels `[B, c, c]` ([`data::Prepared::rooms`]; 0 where none; empty unless
+    /// `model.room_head`).
+    rooms: Vec<u8>,
     n: usize,
 }
 
 impl Batch {
+    /// The room-type targets at the room head's grid (every `k`-th pixel of the crop, the
+    /// centre of each `k × k` block): one-hot `[B, R, c/k, c/k]` (zero where a pixel has no
+    /// label) and the count of labelled pixels; `None` without labels.
+    fn room_targets(&self, crop: usize, k: usize, device: &Device) -> Option<(Tensor<4>, usize)> {
+        let r = crate::model::ROOM_TYPES.len();
+        if self.rooms.len() != self.n * crop * crop {
+            return None;
+        }
+        let labels = block_centres(&self.rooms, self.n, crop, k);
+        let (side, plane) = (crop / k, (crop / k) * (crop / k));
+        let mut onehot = vec![0f32; self.n * r * plane];
+        let mut count = 0;
+        for (i, &l) in labels.iter().enumerate() {
+            if l > 0 {
+                let (b, px) = (i / plane, i % plane);
+                onehot[(b * r + l as usize - 1) * plane + px] = 1.0;
+                count += 1;
+            }
+        }
+        Some((Tensor::<4>::from_data(TensorData::new(onehot, [self.n, r, side, side]), device), count))
+    }
+
     /// Planes `[B, 2, c, c]`, targets `[B, 1, c, c]` and goals `[B, C]` on `device`.
     fn tensors(&mut self, crop: usize, embed_dim: usize, device: &Device) -> (Tensor<4>, Tensor<4>, Tensor<2>) {
         let n = self.n;
@@ -373,6 +439,9 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
             cfg.data.target
         )));
     }
+    if !(cfg.optim.room_loss.is_finite() && cfg.optim.room_loss >= 0.0) {
+        return Err(Error::Config(format!("optim.room_loss is {}: set the room head's loss weight to a finite value ≥ 0 (e.g. 0.1)", cfg.optim.room_loss)));
+    }
     if !(0.0..=1.0).contains(&cfg.data.target_room) {
         return Err(Error::Config(format!("data.target_room is {}: set the room cells' target value in [0, 1] (0 = off)", cfg.data.target_room)));
     }
@@ -402,10 +471,11 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, setup:
         .map(|&(s, seed)| {
             let maps = ds.read_episode(s.episode)?;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.regions(ds, s, &maps).as_deref(), &mut rng))
+            Ok(prepare(&maps, s, &cfg.model, &cfg.data, &setup.excluded, setup.cell_rooms(ds, s, &maps).as_ref(), &mut rng))
         })
         .collect();
-    let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), n: 0 };
+    let mut b = Batch { planes: Vec::new(), sparse: Default::default(), plan: None, target: Vec::new(), goal: Vec::new(), rooms: Vec::new(), n: 0 };
+    let mut labelled = false;
     let (c, patch) = (cfg.model.crop, cfg.model.patch);
     for p in prepared {
         let p = p?;
@@ -414,6 +484,11 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, setup:
             b.sparse.push(b.n, px as usize, k as usize, v, c, patch);
         }
         b.target.extend_from_slice(&p.target);
+        if cfg.model.room_head {
+            // a sample of a scene without a layout: no labels for its pixels
+            labelled |= !p.rooms.is_empty();
+            b.rooms.extend(if p.rooms.is_empty() { vec![0; c * c] } else { p.rooms });
+        }
         let goal = table.get(&names[p.goal as usize])?;
         if cfg.data.goal_noise > 0.0 {
             let mut rng = ChaCha8Rng::seed_from_u64(crate::io::hash_seed(&[b"goal_noise", &refs[b.n].1.to_le_bytes()]));
@@ -422,6 +497,9 @@ fn load_batch(ds: &Dataset, refs: &[(SampleRef, u64)], cfg: &TrainConfig, setup:
             b.goal.extend_from_slice(goal);
         }
         b.n += 1;
+    }
+    if !labelled {
+        b.rooms.clear();
     }
     if kernel {
         b.plan = Some(PatchPlan::new(&b.planes, &b.sparse, b.n, c, patch));
@@ -661,10 +739,11 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                     ));
                     if job.progress {
                         eprintln!(
-                            "fit: step {step} val loss {:.5} AP {} (chance {})",
+                            "fit: step {step} val loss {:.5} AP {} (chance {}){}",
                             v.loss,
                             v.ap.map_or("–".into(), |a| format!("{a:.4}")),
-                            v.chance_ap.map_or("–".into(), |a| format!("{a:.4}"))
+                            v.chance_ap.map_or("–".into(), |a| format!("{a:.4}")),
+                            v.room_accuracy.map_or(String::new(), |a| format!(" room types {a:.3}"))
                         );
                     }
                 }
@@ -792,7 +871,9 @@ fn loss_and_grads(
         (Some(k), Some(plan)) => {
             let tokens = kernel_tokens(k, plan, ctx.classes, b.n, &cfg.model, ctx.device);
             let affinity = model.affinity_tokens(x, &b.sparse, g.clone(), ctx.table.clone());
-            let out = crate::model::host::forward_backward(model, tokens, g, affinity, |l| bce_with_logits(l, y, pos_weight), cfg.optim.seed ^ step as u64);
+            let rooms = b.room_targets(cfg.model.crop, cfg.model.up_strides[1], ctx.device);
+            let out =
+                crate::model::host::forward_backward(model, tokens, g, affinity, |l, r| objective(l, r, y, rooms, pos_weight, cfg.optim.room_loss), cfg.optim.seed ^ step as u64);
             if out.loss.is_finite() {
                 k.backward(plan, &out.dtokens);
                 k.step(lr, ctx.kernel_opt);
@@ -800,8 +881,9 @@ fn loss_and_grads(
             (out.loss, out.grads)
         }
         _ => {
-            let loss = bce_with_logits(model.forward_sparse(x, &b.sparse, g, ctx.table.clone()), y, pos_weight);
-            let lv = loss.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+            let (l, r) = model.forward_sparse_heads(x, &b.sparse, g, ctx.table.clone());
+            let (loss, reported) = objective(l, r, y, b.room_targets(cfg.model.crop, cfg.model.up_strides[1], ctx.device), pos_weight, cfg.optim.room_loss);
+            let lv = reported.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
             (lv, GradientsParams::from_grads(loss.backward(), model))
         }
     })
@@ -894,6 +976,7 @@ impl EpochMetrics {
             val_loss: val.map(|v| v.loss),
             val_ap: val.and_then(|v| v.ap),
             val_chance_ap: val.and_then(|v| v.chance_ap),
+            val_room_accuracy: val.and_then(|v| v.room_accuracy),
             lr,
             samples_per_s,
             seconds,
@@ -907,6 +990,8 @@ struct ValScores {
     loss: f64,
     ap: Option<f64>,
     chance_ap: Option<f64>,
+    /// The room head's accuracy on labelled pixels unexplored at input time (`model.room_head`).
+    room_accuracy: Option<f64>,
 }
 
 /// Mean average precision and chance AP over the samples of a batch that hold a target:
@@ -954,18 +1039,30 @@ fn evaluate(
     let mut total = 0.0;
     let mut n = 0usize;
     let (mut ap, mut chance, mut scored) = (0.0, 0.0, 0usize);
+    let (mut right, mut labelled) = (0usize, 0usize);
     for refs in &batches {
         let mut b = load_batch(ds, refs, &vcfg, setup, table, names, kernel.is_some())?;
         let explored: Vec<f32> = b.planes.chunks(c * c).skip(1).step_by(2).flatten().copied().collect();
         let target = b.target.clone();
         let (x, y, g) = b.tensors(c, cfg.model.embed_dim, &device);
-        let logits = match (kernel.as_deref_mut(), &b.plan) {
+        let (logits, rooms) = match (kernel.as_deref_mut(), &b.plan) {
             (Some(k), Some(plan)) => {
                 let affinity = m.affinity_tokens(x, &b.sparse, g.clone(), table_t.clone());
-                crate::model::host::forward(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g, affinity)
+                crate::model::host::forward_heads(&m, kernel_tokens(k, plan, classes, b.n, &cfg.model, &device), g, affinity)
             }
-            _ => m.forward_sparse(x, &b.sparse, g, table_t.clone()),
+            _ => m.forward_sparse_heads(x, &b.sparse, g, table_t.clone()),
         };
+        if let (Some(r), false) = (rooms, b.rooms.is_empty()) {
+            let best: Vec<i64> = r.argmax(1).into_data().convert::<i64>().try_to_vec::<i64>().map_err(|e| Error::Config(format!("{e:?}")))?;
+            let k = cfg.model.up_strides[1];
+            let (labels, seen) = (block_centres(&b.rooms, b.n, c, k), block_centres(&explored, b.n, c, k));
+            for (i, (&l, &p)) in labels.iter().zip(&best).enumerate() {
+                if l > 0 && seen[i] == 0.0 {
+                    labelled += 1;
+                    right += (p + 1 == l as i64) as usize;
+                }
+            }
+        }
         let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;
         let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, cfg.data.target.is_visible());
         (ap, chance, scored) = (ap + a, chance + ch, scored + k);
@@ -974,12 +1071,40 @@ fn evaluate(
         n += b.n;
     }
     let mean = |v: f64| (scored > 0).then(|| v / scored as f64);
-    Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance) })
+    let room_accuracy = (labelled > 0).then(|| right as f64 / labelled as f64);
+    Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance), room_accuracy })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The room head's loss: ln R for uniform logits, ~0 for confident right ones, large for
+    /// confident wrong ones, and unlabelled pixels count for nothing; the labels it reads are
+    /// the centres of the head's `k × k` blocks.
+    #[test]
+    fn the_room_cross_entropy_scores_labelled_pixels_only() {
+        let device = Device::flex();
+        let r = crate::model::ROOM_TYPES.len();
+        let (crop, k) = (8, 4);
+        // two samples; sample 0 labels type 3 (label 4) everywhere, sample 1 nothing
+        let labels: Vec<u8> = (0..2 * crop * crop).map(|i| if i < crop * crop { 4 } else { 0 }).collect();
+        assert_eq!(block_centres(&labels, 2, crop, k), vec![4, 4, 4, 4, 0, 0, 0, 0]);
+        let mut centres: Vec<u32> = (0..crop * crop).map(|i| i as u32).collect();
+        centres.extend(centres.clone());
+        assert_eq!(block_centres(&centres, 2, crop, k)[..4], [18, 22, 50, 54]);
+        let b = Batch { planes: vec![], sparse: Default::default(), plan: None, target: vec![], goal: vec![], rooms: labels, n: 2 };
+        let (onehot, count) = b.room_targets(crop, k, &device).unwrap();
+        assert_eq!((onehot.dims(), count), ([2, r, 2, 2], 4));
+        let ce = |logits: Vec<f32>| room_cross_entropy(Tensor::<4>::from_data(TensorData::new(logits, [2, r, 2, 2]), &device), onehot.clone(), count).into_scalar::<f32>();
+        assert!((ce(vec![0.0; 2 * r * 4]) - (r as f32).ln()).abs() < 1e-5);
+        let confident = |t: usize| (0..2 * r * 4).map(|i| if (i / 4) % r == t { 20.0 } else { 0.0 }).collect::<Vec<f32>>();
+        assert!(ce(confident(3)) < 1e-6);
+        assert!(ce(confident(5)) > 19.0);
+        // without labels there are no targets
+        let none = Batch { rooms: vec![], ..b };
+        assert!(none.room_targets(crop, k, &device).is_none());
+    }
 
     /// A noisy goal keeps its norm and, for relative noise σ, sits at cosine ≈ 1/√(1+σ²) from
     /// the clean one (the noise is nearly orthogonal in 384 dimensions); σ = 0 would be itself.

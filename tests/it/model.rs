@@ -295,7 +295,17 @@ fn host_steps_equal_autodiff(affinity_channels: usize) {
         kernel.forward(&plan, &table_v, &mut tokens);
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, 16]), &device);
         let affinity = b.affinity_tokens(Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device), &sparse, goal.clone(), table.clone());
-        let out = ovexp::model::host::forward_backward(&b, t, goal.clone(), affinity, |logits| bce_with_logits(logits, y, None), step);
+        let out = ovexp::model::host::forward_backward(
+            &b,
+            t,
+            goal.clone(),
+            affinity,
+            |logits, _| {
+                let v = bce_with_logits(logits, y, None);
+                (v.clone(), v)
+            },
+            step,
+        );
         kernel.backward(&plan, &out.dtokens);
         kernel.step(lr, &kopt);
         b = opt_b.step(lr, b, out.grads);

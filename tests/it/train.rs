@@ -331,3 +331,46 @@ fn a_room_target_adds_the_goals_room_to_the_samples_fit_trains_on() {
     }
     assert!(gained > 0, "no sample of {samples} gained a room target");
 }
+
+/// `model.room_head`: `validate` reads every procedural house's room types, the samples `fit`
+/// trains on carry a room-type label on the house's floor (types of `ROOM_TYPES`, the house's
+/// own), the reported loss is the goal's BCE alone (the first step's equals the headless
+/// model's: same weights, same batch), validation reports the head's accuracy on unexplored
+/// pixels, and the checkpoint loads with its head.
+#[test]
+fn a_room_head_learns_the_layouts_room_types_beside_the_goal() {
+    let data = tempfile::tempdir().unwrap();
+    crate::util::tiny_dataset(data.path(), 5);
+    let ds = ovexp::store::Dataset::open(data.path()).unwrap();
+    let plain = tiny_config(data.path());
+    let mut head = plain.clone();
+    head.model.room_head = true;
+    let table = ovexp::embed::EmbeddingTable::load(&plain.data.table).unwrap();
+    let setup = ovexp::train::validate(&head, &ds, &table, Vocabulary::embedded()).unwrap();
+    assert_eq!(setup.room_types.len(), ds.manifest.scenes.len(), "every house's layout");
+    let train = ovexp::train::training_samples(&head, &ds).unwrap();
+    let batch = &ovexp::train::epoch_batches(&head, &train, 0)[0];
+    for p in ovexp::train::export::prepare_batch(&ds, batch, &head, &setup).unwrap() {
+        assert_eq!(p.rooms.len(), head.model.crop * head.model.crop);
+        assert!(p.rooms.iter().all(|&l| l as usize <= ovexp::model::ROOM_TYPES.len()));
+        assert!(p.rooms.iter().filter(|&&l| l > 0).count() > p.rooms.len() / 10, "the crop holds floor");
+    }
+    let fit = |cfg: &TrainConfig, steps: usize| {
+        let out = tempfile::tempdir().unwrap();
+        let job = FitJob { config: cfg.clone(), out: out.path().to_path_buf(), max_steps: Some(steps), progress: false, resume: false, device: "flex".into() };
+        (ovexp::train::fit(&job, Vocabulary::embedded()).unwrap(), out)
+    };
+    let (a, _) = fit(&plain, 1);
+    let (b, _) = fit(&head, 1);
+    assert_eq!(a.first_loss, b.first_loss, "the reported loss is the goal's BCE");
+    let (_, out) = fit(&head, 12);
+    let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
+    let last: serde_json::Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+    let acc = last["val_room_accuracy"].as_f64().unwrap_or_else(|| panic!("no room accuracy in {metrics}"));
+    assert!((0.0..=1.0).contains(&acc), "{acc}");
+    let device = burn::tensor::Device::flex();
+    let m = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &head.model, &device).unwrap();
+    assert!(m.decoder.rooms.is_some());
+    let e = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &plain.model, &device).map(|_| ());
+    assert!(e.is_ok(), "a headless config reads the goal path of a checkpoint with a head");
+}
