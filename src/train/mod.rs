@@ -270,6 +270,9 @@ struct EpochMetrics {
     /// the head ranks first.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     val_room_accuracy: Option<f64>,
+    /// The most common room type's share of the same pixels (what naming it everywhere scores).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    val_room_majority: Option<f64>,
     lr: f64,
     samples_per_s: f64,
     seconds: f64,
@@ -743,7 +746,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
                             v.loss,
                             v.ap.map_or("–".into(), |a| format!("{a:.4}")),
                             v.chance_ap.map_or("–".into(), |a| format!("{a:.4}")),
-                            v.room_accuracy.map_or(String::new(), |a| format!(" room types {a:.3}"))
+                            v.room_accuracy.map_or(String::new(), |a| format!(" room types {a:.3} (majority {:.3})", v.room_majority.unwrap_or(0.0)))
                         );
                     }
                 }
@@ -977,6 +980,7 @@ impl EpochMetrics {
             val_ap: val.and_then(|v| v.ap),
             val_chance_ap: val.and_then(|v| v.chance_ap),
             val_room_accuracy: val.and_then(|v| v.room_accuracy),
+            val_room_majority: val.and_then(|v| v.room_majority),
             lr,
             samples_per_s,
             seconds,
@@ -992,6 +996,8 @@ struct ValScores {
     chance_ap: Option<f64>,
     /// The room head's accuracy on labelled pixels unexplored at input time (`model.room_head`).
     room_accuracy: Option<f64>,
+    /// The most common room type's share of those pixels: the accuracy of always naming it.
+    room_majority: Option<f64>,
 }
 
 /// Mean average precision and chance AP over the samples of a batch that hold a target:
@@ -1040,6 +1046,7 @@ fn evaluate(
     let mut n = 0usize;
     let (mut ap, mut chance, mut scored) = (0.0, 0.0, 0usize);
     let (mut right, mut labelled) = (0usize, 0usize);
+    let mut by_type = [0usize; crate::model::ROOM_TYPES.len() + 1];
     for refs in &batches {
         let mut b = load_batch(ds, refs, &vcfg, setup, table, names, kernel.is_some())?;
         let explored: Vec<f32> = b.planes.chunks(c * c).skip(1).step_by(2).flatten().copied().collect();
@@ -1059,6 +1066,7 @@ fn evaluate(
             for (i, (&l, &p)) in labels.iter().zip(&best).enumerate() {
                 if l > 0 && seen[i] == 0.0 {
                     labelled += 1;
+                    by_type[l as usize] += 1;
                     right += (p + 1 == l as i64) as usize;
                 }
             }
@@ -1071,8 +1079,9 @@ fn evaluate(
         n += b.n;
     }
     let mean = |v: f64| (scored > 0).then(|| v / scored as f64);
-    let room_accuracy = (labelled > 0).then(|| right as f64 / labelled as f64);
-    Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance), room_accuracy })
+    let share = |k: usize| (labelled > 0).then(|| k as f64 / labelled as f64);
+    let (room_accuracy, room_majority) = (share(right), share(by_type.iter().copied().max().unwrap_or(0)));
+    Ok(ValScores { loss: total / n.max(1) as f64, ap: mean(ap), chance_ap: mean(chance), room_accuracy, room_majority })
 }
 
 #[cfg(test)]

@@ -367,7 +367,8 @@ fn a_room_head_learns_the_layouts_room_types_beside_the_goal() {
     let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
     let last: serde_json::Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
     let acc = last["val_room_accuracy"].as_f64().unwrap_or_else(|| panic!("no room accuracy in {metrics}"));
-    assert!((0.0..=1.0).contains(&acc), "{acc}");
+    let majority = last["val_room_majority"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&acc) && majority >= 1.0 / ovexp::model::ROOM_TYPES.len() as f64 && majority <= 1.0, "{acc} {majority}");
     let device = burn::tensor::Device::flex();
     let m = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &head.model, &device).unwrap();
     assert!(m.decoder.rooms.is_some());
