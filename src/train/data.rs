@@ -622,6 +622,20 @@ mod tests {
         assert_eq!(plain.target.iter().filter(|&&v| v > 0.0).count(), 1, "off: the goal's own cell");
     }
 
+    /// The region of cell `i` of an `m × m` map split in three: rows 0–19 are region 0, the
+    /// rest left of column 48 region 1, and right of it `third`.
+    fn three_rooms(m: usize, third: i16) -> impl Fn(usize) -> i16 {
+        move |i| {
+            if i / m < 20 {
+                0
+            } else if i % m < 48 {
+                1
+            } else {
+                third
+            }
+        }
+    }
+
     /// `target_room = 0.5`: three rooms, rows 0–19 (region 0), rows 20–63 left of column 48
     /// (region 1, half explored) and right of it (region 2); the hidden goal lies in region 1.
     /// Every unexplored cell of region 1 gets 0.5, the goal's own cell keeps 1, nothing explored
@@ -633,16 +647,8 @@ mod tests {
         let mut last = input.clone();
         last.semantic.insert((goal as u32, 1), 255);
         let maps = one_input_episode(input, last);
-        let region = |i: usize| {
-            if i / m < 20 {
-                0i16
-            } else if i % m < 48 {
-                1
-            } else {
-                2
-            }
-        };
-        let regions: Vec<i16> = (0..m * m).map(region).collect();
+        let region = three_rooms(m, 2);
+        let regions: Vec<i16> = (0..m * m).map(&region).collect();
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
@@ -672,16 +678,8 @@ mod tests {
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 40) as u32, 1), 255);
         let maps = one_input_episode(input, last);
-        let region = |i: usize| {
-            if i / m < 20 {
-                0i16
-            } else if i % m < 48 {
-                1
-            } else {
-                -1
-            }
-        };
-        let regions: Vec<i16> = (0..m * m).map(region).collect();
+        let region = three_rooms(m, -1);
+        let regions: Vec<i16> = (0..m * m).map(&region).collect();
         let labels: HashMap<i16, u8> = [(0, 3), (1, 8)].into();
         let rooms = CellRooms { regions: regions.clone(), labels: Some(labels.clone()) };
         let data = DataConfig::default();
