@@ -53,6 +53,15 @@ enum Command {
         /// procedural houses only).
         #[arg(long)]
         room_oracle: bool,
+        /// Score FBE and the checkpoints only, not random, the co-occurrence prior and the
+        /// ground truth (a quicker run; FBE stays, every comparison is paired with it).
+        #[arg(long)]
+        skip_baselines: bool,
+        /// Test-time augmentation: each checkpoint query averages its prediction over this many
+        /// views of the map window, mapped back (1: none; 4: the flips; 8: flips and quarter
+        /// turns). Costs as many model passes.
+        #[arg(long, default_value_t = 1, value_name = "VIEWS")]
+        tta: usize,
         /// Scene split to evaluate on.
         #[arg(long, default_value = "val")]
         split: String,
@@ -166,6 +175,8 @@ fn main() -> ExitCode {
             ap_window,
             goals_not_in_view,
             room_oracle,
+            skip_baselines,
+            tta,
             split,
             out,
             renders,
@@ -208,6 +219,8 @@ fn main() -> ExitCode {
                 ap_window,
                 goals_not_in_view,
                 room_oracle,
+                skip_baselines,
+                tta,
                 out: out.clone(),
                 seed,
                 renders,

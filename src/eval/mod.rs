@@ -52,6 +52,12 @@ pub struct CheckpointsJob {
     pub goals_not_in_view: bool,
     /// Score the room oracles offline too ([`rooms`]; procedural houses only).
     pub room_oracle: bool,
+    /// Score FBE and the checkpoints only: not random, the prior and the ground truth (FBE
+    /// stays, every comparison is paired with it).
+    pub skip_baselines: bool,
+    /// Test-time augmentation of the checkpoints: views averaged per query
+    /// ([`policy::TTA_VIEWS`]: 1, 4 or 8; [`Predictor::views`]).
+    pub tta: usize,
     pub out: PathBuf,
     pub seed: u64,
     /// Episode renders to write for the last checkpoint.
@@ -120,6 +126,8 @@ pub struct EvalReport {
     pub rows: Vec<Row>,
     pub results: Vec<NavResult>,
     pub nav_config: NavConfig,
+    /// Views each checkpoint query averaged (`--tta`; 1 = none).
+    pub tta_views: usize,
     /// Side of the window (map cells, and metres) whose unexplored cells offline AP ranks,
     /// around the agent, the same for every method (`--ap-window`).
     pub ap_window_cells: usize,
@@ -192,7 +200,7 @@ fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Da
     if checkpoints.is_empty() {
         return Err(Error::Config("no run folders given: ovexp-eval checkpoints RUN_DIR ...".into()));
     }
-    let first = Predictor::load(&checkpoints[0])?;
+    let first = Predictor::load(&checkpoints[0])?.with_views(job.tta);
     let data = match (&job.data, &first.data_dir) {
         (Some(d), _) | (None, Some(d)) => d.clone(),
         (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
@@ -344,6 +352,9 @@ fn closed_loop_episodes<'s>(
 /// compared with it on the same episodes and cases), the baselines, then each checkpoint.
 pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
     job.nav.validate()?;
+    if !policy::TTA_VIEWS.contains(&job.tta) {
+        return Err(Error::Config(format!("--tta {}: give 1 (none), 4 (the flips) or 8 (flips and quarter turns)", job.tta)));
+    }
     let (checkpoints, first, ds, largest) = open_checkpoints(job)?;
     let geometry = map_geometry(&ds);
     let window = ap_window(geometry, job.ap_window, largest)?;
@@ -404,7 +415,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
     let prior_goal = |_: &NavWorld, e: &NavEpisode| prior.goal_weights(&e.goal_name);
     let baselines: [(&str, GoalPolicy, GoalOf); 2] = [("random", GoalPolicy::Random, &|_, _| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
-    for (method, policy, goal_of) in baselines {
+    for (method, policy, goal_of) in baselines.into_iter().filter(|_| !job.skip_baselines) {
         let res = run_nav(&policy, goal_of, 0)?;
         n_episodes += res.len();
         let off = score_offline(offline::Method::Policy(policy))?;
@@ -415,10 +426,12 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         }
     }
     // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
-    let oracle_nav = run_nav(&GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
-    n_episodes += oracle_nav.len();
-    summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
-    results.extend(oracle_nav);
+    if !job.skip_baselines {
+        let oracle_nav = run_nav(&GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
+        n_episodes += oracle_nav.len();
+        summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
+        results.extend(oracle_nav);
+    }
     if job.room_oracle {
         for knowledge in [rooms::RoomKnowledge::All, rooms::RoomKnowledge::Entered] {
             let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &e.goal_name, &houses[&w.id], knowledge);
@@ -432,7 +445,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     results.splice(0..0, fbe_nav.iter().cloned());
     let mut renders = Vec::new();
     for (ci, path) in checkpoints.iter().enumerate().filter(|_| !job.baselines_only) {
-        let p = if ci == 0 { None } else { Some(Predictor::load(path)?) };
+        let p = if ci == 0 { None } else { Some(Predictor::load(path)?.with_views(job.tta)) };
         let p = p.as_ref().unwrap_or(&first);
         let last = ci + 1 == checkpoints.len();
         let policy = GoalPolicy::Model(p);
@@ -471,6 +484,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         rows,
         results,
         nav_config: job.nav.clone(),
+        tta_views: job.tta,
         ap_window_cells: window,
         ap_window_m: window as f32 * geometry.0,
         episodes_per_second: n_episodes as f64 / secs.max(1e-9),

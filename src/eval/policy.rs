@@ -40,7 +40,44 @@ pub struct Predictor {
     pub other: String,
     /// The dataset the model was trained on (`train.data.dir` of its config), if recorded.
     pub data_dir: Option<PathBuf>,
+    /// Test-time augmentation: how many views of the map a query averages (1, 4 or 8; see
+    /// [`Predictor::probabilities`]). 1 by default.
+    pub views: usize,
     device: Device,
+}
+
+/// The view counts [`Predictor::views`] takes: none, the four flips, the eight symmetries of
+/// the square.
+pub const TTA_VIEWS: [usize; 3] = [1, 4, 8];
+
+/// View `v` (0..8) of `base`: bit 0 flips left–right, bit 1 up–down, bit 2 turns by 90°. The
+/// training augmentation draws all of these (flips and rotations), so the model was trained on
+/// every view.
+pub fn view_warp(base: Warp, v: usize) -> Warp {
+    Warp { flip_h: v & 1 != 0, flip_v: v & 2 != 0, angle: if v & 4 != 0 { std::f32::consts::FRAC_PI_2 } else { 0.0 }, ..base }
+}
+
+/// Adds `weight ×` the crop-grid values `p` (`[crop, crop]`, as read through `warp`) to the map
+/// cells they were read from (`out`, `size × size`): each output pixel covers a `scale × scale`
+/// block of map cells, found through [`Warp::source`], so any view lands back in the map's frame.
+pub fn scatter_view(p: &[f32], warp: &Warp, size: usize, weight: f32, out: &mut [f32]) {
+    let s = warp.scale as usize;
+    let half = (warp.scale - 1.0) / 2.0;
+    for r in 0..warp.crop {
+        for c in 0..warp.crop {
+            let (y, x) = warp.source(r, c);
+            let (br, bc) = ((y - half).round(), (x - half).round());
+            if br < 0.0 || bc < 0.0 || br as usize >= size || bc as usize >= size {
+                continue;
+            }
+            let v = p[r * warp.crop + c] * weight;
+            for row in br as usize..(br as usize + s).min(size) {
+                for cell in &mut out[row * size + bc as usize..(row * size + bc as usize + s).min((row + 1) * size)] {
+                    *cell += v;
+                }
+            }
+        }
+    }
 }
 
 /// The `config.json` beside checkpoint `path` (written by `ovexp-train fit`) and its path.
@@ -100,7 +137,12 @@ impl Predictor {
         let folded = kernel.fold_all(&classes);
         let class_table = Tensor::<2>::from_data(TensorData::new(classes, [categories.len() + 1, config.embed_dim]), &device);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, other, data_dir, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, other, data_dir, views: 1, device })
+    }
+
+    /// The same predictor averaging `views` views per query ([`Self::views`]).
+    pub fn with_views(self, views: usize) -> Self {
+        Predictor { views, ..self }
     }
 
     /// The goal embedding of a category name (through the checkpoint's embedding table).
@@ -114,7 +156,9 @@ impl Predictor {
     }
 
     /// Goal probabilities σ(P) over the whole map: the model sees the window around `center`
-    /// (its training crop, every `input_stride`-th cell), cells outside the window get 0.
+    /// (its training crop, every `input_stride`-th cell), cells outside the window get 0. With
+    /// [`Self::views`] > 1 the probabilities are the mean over that many flipped and turned
+    /// views of the window ([`view_warp`]), each mapped back to the map's frame.
     pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Vec<f32> {
         let m = map.frame.size;
         let s = self.config.input_stride;
@@ -122,8 +166,23 @@ impl Predictor {
         let win = crop * s;
         let (r0, c0) = crop_window(m, win, center);
         let h = win as f32 / 2.0;
-        let warp = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
-        let (planes, entries) = warp_sparse(&ClassWeights::from_map(map), &warp);
+        let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
+        let weights = ClassWeights::from_map(map);
+        let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
+        let views = self.views.max(1);
+        let mut out = vec![0f32; m * m];
+        for v in 0..views {
+            let warp = view_warp(base, v);
+            let p = self.view_probabilities(&weights, &warp, goal.clone());
+            scatter_view(&p, &warp, m, 1.0 / views as f32, &mut out);
+        }
+        out
+    }
+
+    /// σ(P) on the crop grid (`[crop, crop]`) of the map's class weights read through `warp`.
+    fn view_probabilities(&self, weights: &ClassWeights, warp: &Warp, goal: Tensor<2>) -> Vec<f32> {
+        let crop = warp.crop;
+        let (planes, entries) = warp_sparse(weights, warp);
         let mut sparse = SparseClasses::default();
         for &(px, k, v) in &entries {
             sparse.push(0, px as usize, k as usize, v, crop, self.config.patch);
@@ -133,21 +192,11 @@ impl Predictor {
         self.kernel.forward_prefolded(&plan, &self.folded, &mut tokens, &mut KernelScratch::default());
         let g = crop / self.config.patch;
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, g * g, self.config.patch_dim]), &self.device);
-        let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
         let affinity = self.model.affinity.is_some().then(|| {
             let planes = Tensor::<4>::from_data(TensorData::new(planes, [1, 2, crop, crop]), &self.device);
             self.model.affinity_tokens(planes, &sparse, goal.clone(), self.class_table.clone())
         });
-        let p: Vec<f32> =
-            burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32");
-        let mut out = vec![0f32; m * m];
-        for r in 0..win {
-            let row = &p[(r / s) * crop..(r / s + 1) * crop];
-            for (c, v) in out[(r0 + r) * m + c0..(r0 + r) * m + c0 + win].iter_mut().enumerate() {
-                *v = row[c / s];
-            }
-        }
-        out
+        burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32")
     }
 }
 
@@ -256,6 +305,61 @@ pub fn long_term_goal(
             let dist = geodesic_distance(&grid.passable, side, side, &[agent]);
             let cells: Vec<usize> = (0..side * side).filter(|&c| !grid.explored[c] && dist[c].is_finite()).collect();
             ((!cells.is_empty()).then(|| cells[rng.random_range(0..cells.len())]), None)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::MapFrame;
+    use rand::SeedableRng;
+
+    /// Every test-time view of a window, read through its warp and scattered back, lands on the
+    /// cells it was read from: each window cell gets exactly one value per view (none outside),
+    /// and a random obstacle pattern comes back the same as through the plain view — at 5 cm
+    /// (every cell read) and at 10 cm (2 × 2 blocks, averaged by the bilinear read).
+    #[test]
+    fn every_view_scatters_back_onto_the_cells_it_read() {
+        let size = 64;
+        let mut map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size, cell: 0.05 }, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for v in map.obstacle.iter_mut() {
+            *v = rng.random_range(0..2u8) * 255;
+        }
+        map.explored.fill(255);
+        let weights = ClassWeights::from_map(&map);
+        for scale in [1usize, 2] {
+            let crop = 24;
+            let (r0, c0) = (5, 9);
+            let h = (crop * scale) as f32 / 2.0;
+            let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: scale as f32 };
+            let back = |v: usize, plane: usize| {
+                let warp = view_warp(base, v);
+                let (planes, _) = warp_sparse(&weights, &warp);
+                let mut out = vec![0f32; size * size];
+                scatter_view(&planes[plane * crop * crop..(plane + 1) * crop * crop], &warp, size, 1.0, &mut out);
+                out
+            };
+            let plain = back(0, 0);
+            for v in 0..8 {
+                let cover = back(v, 1);
+                for (i, &x) in cover.iter().enumerate() {
+                    let inside = (r0..r0 + crop * scale).contains(&(i / size)) && (c0..c0 + crop * scale).contains(&(i % size));
+                    assert!((x - if inside { 1.0 } else { 0.0 }).abs() < 1e-4, "scale {scale}, view {v}, cell {i}: covered {x}");
+                }
+                let obstacle = back(v, 0);
+                let worst = obstacle.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+                assert!(worst < 1e-4, "scale {scale}, view {v}: {worst} off the plain view");
+            }
+            // the plain view at 5 cm is the map itself inside the window
+            if scale == 1 {
+                for r in r0..r0 + crop {
+                    for c in c0..c0 + crop {
+                        assert_eq!(plain[r * size + c], weights.obstacle[r * size + c]);
+                    }
+                }
+            }
         }
     }
 }

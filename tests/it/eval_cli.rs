@@ -60,6 +60,24 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     let out = dir.path().join("eval");
     let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // test-time augmentation: the mean of the views stays a probability over the same window,
+    // differs from the plain prediction, and is recorded; --skip-baselines keeps FBE only
+    let chair = p.goal_embedding("chair").unwrap();
+    let tta = p.with_views(8).probabilities(map, center, &chair);
+    assert!(tta.iter().zip(&prob).all(|(a, b)| (*a > 0.0) == (*b > 0.0) && (0.0..=1.0).contains(a)));
+    assert!(tta.iter().zip(&prob).any(|(a, b)| (a - b).abs() > 1e-6), "eight views gave the plain prediction");
+    let out = dir.path().join("eval-tta");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--tta", "4", "--skip-baselines", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(rep["tta_views"], 4);
+    let mut methods: Vec<&str> = rep["rows"].as_array().unwrap().iter().map(|r| r["method"].as_str().unwrap()).collect();
+    methods.dedup();
+    assert_eq!(methods, ["fbe", "epoch-000"]);
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--tta", "3", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--tta 3"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// Checkpoints that read windows of different sizes are scored offline in one window, the
