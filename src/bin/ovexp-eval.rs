@@ -77,6 +77,10 @@ enum Command {
         /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
         #[arg(long, default_value_t = 5.0, value_name = "METRES")]
         lambda: f32,
+        /// A new long-term goal every this many steps (PEANUT's `update_goal_freq`: 10), for
+        /// every policy alike.
+        #[arg(long, default_value_t = 10, value_name = "STEPS")]
+        goal_every: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Worker threads (default: all cores); results do not depend on it.
@@ -182,6 +186,7 @@ fn main() -> ExitCode {
             renders,
             max_steps,
             lambda,
+            goal_every,
             seed,
             threads,
             habitat_episodes,
@@ -208,7 +213,8 @@ fn main() -> ExitCode {
                 }
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
-            let nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
+            let mut nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
+            nav.explore.goal_every = goal_every;
             let job = ovexp::eval::CheckpointsJob {
                 runs,
                 data,

@@ -53,30 +53,25 @@ impl RegionGrid {
 
     /// The region of every cell of `frame` (at the cell's centre), row-major.
     pub fn raster(&self, frame: MapFrame) -> Vec<i16> {
+        let lookup = self.lookup(frame);
+        (0..frame.size * frame.size).map(|c| lookup.at(c)).collect()
+    }
+
+    /// The regions of `frame`'s cells, looked up on demand ([`RegionLookup::at`]): the grid is
+    /// axis-aligned with the frame, so a cell's region is a column index per map column and a
+    /// row index per map row (as [`Self::at`] computes them), found once here.
+    pub fn lookup(&self, frame: MapFrame) -> RegionLookup<'_> {
         let m = frame.size;
         let half = m as f32 / 2.0;
-        // the grid is axis-aligned with the frame: a column index per map column, a row index
-        // per map row (as `at` computes them), then a gather
-        let index = |centre: f32, origin: f32, dim: usize| -> Vec<Option<usize>> {
+        let index = |centre: f32, origin: f32, dim: usize| -> Vec<u32> {
             (0..m)
                 .map(|i| {
                     let k = ((centre + (i as f32 + 0.5 - half) * frame.cell - origin) / self.size).floor();
-                    (k >= 0.0 && (k as usize) < dim).then_some(k as usize)
+                    if k >= 0.0 && (k as usize) < dim { k as u32 } else { u32::MAX }
                 })
                 .collect()
         };
-        let (xs, zs) = (index(frame.center_x, self.origin[0], self.dims[0]), index(frame.center_z, self.origin[1], self.dims[1]));
-        let mut out = vec![-1i16; m * m];
-        for (r, z) in zs.iter().enumerate() {
-            let Some(z) = z else { continue };
-            let row = &self.region[z * self.dims[0]..(z + 1) * self.dims[0]];
-            for (o, x) in out[r * m..(r + 1) * m].iter_mut().zip(&xs) {
-                if let Some(x) = x {
-                    *o = row[*x];
-                }
-            }
-        }
-        out
+        RegionLookup { grid: self, size: m, columns: index(frame.center_x, self.origin[0], self.dims[0]), rows: index(frame.center_z, self.origin[1], self.dims[1]) }
     }
 
     /// `(x, z, region)` of the centre of every floor column.
@@ -87,6 +82,29 @@ impl RegionGrid {
             out.push((self.origin[0] + (x as f32 + 0.5) * self.size, self.origin[1] + (z as f32 + 0.5) * self.size, r as i32));
         }
         out
+    }
+}
+
+/// The regions of one map frame's cells ([`RegionGrid::lookup`]).
+#[derive(Debug, Clone)]
+pub struct RegionLookup<'a> {
+    grid: &'a RegionGrid,
+    /// The frame's side (cells).
+    size: usize,
+    /// Grid column of every map column, grid row of every map row (`u32::MAX`: outside).
+    columns: Vec<u32>,
+    rows: Vec<u32>,
+}
+
+impl RegionLookup<'_> {
+    /// The region of map cell `cell` (row-major; `-1`: no floor, or outside the grid).
+    #[inline]
+    pub fn at(&self, cell: usize) -> i16 {
+        let (z, x) = (self.rows[cell / self.size], self.columns[cell % self.size]);
+        if z == u32::MAX || x == u32::MAX {
+            return -1;
+        }
+        self.grid.region[z as usize * self.grid.dims[0] + x as usize]
     }
 }
 

@@ -18,7 +18,7 @@ use crate::embed::langmap::ClassWeights;
 pub use crate::embed::warp::{Warp, warp_inputs, warp_nearest, warp_nearest_by, warp_sparse};
 use crate::mapping::CategoricalMap;
 use crate::model::{ModelConfig, ROOM_TYPES};
-use crate::scene::RegionGrid;
+use crate::scene::{RegionGrid, RegionLookup};
 use crate::store::Dataset;
 use crate::store::{EpisodeMaps, SampleRef};
 use crate::{Error, Result};
@@ -36,15 +36,16 @@ pub struct SampleSetup {
     pub room_types: HashMap<String, HashMap<i16, u8>>,
 }
 
-/// The rooms of one sample's map cells ([`SampleSetup::cell_rooms`]).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct CellRooms {
+/// The rooms of one sample's map cells ([`SampleSetup::cell_rooms`]), looked up on demand
+/// (a sample reads only its crop's cells).
+#[derive(Debug, Clone)]
+pub struct CellRooms<'a> {
     /// Floor region of every map cell (`-1`: none).
-    pub regions: Vec<i16>,
+    pub regions: RegionLookup<'a>,
     /// Room-type label by region (index into [`ROOM_TYPES`] + 1; a region not listed, or
     /// `-1`, is 0: no room or an unknown type), when the scene has a layout and the model a
     /// room head.
-    pub labels: Option<HashMap<i16, u8>>,
+    pub labels: Option<&'a HashMap<i16, u8>>,
 }
 
 impl SampleSetup {
@@ -102,10 +103,9 @@ impl SampleSetup {
 
     /// The floor region (and room-type label) of every cell of sample `s`'s maps, if its
     /// scene's regions are loaded.
-    pub fn cell_rooms(&self, ds: &Dataset, s: SampleRef, maps: &EpisodeMaps) -> Option<CellRooms> {
+    pub fn cell_rooms(&self, ds: &Dataset, s: SampleRef, maps: &EpisodeMaps) -> Option<CellRooms<'_>> {
         let scene = &ds.manifest.episodes.get(s.episode)?.scene;
-        let regions = self.rooms.get(scene)?.raster(maps.frame);
-        Some(CellRooms { regions, labels: self.room_types.get(scene).cloned() })
+        Some(CellRooms { regions: self.rooms.get(scene)?.lookup(maps.frame), labels: self.room_types.get(scene) })
     }
 }
 
@@ -257,15 +257,15 @@ fn widen(plane: &mut [f32], m: usize, c: usize, radius: isize, v: f32, explored:
 
 /// Raises the unexplored cells of every floor region that holds one of `goal`'s cells in
 /// `source` to at least `v` ([`super::DataConfig::target_room`]).
-fn widen_to_rooms(plane: &mut [f32], source: &CategoricalMap, goal: u16, regions: &[i16], explored: &[u8], v: f32) {
-    let mut rooms: Vec<i16> = source.semantic.iter().filter(|&(&(_, k), &w)| k == goal && w > 0).map(|(&(c, _), _)| regions[c as usize]).filter(|&r| r >= 0).collect();
+fn widen_to_rooms(plane: &mut [f32], source: &CategoricalMap, goal: u16, regions: &RegionLookup, explored: &[u8], v: f32) {
+    let mut rooms: Vec<i16> = source.semantic.iter().filter(|&(&(_, k), &w)| k == goal && w > 0).map(|(&(c, _), _)| regions.at(c as usize)).filter(|&r| r >= 0).collect();
     rooms.sort_unstable();
     rooms.dedup();
     if rooms.is_empty() {
         return;
     }
     for (i, p) in plane.iter_mut().enumerate() {
-        if explored[i] == 0 && *p < v && rooms.binary_search(&regions[i]).is_ok() {
+        if explored[i] == 0 && *p < v && rooms.binary_search(&regions.at(i)).is_ok() {
             *p = v;
         }
     }
@@ -347,8 +347,8 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
     }
     let weights = ClassWeights::from_map(&exclude_categories(input, &removed));
     let (planes, entries) = warp_sparse(&weights, &warp);
-    let rooms = match rooms.filter(|_| model.room_head).and_then(|r| Some((&r.regions, r.labels.as_ref()?))) {
-        Some((regions, labels)) => warp_nearest_by(m, &warp, |cell| labels.get(&regions[cell]).copied().unwrap_or(0)),
+    let rooms = match rooms.filter(|_| model.room_head).and_then(|r| Some((&r.regions, r.labels?))) {
+        Some((regions, labels)) => warp_nearest_by(m, &warp, |cell| labels.get(&regions.at(cell)).copied().unwrap_or(0)),
         None => Vec::new(),
     };
     Prepared { planes, entries, target: warp_nearest(&plane, m, &warp), goal, rooms }
@@ -636,6 +636,15 @@ mod tests {
         }
     }
 
+    /// A region grid with one column per cell of `frame`, region `region(cell)`.
+    fn grid_of(frame: crate::mapping::MapFrame, region: impl Fn(usize) -> i16) -> RegionGrid {
+        let m = frame.size;
+        let half = m as f32 / 2.0 * frame.cell;
+        let grid = RegionGrid { origin: [frame.center_x - half, frame.center_z - half], size: frame.cell, dims: [m, m], region: (0..m * m).map(region).collect() };
+        assert_eq!(grid.raster(frame), grid.region, "one grid column per map cell");
+        grid
+    }
+
     /// `target_room = 0.5`: three rooms, rows 0–19 (region 0), rows 20–63 left of column 48
     /// (region 1, half explored) and right of it (region 2); the hidden goal lies in region 1.
     /// Every unexplored cell of region 1 gets 0.5, the goal's own cell keeps 1, nothing explored
@@ -648,12 +657,12 @@ mod tests {
         last.semantic.insert((goal as u32, 1), 255);
         let maps = one_input_episode(input, last);
         let region = three_rooms(m, 2);
-        let regions: Vec<i16> = (0..m * m).map(&region).collect();
+        let grid = grid_of(maps.frame, &region);
         let still = AugmentConfig { flip: false, rotate: false, random_crop: false };
         let model = ModelConfig { crop: 64, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
         let data = DataConfig { target_room: 0.5, augment: still, ..DataConfig::default() };
-        let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&CellRooms { regions, labels: None }), &mut ChaCha8Rng::seed_from_u64(3));
+        let p = prepare(&maps, sample, &model, &data, &[false; 2], Some(&CellRooms { regions: grid.lookup(maps.frame), labels: None }), &mut ChaCha8Rng::seed_from_u64(3));
         assert_eq!(p.goal, 1);
         for (i, &v) in p.target.iter().enumerate() {
             let want = if i == goal {
@@ -678,10 +687,10 @@ mod tests {
         let mut last = input.clone();
         last.semantic.insert(((30 * m + 40) as u32, 1), 255);
         let maps = one_input_episode(input, last);
-        let region = three_rooms(m, -1);
-        let regions: Vec<i16> = (0..m * m).map(&region).collect();
+        let grid = grid_of(maps.frame, three_rooms(m, -1));
+        let regions = &grid.region;
         let labels: HashMap<i16, u8> = [(0, 3), (1, 8)].into();
-        let rooms = CellRooms { regions: regions.clone(), labels: Some(labels.clone()) };
+        let rooms = CellRooms { regions: grid.lookup(maps.frame), labels: Some(&labels) };
         let data = DataConfig::default();
         let model = ModelConfig { crop: 48, room_head: true, ..ModelConfig::default() };
         let sample = SampleRef { episode: 0, snapshot: 0 };
@@ -700,7 +709,7 @@ mod tests {
         }
         let off = ModelConfig { room_head: false, ..model.clone() };
         assert!(prepare(&maps, sample, &off, &data, &[false; 2], Some(&rooms), &mut ChaCha8Rng::seed_from_u64(1)).rooms.is_empty());
-        let unlabelled = CellRooms { regions, labels: None };
+        let unlabelled = CellRooms { regions: grid.lookup(maps.frame), labels: None };
         assert!(prepare(&maps, sample, &model, &data, &[false; 2], Some(&unlabelled), &mut ChaCha8Rng::seed_from_u64(1)).rooms.is_empty());
     }
 }
