@@ -717,7 +717,8 @@ impl GoalPredictor {
     /// `row [E]` (= class·P² + offset in the patch), `value [E, 1]`; goal `[B, C]`;
     /// table `[K, C]` → logits `[B, 1, M, M]`.
     pub fn forward_sparse(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> Tensor<4> {
-        self.forward_sparse_heads(planes, sparse, goal, table).0
+        let (tokens, affinity) = self.sparse_patches(planes, sparse, goal.clone(), table);
+        self.from_patches(tokens, goal, affinity)
     }
 
     /// [`Self::forward_sparse`] with the room-type logits of [`Self::decode_heads`].
@@ -725,13 +726,19 @@ impl GoalPredictor {
     /// # Shapes
     /// as [`Self::forward_sparse`] → goal logits `[B, 1, M, M]`, room-type logits `[B, R, M, M]`.
     pub fn forward_sparse_heads(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> (Tensor<4>, Option<Tensor<4>>) {
+        let (tokens, affinity) = self.sparse_patches(planes, sparse, goal.clone(), table);
+        self.heads_from_patches(tokens, goal, affinity)
+    }
+
+    /// The sparse path's patch embeddings `[B, D, M/P, M/P]` (bias included) and affinity tokens.
+    fn sparse_patches(&self, planes: Tensor<4>, sparse: &SparseClasses, goal: Tensor<2>, table: Tensor<2>) -> (Tensor<4>, Option<Tensor<3>>) {
         let w = self.patch_embed.weight.val(); // [C + 2, P², D]
         let [cin, pp, d] = w.dims();
         let p = self.patch;
         let c = cin - 2;
         let [b, _, m, _] = planes.dims();
         let g = m / p;
-        let affinity = self.affinity_tokens(planes.clone(), sparse, goal.clone(), table.clone());
+        let affinity = self.affinity_tokens(planes.clone(), sparse, goal, table.clone());
         let dense = conv2d(planes, to_torch_layout(w.clone().narrow(0, 0, 2)), Some(self.patch_embed.bias.val()), ConvOptions::new([p, p], [0, 0], [1, 1], 1)); // [B, D, g, g]
         let device = dense.device();
         let tokens = if sparse.is_empty() {
@@ -745,8 +752,7 @@ impl GoalPredictor {
             let gathered = folded.select(0, row) * val; // [E, D]
             Tensor::<2>::zeros([b * g * g, d], &device).select_assign(0, tok, gathered, burn::tensor::IndexingUpdateOp::Add)
         };
-        let tokens = tokens.reshape([b, g * g, d]).swap_dims(1, 2).reshape([b, d, g, g]) + dense;
-        self.heads_from_patches(tokens, goal, affinity)
+        (tokens.reshape([b, g * g, d]).swap_dims(1, 2).reshape([b, d, g, g]) + dense, affinity)
     }
 
     /// The goal-affinity tokens `[B, n, hidden]` of a sparse batch (`None` without
