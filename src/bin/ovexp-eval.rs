@@ -77,8 +77,8 @@ enum Command {
         /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
         #[arg(long, default_value_t = 5.0, value_name = "METRES")]
         lambda: f32,
-        /// A new long-term goal every this many steps (PEANUT's `update_goal_freq`: 10), for
-        /// every policy alike.
+        /// A new long-term goal every this many steps, for every policy alike (PEANUT's
+        /// `update_goal_freq` and the map factory's explorer: 10).
         #[arg(long, default_value_t = 10, value_name = "STEPS")]
         goal_every: usize,
         #[arg(long, default_value_t = 0)]
@@ -213,6 +213,10 @@ fn main() -> ExitCode {
                 }
             }
             let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
+            if goal_every == 0 {
+                eprintln!("error: --goal-every must be at least 1 (steps between long-term goals; PEANUT: 10)");
+                return ExitCode::from(2);
+            }
             let mut nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
             nav.explore.goal_every = goal_every;
             let job = ovexp::eval::CheckpointsJob {

@@ -78,6 +78,15 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--tta", "3", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--tta 3"), "{}", String::from_utf8_lossy(&o.stderr));
+    // --goal-every sets how often every policy re-plans; 0 is refused
+    let every = dir.path().join("eval-every");
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "0", "--renders", "0", "--max-steps", "40", "--skip-baselines", "--goal-every", "3", "--out", every.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(every.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(rep["nav_config"]["explore"]["goal_every"], 3);
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--goal-every", "0", "--out", every.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--goal-every"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// Checkpoints that read windows of different sizes are scored offline in one window, the
