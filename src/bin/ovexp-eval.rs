@@ -55,7 +55,7 @@ enum Command {
         room_oracle: bool,
         /// Score FBE and the checkpoints only, not random, the co-occurrence prior and the
         /// ground truth (a quicker run; FBE stays, every comparison is paired with it).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "baselines_only")]
         skip_baselines: bool,
         /// Test-time augmentation: each checkpoint query averages its prediction over this many
         /// views of the map window, mapped back (1: none; 4: the flips; 8: flips and quarter

@@ -75,6 +75,8 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     let mut methods: Vec<&str> = rep["rows"].as_array().unwrap().iter().map(|r| r["method"].as_str().unwrap()).collect();
     methods.dedup();
     assert_eq!(methods, ["fbe", "epoch-000"]);
+    let o = eval(&["checkpoints", run.to_str().unwrap(), "--skip-baselines", "--baselines-only", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "the two flags contradict each other");
     let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--tta", "3", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--tta 3"), "{}", String::from_utf8_lossy(&o.stderr));
