@@ -51,13 +51,7 @@ impl RegionGrid {
         self.region[cz as usize * self.dims[0] + cx as usize]
     }
 
-    /// The region of every cell of `frame` (at the cell's centre), row-major.
-    pub fn raster(&self, frame: MapFrame) -> Vec<i16> {
-        let lookup = self.lookup(frame);
-        (0..frame.size * frame.size).map(|c| lookup.at(c)).collect()
-    }
-
-    /// The regions of `frame`'s cells, looked up on demand ([`RegionLookup::at`]): the grid is
+    /// The regions of `frame`'s cells (at the cells' centres), looked up on demand ([`RegionLookup::at`]): the grid is
     /// axis-aligned with the frame, so a cell's region is a column index per map column and a
     /// row index per map row (as [`Self::at`] computes them), found once here.
     pub fn lookup(&self, frame: MapFrame) -> RegionLookup<'_> {
@@ -156,17 +150,17 @@ mod tests {
         assert_eq!(grid.at(house.footprint.x0 - 5.0, house.footprint.z0), -1);
         // a map frame over the house reads the same regions at its cells' centres
         let frame = MapFrame { center_x: 0.5 * (house.footprint.x0 + house.footprint.x1), center_z: 0.5 * (house.footprint.z0 + house.footprint.z1), size: 400, cell: 0.05 };
-        let raster = grid.raster(frame);
+        let lookup = grid.lookup(frame);
         for room in &house.rooms {
             let (cx, cz) = (0.5 * (room.rect.x0 + room.rect.x1), 0.5 * (room.rect.z0 + room.rect.z1));
-            assert_eq!(raster[frame.cell_of(cx, cz).unwrap() as usize], room.region as i16);
+            assert_eq!(lookup.at(frame.cell_of(cx, cz).unwrap() as usize), room.region as i16);
         }
     }
 
-    /// The raster's per-axis gather equals [`RegionGrid::at`] at every cell centre, for frames
-    /// off the grid's alignment, coarser and finer than it, and partly off the house.
+    /// The per-axis lookup equals [`RegionGrid::at`] at every cell centre, for frames off the
+    /// grid's alignment, coarser and finer than it, and partly off the house.
     #[test]
-    fn the_raster_equals_the_region_at_every_cell_centre() {
+    fn the_lookup_equals_the_region_at_every_cell_centre() {
         let mut region = vec![-1i16; 30 * 20];
         for (i, r) in region.iter_mut().enumerate() {
             if i % 7 != 0 {
@@ -176,10 +170,10 @@ mod tests {
         let grid = RegionGrid { origin: [-1.3, 2.1], size: 0.1, dims: [30, 20], region };
         for (cx, cz, size, cell) in [(0.2, 3.0, 64, 0.05), (-0.9, 2.2, 17, 0.13), (1.7, 4.9, 40, 0.1), (0.0, 0.0, 9, 0.5)] {
             let frame = MapFrame { center_x: cx, center_z: cz, size, cell };
-            let raster = grid.raster(frame);
-            for (i, &r) in raster.iter().enumerate() {
+            let lookup = grid.lookup(frame);
+            for i in 0..size * size {
                 let (x, z) = frame.center(i as u32);
-                assert_eq!(r, grid.at(x, z), "frame {frame:?} cell {i}");
+                assert_eq!(lookup.at(i), grid.at(x, z), "frame {frame:?} cell {i}");
             }
         }
     }

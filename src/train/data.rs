@@ -641,7 +641,8 @@ mod tests {
         let m = frame.size;
         let half = m as f32 / 2.0 * frame.cell;
         let grid = RegionGrid { origin: [frame.center_x - half, frame.center_z - half], size: frame.cell, dims: [m, m], region: (0..m * m).map(region).collect() };
-        assert_eq!(grid.raster(frame), grid.region, "one grid column per map cell");
+        let lookup = grid.lookup(frame);
+        assert_eq!((0..m * m).map(|c| lookup.at(c)).collect::<Vec<_>>(), grid.region, "one grid column per map cell");
         grid
     }
 
