@@ -34,20 +34,46 @@ impl Warp {
         inside(x) && inside(y)
     }
 
-    /// Source (row, col) in map pixels of the centre of output pixel (r, c).
+    /// Source (row, col) in map pixels of the centre of output pixel (r, c). For a loop over the
+    /// crop, take [`Self::sources`] once instead.
     #[inline]
     pub fn source(&self, r: usize, c: usize) -> (f32, f32) {
-        let h = self.crop as f32 / 2.0;
-        let mut y = (r as f32 + 0.5 - h) * self.scale;
-        let mut x = (c as f32 + 0.5 - h) * self.scale;
+        self.sources().at(r, c)
+    }
+
+    /// [`Self::source`] with the rotation's sine and cosine taken once.
+    pub fn sources(&self) -> Sources {
+        let (sin, cos) = self.angle.sin_cos();
+        Sources { half: self.crop as f32 / 2.0, scale: self.scale, flip_h: self.flip_h, flip_v: self.flip_v, sin, cos, center: self.center }
+    }
+}
+
+/// A [`Warp`]'s output pixel → source coordinates map with its trigonometry done
+/// ([`Warp::sources`]); the same arithmetic as [`Warp::source`], so the same coordinates to the bit.
+#[derive(Debug, Clone, Copy)]
+pub struct Sources {
+    half: f32,
+    scale: f32,
+    flip_h: bool,
+    flip_v: bool,
+    sin: f32,
+    cos: f32,
+    center: (f32, f32),
+}
+
+impl Sources {
+    /// Source (row, col) in map pixels of the centre of output pixel (r, c).
+    #[inline]
+    pub fn at(&self, r: usize, c: usize) -> (f32, f32) {
+        let mut y = (r as f32 + 0.5 - self.half) * self.scale;
+        let mut x = (c as f32 + 0.5 - self.half) * self.scale;
         if self.flip_h {
             x = -x;
         }
         if self.flip_v {
             y = -y;
         }
-        let (s, co) = self.angle.sin_cos();
-        let (xr, yr) = (co * x - s * y, s * x + co * y);
+        let (xr, yr) = (self.cos * x - self.sin * y, self.sin * x + self.cos * y);
         (self.center.0 + yr - 0.5, self.center.1 + xr - 0.5)
     }
 }
@@ -87,9 +113,10 @@ pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)
     let mut planes = vec![0f32; 2 * plane];
     let mut entries = Vec::with_capacity(plane);
     let mut acc: Vec<(u16, f32)> = Vec::with_capacity(8);
+    let sources = w.sources();
     for r in 0..c {
         for col in 0..c {
-            let (sy, sx) = w.source(r, col);
+            let (sy, sx) = sources.at(r, col);
             let (y0, x0) = (sy.floor(), sx.floor());
             let (fy, fx) = (sy - y0, sx - x0);
             let p = r * c + col;
@@ -126,9 +153,10 @@ pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
 pub fn warp_nearest_by<T: Copy + Default>(m: usize, w: &Warp, value: impl Fn(usize) -> T) -> Vec<T> {
     let c = w.crop;
     let mut out = vec![T::default(); c * c];
+    let sources = w.sources();
     for r in 0..c {
         for col in 0..c {
-            let (sy, sx) = w.source(r, col);
+            let (sy, sx) = sources.at(r, col);
             let (yy, xx) = ((sy + 0.5).floor() as i64, (sx + 0.5).floor() as i64);
             if yy >= 0 && xx >= 0 && yy < m as i64 && xx < m as i64 {
                 out[r * c + col] = value(yy as usize * m + xx as usize);
@@ -136,4 +164,48 @@ pub fn warp_nearest_by<T: Copy + Default>(m: usize, w: &Warp, value: impl Fn(usi
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The per-pixel formula [`Sources`] hoists the trigonometry out of, as it was written.
+    fn reference_source(w: &Warp, r: usize, c: usize) -> (f32, f32) {
+        let h = w.crop as f32 / 2.0;
+        let mut y = (r as f32 + 0.5 - h) * w.scale;
+        let mut x = (c as f32 + 0.5 - h) * w.scale;
+        if w.flip_h {
+            x = -x;
+        }
+        if w.flip_v {
+            y = -y;
+        }
+        let (s, co) = w.angle.sin_cos();
+        let (xr, yr) = (co * x - s * y, s * x + co * y);
+        (w.center.0 + yr - 0.5, w.center.1 + xr - 0.5)
+    }
+
+    #[test]
+    fn sources_equal_the_per_pixel_formula_to_the_bit() {
+        for (i, angle) in [0.0f32, 0.3, std::f32::consts::FRAC_PI_2, -2.7].into_iter().enumerate() {
+            let w = Warp { crop: 33, center: (40.25, 17.5), angle, flip_h: i & 1 == 1, flip_v: i & 2 == 2, scale: [1.0, 2.0][i % 2] };
+            let sources = w.sources();
+            for r in 0..w.crop {
+                for c in 0..w.crop {
+                    let (a, b) = (sources.at(r, c), reference_source(&w, r, c));
+                    assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()), "warp {w:?} pixel ({r}, {c})");
+                    assert_eq!(w.source(r, c), a);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_plain_crop_reads_the_pixels_around_its_centre_and_covers_them() {
+        let w = Warp { crop: 8, center: (20.0, 30.0), angle: 0.0, flip_h: false, flip_v: false, scale: 1.0 };
+        assert_eq!(w.source(0, 0), (16.0, 26.0));
+        assert_eq!(w.source(7, 3), (23.0, 29.0));
+        assert!(w.covers(16, 26) && w.covers(23, 33) && !w.covers(15, 26) && !w.covers(24, 30));
+    }
 }

@@ -245,10 +245,10 @@ fn ap_window((cell, size): (f32, usize), metres: Option<f32>, largest: usize) ->
 /// The held-out scenes (the dataset's `job.split`, or the Habitat episode file's scenes) with
 /// the episode set when Habitat episodes are used; a scene that fails is reported and skipped
 /// (its reason in the third value).
-/// With `job.room_oracle`, also the room types of the procedural houses among them ([`rooms`]).
+/// With `job.room_oracle`, also the room layouts of the procedural houses among them ([`rooms`]).
 #[allow(clippy::type_complexity)]
-fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>, RoomTypes)> {
-    let mut room_types = RoomTypes::new();
+fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>, RoomLayouts)> {
+    let mut room_layouts = RoomLayouts::new();
     let (mut scenes, mut skipped, habitat) = match &job.habitat {
         Some((file, dir)) => {
             let (set, loaded, sk) = habitat_scenes(file, dir, vocab)?;
@@ -259,16 +259,16 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
     for s in ds.manifest.scenes.iter().filter(|s| habitat.is_none() && s.split == job.split && s.status == "ok") {
         // sources are recorded relative to the dataset folder when they lie inside it
         let loaded = ds.load_scene(s, vocab).and_then(|(src, sc)| {
-            let types = match src.glb.parent() {
-                Some(dir) if job.room_oracle => rooms::read_room_types(dir)?,
+            let layout = match src.glb.parent() {
+                Some(dir) if job.room_oracle => rooms::read_room_layout(dir)?,
                 _ => None,
             };
-            Ok((sc, types))
+            Ok((sc, layout))
         });
         match loaded {
-            Ok((sc, types)) => {
-                if let Some(t) = types {
-                    room_types.insert(s.id.clone(), t);
+            Ok((sc, layout)) => {
+                if let Some(l) = layout {
+                    room_layouts.insert(s.id.clone(), l);
                 }
                 scenes.push((s.id.clone(), sc));
             }
@@ -287,11 +287,11 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
             format!("no loadable scene in split {:?} to evaluate on (skipped: {}); generate more scenes or pass --split", job.split, skipped.len()),
         ));
     }
-    Ok((scenes, habitat, skipped, room_types))
+    Ok((scenes, habitat, skipped, room_layouts))
 }
 
-/// Room type by region, by scene id.
-type RoomTypes = std::collections::HashMap<String, std::collections::HashMap<i32, String>>;
+/// Room layout (types by region, doors), by scene id.
+type RoomLayouts = std::collections::HashMap<String, scene::RoomLayout>;
 
 /// The navigation worlds (one per scene and floor) and the closed-loop episodes on them: the
 /// Habitat episodes converted (those that cannot be are added to `skipped`), or `job.episodes`
@@ -361,16 +361,17 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
-    let (scenes, habitat, mut skipped, mut room_types) = held_out_scenes(job, &ds, vocab)?;
+    let (scenes, habitat, mut skipped, mut room_layouts) = held_out_scenes(job, &ds, vocab)?;
     let mut houses = std::collections::HashMap::new();
     for (id, sc) in scenes.iter().filter(|_| job.room_oracle) {
-        let Some(types) = room_types.remove(id) else {
+        let Some(layout) = room_layouts.remove(id) else {
             return Err(Error::Config(format!(
                 "--room-oracle: scene {id} has no <id>.layout.json (room types); the room oracles need procedural houses (ovexp-data synth / generate)"
             )));
         };
-        houses.insert(id.clone(), rooms::House::new(sc, types));
+        houses.insert(id.clone(), rooms::House::new(sc, layout));
     }
+    let door_stats = if job.room_oracle { rooms::DoorStats::from_generator(rooms::DOOR_STATS_HOUSES, rooms::DOOR_STATS_SEED) } else { Default::default() };
     let categories = ds.manifest.vocab.categories.len();
     let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
     let truth = offline::Truth::new(&scenes, &job.nav);
@@ -433,11 +434,11 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         results.extend(oracle_nav);
     }
     if job.room_oracle {
-        for knowledge in [rooms::RoomKnowledge::All, rooms::RoomKnowledge::Entered] {
-            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &e.goal_name, &houses[&w.id], knowledge);
+        for knowledge in rooms::RoomKnowledge::EVERY {
+            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &door_stats, &e.goal_name, &houses[&w.id], knowledge);
             let res = run_nav(&GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
             n_episodes += res.len();
-            let off = score_offline(offline::Method::Rooms { prior: &prior, houses: &houses, knowledge })?;
+            let off = score_offline(offline::Method::Rooms { prior: &prior, doors: &door_stats, houses: &houses, knowledge })?;
             summarise(&mut rows, knowledge.method_name(), None, &res, &off);
             results.extend(res);
         }

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::nav::{GoalClass, NavConfig, goal_cells};
 use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
 use super::prior::CooccurrencePrior;
-use super::rooms::{House, RoomKnowledge, goal_input};
+use super::rooms::{DoorStats, House, RoomKnowledge, goal_input};
 use super::stats::{self, Interval};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
@@ -259,6 +259,7 @@ pub enum Method<'a> {
     /// A room oracle ([`super::rooms`]) with what it knows of each house (by scene id).
     Rooms {
         prior: &'a CooccurrencePrior,
+        doors: &'a DoorStats,
         houses: &'a HashMap<String, House>,
         knowledge: RoomKnowledge,
     },
@@ -294,12 +295,12 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 let cp = coarse_probabilities(&p, m, grid.side);
                 (select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, lambda), None)
             }
-            Method::Rooms { prior, houses, knowledge } => {
+            Method::Rooms { prior, doors, houses, knowledge } => {
                 let scene = &ds.manifest.episodes[case.sample.episode].scene;
                 let Some(house) = houses.get(scene) else {
                     return Err(crate::Error::Config(format!("the room oracle has no room types for scene {scene}: it needs procedural houses (their <id>.layout.json)")));
                 };
-                let goal = goal_input(prior, &case.goal_name, house, *knowledge)?;
+                let goal = goal_input(prior, doors, &case.goal_name, house, *knowledge)?;
                 long_term_goal(&GoalPolicy::Rooms(*knowledge), input, &grid, agent, &goal, lambda, &mut rng)
             }
             Method::Policy(policy) => {

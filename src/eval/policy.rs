@@ -59,13 +59,14 @@ pub fn view_warp(base: Warp, v: usize) -> Warp {
 
 /// Adds `weight ×` the crop-grid values `p` (`[crop, crop]`, as read through `warp`) to the map
 /// cells they were read from (`out`, `size × size`): each output pixel covers a `scale × scale`
-/// block of map cells, found through [`Warp::source`], so any view lands back in the map's frame.
+/// block of map cells, found through [`Warp::sources`], so any view lands back in the map's frame.
 pub fn scatter_view(p: &[f32], warp: &Warp, size: usize, weight: f32, out: &mut [f32]) {
     let s = warp.scale as usize;
     let half = (warp.scale - 1.0) / 2.0;
+    let sources = warp.sources();
     for r in 0..warp.crop {
         for c in 0..warp.crop {
-            let (y, x) = warp.source(r, c);
+            let (y, x) = sources.at(r, c);
             let (br, bc) = ((y - half).round(), (x - half).round());
             if br < 0.0 || bc < 0.0 || br as usize >= size || bc as usize >= size {
                 continue;

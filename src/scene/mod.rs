@@ -16,7 +16,7 @@ pub mod source;
 pub mod voxel;
 
 pub use glb::{LabeledMesh, read_glb};
-pub use regions::{RegionGrid, RegionLookup};
+pub use regions::{RegionGrid, RegionLookup, RoomLayout};
 pub use semantic_txt::{SemanticEntry, SemanticTable};
 pub use source::{SceneSource, discover};
 pub use voxel::{EMPTY, VoxelGrid, VoxelizeReport, voxelize};

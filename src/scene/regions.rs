@@ -102,9 +102,17 @@ impl RegionLookup<'_> {
     }
 }
 
-/// Room type of every region of a procedural house, from the `*.layout.json` in `scene_dir`
-/// (`None` when the folder has none: a real HM3DSem scene has no room types).
-pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>> {
+/// What a procedural house's `*.layout.json` says about its rooms: the type of every region and
+/// the doors, each joining two regions.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RoomLayout {
+    pub types: HashMap<i32, String>,
+    pub doors: Vec<[i32; 2]>,
+}
+
+/// The room layout of the procedural house in `scene_dir` (`None` when the folder has no
+/// `*.layout.json`: a real HM3DSem scene has no room types).
+pub fn read_room_layout(scene_dir: &Path) -> Result<Option<RoomLayout>> {
     let entries = std::fs::read_dir(scene_dir).map_err(|e| Error::io(scene_dir, e))?;
     let Some(path) = entries.filter_map(|e| e.ok().map(|e| e.path())).find(|p| p.to_string_lossy().ends_with(".layout.json")) else {
         return Ok(None);
@@ -115,12 +123,23 @@ pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>>
         room_type: String,
     }
     #[derive(serde::Deserialize)]
+    struct Door {
+        rooms: [i32; 2],
+    }
+    #[derive(serde::Deserialize)]
     struct Layout {
         rooms: Vec<Room>,
+        #[serde(default)]
+        doors: Vec<Door>,
     }
-    let layout: Layout =
-        serde_json::from_str(&crate::io::read_text(&path)?).map_err(|e| Error::format(&path, format!("not a house layout (rooms with region and room_type): {e}")))?;
-    Ok(Some(layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect()))
+    let layout: Layout = serde_json::from_str(&crate::io::read_text(&path)?)
+        .map_err(|e| Error::format(&path, format!("not a house layout (rooms with region and room_type, doors with two rooms): {e}")))?;
+    Ok(Some(RoomLayout { types: layout.rooms.into_iter().map(|r| (r.region, r.room_type)).collect(), doors: layout.doors.into_iter().map(|d| d.rooms).collect() }))
+}
+
+/// Room type of every region of a procedural house ([`read_room_layout`] without the doors).
+pub fn read_room_types(scene_dir: &Path) -> Result<Option<HashMap<i32, String>>> {
+    Ok(read_room_layout(scene_dir)?.map(|l| l.types))
 }
 
 #[cfg(test)]

@@ -144,11 +144,23 @@ pub fn generate(seed: u64, index: usize, vocab: &Vocabulary) -> House {
     generate_sized(seed, index, vocab, None)
 }
 
-/// [`generate`] with an optional forced room count.
-pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<HouseSize>) -> House {
+/// The floor plan of house `index` of the set made with `seed` (the rooms, their types and
+/// doors of [`generate`]'s house, without its geometry and furniture).
+pub fn plan_of(seed: u64, index: usize) -> Plan {
+    planned(seed, index, None).1
+}
+
+/// The house's random stream after its plan was drawn, and the plan.
+fn planned(seed: u64, index: usize, size: Option<HouseSize>) -> (ChaCha8Rng, Plan) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64));
     let mix = plan::sample_mix(&mut rng, size.map(|s| s.rooms));
     let plan = make_plan(&mut rng, &mix);
+    (rng, plan)
+}
+
+/// [`generate`] with an optional forced room count.
+pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<HouseSize>) -> House {
+    let (mut rng, plan) = planned(seed, index, size);
     let wall_height = rng.random_range(2.5..3.0f32);
     let types = plan.types.clone();
     let id = house_id(seed, index);

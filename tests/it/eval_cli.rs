@@ -325,7 +325,7 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
-/// `--room-oracle` adds both room oracles, offline on the same cases as FBE and in closed loop on
+/// `--room-oracle` adds the three room oracles, offline on the same cases as FBE and in closed loop on
 /// the same episodes; knowing every room's type never ranks the goal's cells worse than chance;
 /// a held-out scene without a layout (no room types) is a clear error before anything runs.
 #[test]
@@ -342,7 +342,7 @@ fn room_oracles_score_on_the_same_cases_and_need_house_layouts() {
     let row = |m: &str, split: &str| rows.iter().find(|r| r["method"] == m && r["split"] == split).unwrap_or_else(|| panic!("no {m} {split} row"));
     for split in ["seen", "unseen"] {
         let fbe = row("fbe", split);
-        for m in ["room_oracle_all", "room_oracle_entered"] {
+        for m in ["room_oracle_all", "room_oracle_entered", "room_oracle_doors"] {
             let mine = row(m, split);
             assert_eq!(mine["offline"]["cases"], fbe["offline"]["cases"], "{mine}");
             assert!(mine["offline"]["hit_rate_vs_fbe"].is_object(), "paired with FBE: {mine}");
