@@ -234,7 +234,15 @@ mod tests {
     fn three_rooms_in_a_row() -> (House, CategoricalMap) {
         let m = 48;
         let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.25 };
-        let region = |x: f32| if x < -2.0 { 0 } else if x < 2.0 { 1 } else { 2 };
+        let region = |x: f32| {
+            if x < -2.0 {
+                0
+            } else if x < 2.0 {
+                1
+            } else {
+                2
+            }
+        };
         let mut columns = Vec::new();
         for r in 0..m {
             for c in 0..m {

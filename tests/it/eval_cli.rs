@@ -68,7 +68,23 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     assert!(tta.iter().zip(&prob).all(|(a, b)| (*a > 0.0) == (*b > 0.0) && (0.0..=1.0).contains(a)));
     assert!(tta.iter().zip(&prob).any(|(a, b)| (a - b).abs() > 1e-6), "eight views gave the plain prediction");
     let out = dir.path().join("eval-tta");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--tta", "4", "--skip-baselines", "--out", out.to_str().unwrap()]);
+    let o = eval(&[
+        "checkpoints",
+        run.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--offline-cases",
+        "3",
+        "--renders",
+        "0",
+        "--max-steps",
+        "40",
+        "--tta",
+        "4",
+        "--skip-baselines",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!(rep["tta_views"], 4);
@@ -82,7 +98,23 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--tta 3"), "{}", String::from_utf8_lossy(&o.stderr));
     // --goal-every sets how often every policy re-plans; 0 is refused
     let every = dir.path().join("eval-every");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "0", "--renders", "0", "--max-steps", "40", "--skip-baselines", "--goal-every", "3", "--out", every.to_str().unwrap()]);
+    let o = eval(&[
+        "checkpoints",
+        run.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--offline-cases",
+        "0",
+        "--renders",
+        "0",
+        "--max-steps",
+        "40",
+        "--skip-baselines",
+        "--goal-every",
+        "3",
+        "--out",
+        every.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(every.join("eval.json")).unwrap()).unwrap();
     assert_eq!(rep["nav_config"]["explore"]["goal_every"], 3);
