@@ -19,19 +19,9 @@ pub struct Warp {
 
 impl Warp {
     /// Whether source pixel (row, col) lands inside the crop (the inverse of [`Self::source`]).
+    /// For a test over many pixels, take [`Self::sources`] once instead.
     pub fn covers(&self, row: usize, col: usize) -> bool {
-        let h = self.crop as f32 / 2.0;
-        let (yr, xr) = ((row as f32 + 0.5 - self.center.0) / self.scale, (col as f32 + 0.5 - self.center.1) / self.scale);
-        let (s, co) = self.angle.sin_cos();
-        let (mut x, mut y) = (co * xr + s * yr, -s * xr + co * yr);
-        if self.flip_h {
-            x = -x;
-        }
-        if self.flip_v {
-            y = -y;
-        }
-        let inside = |v: f32| (0.0..self.crop as f32).contains(&(v + h));
-        inside(x) && inside(y)
+        self.sources().covers(row, col)
     }
 
     /// Source (row, col) in map pixels of the centre of output pixel (r, c). For a loop over the
@@ -44,14 +34,16 @@ impl Warp {
     /// [`Self::source`] with the rotation's sine and cosine taken once.
     pub fn sources(&self) -> Sources {
         let (sin, cos) = self.angle.sin_cos();
-        Sources { half: self.crop as f32 / 2.0, scale: self.scale, flip_h: self.flip_h, flip_v: self.flip_v, sin, cos, center: self.center }
+        Sources { side: self.crop as f32, half: self.crop as f32 / 2.0, scale: self.scale, flip_h: self.flip_h, flip_v: self.flip_v, sin, cos, center: self.center }
     }
 }
 
-/// A [`Warp`]'s output pixel → source coordinates map with its trigonometry done
-/// ([`Warp::sources`]); the same arithmetic as [`Warp::source`], so the same coordinates to the bit.
+/// A [`Warp`]'s output pixel ↔ source pixel maps with their trigonometry done
+/// ([`Warp::sources`]); the same arithmetic as [`Warp::source`] and [`Warp::covers`] took per
+/// call, so the same results to the bit.
 #[derive(Debug, Clone, Copy)]
 pub struct Sources {
+    side: f32,
     half: f32,
     scale: f32,
     flip_h: bool,
@@ -75,6 +67,21 @@ impl Sources {
         }
         let (xr, yr) = (self.cos * x - self.sin * y, self.sin * x + self.cos * y);
         (self.center.0 + yr - 0.5, self.center.1 + xr - 0.5)
+    }
+
+    /// Whether source pixel (row, col) lands inside the crop (the inverse of [`Self::at`]).
+    #[inline]
+    pub fn covers(&self, row: usize, col: usize) -> bool {
+        let (yr, xr) = ((row as f32 + 0.5 - self.center.0) / self.scale, (col as f32 + 0.5 - self.center.1) / self.scale);
+        let (mut x, mut y) = (self.cos * xr + self.sin * yr, -self.sin * xr + self.cos * yr);
+        if self.flip_h {
+            x = -x;
+        }
+        if self.flip_v {
+            y = -y;
+        }
+        let inside = |v: f32| (0.0..self.side).contains(&(v + self.half));
+        inside(x) && inside(y)
     }
 }
 
@@ -186,8 +193,24 @@ mod tests {
         (w.center.0 + yr - 0.5, w.center.1 + xr - 0.5)
     }
 
+    /// The per-pixel inverse [`Sources::covers`] hoists the trigonometry out of, as it was written.
+    fn reference_covers(w: &Warp, row: usize, col: usize) -> bool {
+        let h = w.crop as f32 / 2.0;
+        let (yr, xr) = ((row as f32 + 0.5 - w.center.0) / w.scale, (col as f32 + 0.5 - w.center.1) / w.scale);
+        let (s, co) = w.angle.sin_cos();
+        let (mut x, mut y) = (co * xr + s * yr, -s * xr + co * yr);
+        if w.flip_h {
+            x = -x;
+        }
+        if w.flip_v {
+            y = -y;
+        }
+        let inside = |v: f32| (0.0..w.crop as f32).contains(&(v + h));
+        inside(x) && inside(y)
+    }
+
     #[test]
-    fn sources_equal_the_per_pixel_formula_to_the_bit() {
+    fn sources_and_covers_equal_the_per_pixel_formulas_to_the_bit() {
         for (i, angle) in [0.0f32, 0.3, std::f32::consts::FRAC_PI_2, -2.7].into_iter().enumerate() {
             let w = Warp { crop: 33, center: (40.25, 17.5), angle, flip_h: i & 1 == 1, flip_v: i & 2 == 2, scale: [1.0, 2.0][i % 2] };
             let sources = w.sources();
@@ -196,6 +219,13 @@ mod tests {
                     let (a, b) = (sources.at(r, c), reference_source(&w, r, c));
                     assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()), "warp {w:?} pixel ({r}, {c})");
                     assert_eq!(w.source(r, c), a);
+                }
+            }
+            // the inverse, over source pixels around and beyond the crop (it spans up to 66 pixels)
+            for row in 0..90 {
+                for col in 0..70 {
+                    assert_eq!(sources.covers(row, col), reference_covers(&w, row, col), "warp {w:?} source pixel ({row}, {col})");
+                    assert_eq!(w.covers(row, col), sources.covers(row, col));
                 }
             }
         }

@@ -295,7 +295,8 @@ pub fn prepare(maps: &EpisodeMaps, s: SampleRef, model: &ModelConfig, data: &Dat
     let warp = Warp::sample_strided(rng, m, crop, stride, anchor, aug);
     // Goal: a category (not excluded) present in the target inside the crop where the input is
     // unexplored (federated: one goal per sample among the categories its target holds).
-    let in_crop = |c: u32| warp.covers(c as usize / m, c as usize % m);
+    let sources = warp.sources();
+    let in_crop = |c: u32| sources.covers(c as usize / m, c as usize % m);
     let mut present: Vec<u16> = source
         .semantic
         .iter()
