@@ -1,16 +1,22 @@
 #!/usr/bin/env python3
 """Pools closed-loop results of one policy over several `ovexp-eval checkpoints` runs (different
 house sets) and prints its SPL against FBE's on the pooled paired episodes, with 95 % bootstrap
-intervals over episodes (the same paired statistics as eval.json's rows).
+intervals (the same paired statistics as eval.json's rows).
 
     python scripts/pool_eval.py EVAL_DIR:POLICY [EVAL_DIR:POLICY ...] [--versus EVAL_DIR:POLICY ...]
-                                [--samples 2000] [--seed 0]
+                                [--unit scene|episode] [--samples 2000] [--seed 0]
 
 POLICY is the `policy` of the episodes in EVAL_DIR/eval.json (`fbe`, `ground_truth`,
 `cooccurrence`, `epoch-002`, `run/epoch-002`, ...). Every episode is paired with FBE's in the
 same file, or with `--versus`: one EVAL_DIR:POLICY per run, in the same order, whose episodes
 (the same scene, episode and split) are the baseline instead (two checkpoints scored by separate
-commands on the same house set, whose episodes are identical). Standard library only.
+commands on the same house set, whose episodes are identical).
+
+`--unit scene` (the default) is the cluster bootstrap of eval.json (`intervals.episodes`):
+resample the scenes (houses, keyed by run and scene id) with replacement, then the paired
+episodes within each drawn scene with replacement. `--unit episode` resamples the episodes as if
+independent — the intervals ovexp printed before 2026-12-22, too narrow when episodes of a house
+share its difficulty; kept for comparison. Standard library only.
 """
 import argparse, json, random, sys
 
@@ -28,10 +34,35 @@ def episodes(spec):
     return mine
 
 
+def clusters(pairs, unit):
+    """The pairs grouped into resampling clusters: by (run, scene), or one cluster per pair."""
+    if unit == "episode":
+        return [[p] for _, p in pairs]
+    groups = {}
+    for key, p in pairs:
+        groups.setdefault(key, []).append(p)
+    return list(groups.values())
+
+
+def resample(groups, rng):
+    """Scenes with replacement, then the episodes of each drawn scene with replacement."""
+    out = []
+    for _ in groups:
+        g = groups[rng.randrange(len(groups))]
+        out.extend(g[rng.randrange(len(g))] for _ in g)
+    return out
+
+
+def stat(ps):
+    m, f = sum(p[0] for p in ps) / len(ps), sum(p[1] for p in ps) / len(ps)
+    return m - f, (m / f if f > 0 else None)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="EVAL_DIR:POLICY")
     ap.add_argument("--versus", nargs="+", help="EVAL_DIR:POLICY per run: the baseline instead of FBE")
+    ap.add_argument("--unit", choices=["scene", "episode"], default="scene", help="what the bootstrap resamples (default: scenes, then episodes)")
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
@@ -43,20 +74,23 @@ def main():
         base = episodes(a.versus[i]) if a.versus else episodes(spec.rpartition(":")[0] + ":fbe")
         for k, spl in mine.items():
             if k in base:
-                pairs.setdefault(k[2], []).append((spl, base[k]))
+                pairs.setdefault(k[2], []).append(((i, k[0]), (spl, base[k])))
     against = "baseline" if a.versus else "FBE"
     rng = random.Random(a.seed)
-
-    def stat(ps):
-        m, f = sum(p[0] for p in ps) / len(ps), sum(p[1] for p in ps) / len(ps)
-        return m - f, m / f if f > 0 else float("nan")
-
+    lo, hi = int(0.025 * a.samples), int(0.975 * a.samples) - 1
     for split, ps in sorted(pairs.items()):
-        d, r = stat(ps)
-        boot = [stat([ps[rng.randrange(len(ps))] for _ in ps]) for _ in range(a.samples)]
-        lo, hi = int(0.025 * a.samples), int(0.975 * a.samples) - 1
-        ds, rs = sorted(b[0] for b in boot), sorted(b[1] for b in boot)
-        print(f"{split:7s} episodes {len(ps):4d}  SPL/{against} {r:.2f} [{rs[lo]:.2f}, {rs[hi]:.2f}]  ΔSPL {d:+.3f} [{ds[lo]:+.3f}, {ds[hi]:+.3f}]")
+        groups = clusters(ps, a.unit)
+        d, r = stat([p for _, p in ps])
+        boot = [stat(resample(groups, rng)) for _ in range(a.samples)]
+        ds = sorted(b[0] for b in boot)
+        rs = sorted(b[1] for b in boot if b[1] is not None)
+        zero = a.samples - len(rs)
+        if r is None or not rs:
+            ratio = f"SPL/{against} – ({against}'s SPL is 0: undefined)"
+        else:
+            rlo, rhi = rs[int(0.025 * len(rs))], rs[max(int(0.975 * len(rs)) - 1, 0)]
+            ratio = f"SPL/{against} {r:.2f} [{rlo:.2f}, {rhi:.2f}]" + (f" ({zero} of {a.samples} resamples ÷0, left out)" if zero else "")
+        print(f"{split:7s} episodes {len(ps):4d} in {len({k for k, _ in ps}):3d} scenes ({a.unit} bootstrap)  {ratio}  ΔSPL {d:+.3f} [{ds[lo]:+.3f}, {ds[hi]:+.3f}]")
 
 
 if __name__ == "__main__":

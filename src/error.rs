@@ -19,6 +19,10 @@ pub enum Error {
     /// A configuration or argument value is invalid.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A computation went wrong at run time on valid input (e.g. a model produced NaN); the
+    /// message names what failed and where.
+    #[error("{0}")]
+    Runtime(String),
 }
 
 /// Library result type.

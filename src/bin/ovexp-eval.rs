@@ -244,6 +244,19 @@ fn main() -> ExitCode {
             };
             match ovexp::eval::run_checkpoints(&job, &vocab) {
                 Ok(report) => {
+                    if report.held_out {
+                        println!("scenes: {} of split {} of {}, held out from every checkpoint's training", report.scenes.len(), report.split, report.dataset);
+                    } else if !report.trained_scenes_evaluated.is_empty() {
+                        println!(
+                            "scenes: {} of split {} of {} — NOT HELD OUT: the checkpoints trained on {} of them",
+                            report.scenes.len(),
+                            report.split,
+                            report.dataset,
+                            report.trained_scenes_evaluated.len()
+                        );
+                    } else {
+                        println!("scenes: {} of split {} of {} — held-out status unchecked (see the warnings)", report.scenes.len(), report.split, report.dataset);
+                    }
                     print!("{}", ovexp::eval::report::table(&report.rows));
                     println!(
                         "AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method",

@@ -31,8 +31,12 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
         /// Continue an interrupted run in --out from its last completed epoch.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "overwrite")]
         resume: bool,
+        /// Replace the run in --out (its checkpoints, config.json, metrics, curves and resume
+        /// state are removed first). Without it or --resume, an --out holding a run is refused.
+        #[arg(long)]
+        overwrite: bool,
         /// Backend: flex (CPU, default), ndarray (CPU), wgpu (GPU, needs `--features wgpu`).
         #[arg(long, default_value = "flex")]
         device: String,
@@ -67,8 +71,8 @@ enum Command {
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
     let result = match Cli::parse().command {
-        Command::Fit { config, data, out, max_steps, threads, resume, device, vocab } => {
-            load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, resume, device, &v))
+        Command::Fit { config, data, out, max_steps, threads, resume, overwrite, device, vocab } => {
+            load_vocab(&vocab).and_then(|v| run(config, data, out, max_steps, threads, (resume, overwrite), device, &v))
         }
         Command::Export { config, data, out, steps, threads, vocab } => load_vocab(&vocab).and_then(|v| export(config, data, out, steps, threads, &v)),
     };
@@ -124,12 +128,12 @@ fn run(
     out: PathBuf,
     max_steps: Option<usize>,
     threads: Option<usize>,
-    resume: bool,
+    (resume, overwrite): (bool, bool),
     device: String,
     vocab: &ovexp::vocab::Vocabulary,
 ) -> anyhow::Result<()> {
     let cfg = setup(&config, data, threads)?;
-    let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, device };
+    let job = ovexp::train::FitJob { config: cfg, out: out.clone(), max_steps, progress: true, resume, overwrite, device };
     let r = ovexp::train::fit(&job, vocab)?;
     eprintln!(
         "fit: {} steps, {} samples in {:.1} s ({:.2} samples/s), loss {:.4} → {:.4}, best val {} → {}",

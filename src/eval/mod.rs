@@ -21,7 +21,6 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::mapping::MapConfig;
 use crate::scene::{self, LoadOptions};
 use crate::store::Dataset;
 use crate::vocab::Vocabulary;
@@ -120,6 +119,19 @@ fn convert_episode(world: &mut NavWorld, e: &episodes::ObjectNavEpisode, id: u32
 pub struct EvalReport {
     pub checkpoints: Vec<String>,
     pub dataset: String,
+    /// The dataset's scene split evaluated (`val`, `train`), or `habitat` for a Habitat
+    /// episode file's scenes.
+    pub split: String,
+    /// Whether every evaluated scene is known to be held out from every checkpoint's training
+    /// (false when some were trained on, with `--split train`, or when a checkpoint does not
+    /// record its scenes).
+    pub held_out: bool,
+    /// The evaluated scenes that some checkpoint trained on (only with `--split train`).
+    pub trained_scenes_evaluated: Vec<String>,
+    /// What the evaluation could not check or found different (also printed).
+    pub warnings: Vec<String>,
+    /// How the intervals were computed.
+    pub intervals: Intervals,
     pub scenes: Vec<String>,
     pub skipped_scenes: Vec<String>,
     pub episodes: Vec<NavEpisode>,
@@ -134,6 +146,23 @@ pub struct EvalReport {
     pub ap_window_m: f32,
     pub episodes_per_second: f64,
     pub threads: usize,
+}
+
+/// The resampling of every interval in `eval.json` ([`stats`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct Intervals {
+    pub level: f64,
+    pub resamples: usize,
+    /// The unit resampled for closed-loop metrics.
+    pub episodes: &'static str,
+    /// The unit resampled for offline metrics.
+    pub offline_cases: &'static str,
+}
+
+impl Default for Intervals {
+    fn default() -> Self {
+        Intervals { level: stats::LEVEL, resamples: stats::RESAMPLES, episodes: stats::EPISODE_UNIT, offline_cases: stats::CASE_UNIT }
+    }
 }
 
 /// The row name of checkpoint `i`: its file stem (`epoch-003`), or `run/epoch-003` when
@@ -192,7 +221,7 @@ type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<Vec<f32>> + Sync
 
 /// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
 /// every checkpoint's vocabulary checked against the dataset's before any episode runs.
-fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, usize)> {
+fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, Vec<policy::CheckpointInfo>)> {
     let mut checkpoints = Vec::new();
     for r in &job.runs {
         checkpoints.extend(find_checkpoints(r)?);
@@ -206,10 +235,9 @@ fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Da
         (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
     };
     let ds = Dataset::open(&data)?;
-    let mut window = 0;
+    let mut infos = Vec::new();
     for path in &checkpoints {
         let info = policy::checkpoint_info(path)?;
-        window = window.max(info.window);
         if info.categories != ds.manifest.vocab.categories {
             return Err(Error::format(
                 &info.config_path,
@@ -219,16 +247,113 @@ fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Da
                 ),
             ));
         }
+        infos.push(info);
     }
-    Ok((checkpoints, first, ds, window))
+    Ok((checkpoints, first, ds, infos))
 }
 
-/// The cell size (m) and side (cells) of the dataset's maps.
-fn map_geometry(ds: &Dataset) -> (f32, usize) {
-    let map = MapConfig::default();
-    let cell = ds.manifest.config.pointer("/map/cell").and_then(|v| v.as_f64()).map_or(map.cell, |v| v as f32);
-    let size = ds.manifest.config.pointer("/map/size").and_then(|v| v.as_u64()).map_or(map.size, |v| v as usize);
-    (cell, size)
+/// The generation config the dataset's maps were made with (its manifest's `config`).
+pub fn generation_config(ds: &Dataset) -> Result<crate::factory::GenerateConfig> {
+    serde_json::from_value(ds.manifest.config.clone())
+        .map_err(|e| Error::format(ds.root.join("manifest.json"), format!("`config` is not a generation config this build reads ({e}); regenerate the dataset with this version")))
+}
+
+/// The closed-loop settings for maps made with `generation`: its agent, camera, map and explorer
+/// (the maps the agent builds are then the maps the checkpoints trained on), with the evaluation's
+/// own settings from `eval` (steps, success rule, λ, the long-term goal interval).
+pub fn nav_for_dataset(eval: &NavConfig, generation: &crate::factory::GenerateConfig) -> NavConfig {
+    let explore = crate::plan::ExploreConfig { goal_every: eval.explore.goal_every, ..generation.explore };
+    NavConfig { agent: generation.agent, camera: generation.camera, map: generation.map, explore, ..eval.clone() }
+}
+
+/// Checks that every checkpoint can run on maps made with `generation` (dataset `manifest`): its
+/// window fits the map, and it trained on maps of the same cell size. Other differences of the
+/// map-making settings (camera, agent, mapping thresholds) are returned as warnings.
+fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], generation: &crate::factory::GenerateConfig, manifest: &Path) -> Result<Vec<String>> {
+    let mut warnings = Vec::new();
+    let map = &generation.map;
+    for (path, info) in checkpoints.iter().zip(infos) {
+        if info.window > map.size {
+            return Err(Error::format(
+                &info.config_path,
+                format!(
+                    "checkpoint {} reads a window of {} map cells (model.crop × model.input_stride), but the maps of {} are {} cells wide: evaluate on a dataset generated with --map-size ≥ {} or train with a smaller crop",
+                    path.display(),
+                    info.window,
+                    manifest.display(),
+                    map.size,
+                    info.window
+                ),
+            ));
+        }
+        let Some(trained) = &info.data_generation else {
+            warnings.push(format!(
+                "{}: no data_generation recorded (a run of an older ovexp); its maps' settings are not checked against {}",
+                info.config_path.display(),
+                manifest.display()
+            ));
+            continue;
+        };
+        let trained: crate::factory::GenerateConfig =
+            serde_json::from_value(trained.clone()).map_err(|e| Error::format(&info.config_path, format!("`data_generation` is not a generation config: {e}")))?;
+        if trained.map.cell != map.cell {
+            return Err(Error::format(
+                &info.config_path,
+                format!(
+                    "checkpoint {} trained on maps of {} m cells, but the maps of {} have {} m cells: the model's spatial scale would be wrong; evaluate on a dataset made with the same map.cell",
+                    path.display(),
+                    trained.map.cell,
+                    manifest.display(),
+                    map.cell
+                ),
+            ));
+        }
+        let differs = |what: &str, a: String, b: String| {
+            (a != b).then(|| format!("{}: trained on maps with {what} {a}, evaluated with {b} ({})", info.config_path.display(), manifest.display()))
+        };
+        let mut trained_map = trained.map;
+        trained_map.size = map.size; // the map's extent is free: the window is checked above
+        warnings.extend(differs("camera", format!("{:?}", trained.camera), format!("{:?}", generation.camera)));
+        warnings.extend(differs("agent", format!("{:?}", trained.agent), format!("{:?}", generation.agent)));
+        warnings.extend(differs("mapping", format!("{trained_map:?}"), format!("{map:?}")));
+    }
+    Ok(warnings)
+}
+
+/// Whether scene ids `a` and `b` name the same scene (`00800-TEEsavR23oF` is `TEEsavR23oF`).
+fn same_scene(a: &str, b: &str) -> bool {
+    a == b || a.ends_with(&format!("-{b}")) || b.ends_with(&format!("-{a}"))
+}
+
+/// The evaluated scenes each checkpoint trained on. Any is an error unless `allow` (an explicit
+/// `--split train`), naming the checkpoint and the scenes; checkpoints that do not record their
+/// scenes are named in the second value.
+fn check_held_out(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], evaluated: &[String], allow: bool, what: &str) -> Result<(Vec<String>, Vec<String>)> {
+    let mut trained_on = std::collections::BTreeSet::new();
+    let mut unchecked = Vec::new();
+    for (path, info) in checkpoints.iter().zip(infos) {
+        let Some(train) = &info.train_scenes else {
+            unchecked.push(path.display().to_string());
+            continue;
+        };
+        let overlap: Vec<&String> = evaluated.iter().filter(|e| train.iter().any(|t| same_scene(t, e))).collect();
+        if !overlap.is_empty() && !allow {
+            let shown: Vec<&str> = overlap.iter().take(5).map(|s| s.as_str()).collect();
+            return Err(Error::format(
+                &info.config_path,
+                format!(
+                    "checkpoint {} trained on {} of the {} scenes to evaluate ({what}): {}{}; they are not held out. Evaluate on scenes it did not train on (--split val, or another --data), or pass --split train to score training scenes on purpose (labelled as such)",
+                    path.display(),
+                    overlap.len(),
+                    evaluated.len(),
+                    shown.join(", "),
+                    if overlap.len() > shown.len() { ", …" } else { "" }
+                ),
+            ));
+        }
+        trained_on.extend(overlap.into_iter().cloned());
+    }
+    Ok((trained_on.into_iter().collect(), unchecked))
 }
 
 /// The AP window in map cells: `metres` over the map's `cell` size, else `largest` (the
@@ -355,13 +480,37 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     if !policy::TTA_VIEWS.contains(&job.tta) {
         return Err(Error::Config(format!("--tta {}: give 1 (none), 4 (the flips) or 8 (flips and quarter turns)", job.tta)));
     }
-    let (checkpoints, first, ds, largest) = open_checkpoints(job)?;
-    let geometry = map_geometry(&ds);
+    let (checkpoints, first, ds, infos) = open_checkpoints(job)?;
+    let generation = generation_config(&ds)?;
+    let manifest = ds.root.join("manifest.json");
+    let mut warnings = check_geometry(&checkpoints, &infos, &generation, &manifest)?;
+    // the agent builds its map the way the dataset's maps were made
+    let job = &CheckpointsJob { nav: nav_for_dataset(&job.nav, &generation), ..job.clone() };
+    job.nav.validate()?;
+    let geometry = (generation.map.cell, generation.map.size);
+    let largest = infos.iter().map(|i| i.window).max().unwrap_or(0);
     let window = ap_window(geometry, job.ap_window, largest)?;
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
-    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let (scenes, habitat, mut skipped, mut room_layouts) = held_out_scenes(job, &ds, vocab)?;
+    let evaluated: Vec<String> = scenes.iter().map(|s| s.0.clone()).collect();
+    let what = if job.habitat.is_some() { "the Habitat episode file's scenes".to_string() } else { format!("split {:?} of {}", job.split, manifest.display()) };
+    let on_purpose = job.split == "train";
+    let (trained_scenes_evaluated, unchecked) = check_held_out(&checkpoints, &infos, &evaluated, on_purpose, &what)?;
+    if !unchecked.is_empty() {
+        warnings.push(format!(
+            "{} checkpoints record no train_scenes (runs of an older ovexp): whether the evaluated scenes are held out is not checked ({})",
+            unchecked.len(),
+            unchecked.join(", ")
+        ));
+    }
+    if !trained_scenes_evaluated.is_empty() {
+        warnings.push(format!("NOT HELD OUT: the checkpoints trained on {} of the {} evaluated scenes (--split train)", trained_scenes_evaluated.len(), evaluated.len()));
+    }
+    for w in &warnings {
+        eprintln!("eval: warning: {w}");
+    }
+    std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let mut houses = std::collections::HashMap::new();
     for (id, sc) in scenes.iter().filter(|_| job.room_oracle) {
         let Some(layout) = room_layouts.remove(id) else {
@@ -385,7 +534,7 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
             .enumerate()
             .map(|(i, (wi, e))| {
                 let w = &worlds[*wi];
-                Ok(nav::run_episode(w, e, policy, &goal_of(w, e)?, &job.nav, job.seed, i < keep))
+                nav::run_episode(w, e, policy, &goal_of(w, e)?, &job.nav, job.seed, i < keep)
             })
             .collect()
     };
@@ -479,6 +628,11 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     let report = EvalReport {
         checkpoints: checkpoints.iter().map(|p| p.display().to_string()).collect(),
         dataset: ds.root.display().to_string(),
+        split: if job.habitat.is_some() { "habitat".into() } else { job.split.clone() },
+        held_out: trained_scenes_evaluated.is_empty() && unchecked.is_empty(),
+        trained_scenes_evaluated,
+        warnings,
+        intervals: Intervals::default(),
         scenes: scenes.iter().map(|s| s.0.clone()).collect(),
         skipped_scenes: skipped,
         episodes: episodes.iter().map(|e| e.1.clone()).collect(),

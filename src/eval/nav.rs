@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::policy::{GoalPolicy, long_term_goal};
-use super::stats::{self, Interval};
+use super::stats::{self, Design, Interval, Ratio};
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
 use crate::plan::{ExploreConfig, Explorer, Step};
 use crate::scene::Scene;
@@ -317,7 +317,10 @@ pub struct NavResult {
 
 /// Runs one episode with `policy`. `goal` is the goal embedding given to a model policy.
 /// `keep` keeps the final map, probabilities and trajectory for rendering.
-pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> NavResult {
+///
+/// # Errors
+/// When the policy's prediction cannot be ranked (NaN; [`long_term_goal`]).
+pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> crate::Result<NavResult> {
     run_episode_with(world, ep, policy, goal, cfg, seed, Recording { keep, every: 0, on_frame: &mut |_| {} })
 }
 
@@ -340,7 +343,7 @@ pub fn episode_explorer_seed(seed: u64, ep: &NavEpisode) -> u64 {
 /// [`run_episode`], calling `rec.on_frame` with the episode so far (map, trajectory, actions,
 /// probabilities, goals: as with `keep`) every `rec.every` steps — what `ovexp-eval episode`
 /// renders step by step.
-pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, rec: Recording) -> NavResult {
+pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, rec: Recording) -> crate::Result<NavResult> {
     let computed;
     let dist: &[f32] = match world.to_success.get(&ep.goal) {
         Some(d) => d,
@@ -351,7 +354,7 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
     };
     let mut run = EpisodeRun::start(world, ep, cfg, episode_explorer_seed(seed, ep));
     while run.steps < cfg.max_steps {
-        let Some((action, plan)) = run.decide(policy, goal, rec.keep) else {
+        let Some((action, plan)) = run.decide(policy, goal, rec.keep)? else {
             break;
         };
         run.steps += 1;
@@ -368,7 +371,7 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
         }
     }
     let kept = rec.keep.then(|| std::mem::take(&mut run.trace));
-    run.result(policy, dist, kept)
+    Ok(run.result(policy, dist, kept))
 }
 
 /// What an episode keeps for rendering (its map is cloned when the trace is handed out).
@@ -438,17 +441,27 @@ impl<'w> EpisodeRun<'w> {
 
     /// The next action (`None` when the agent left its map): once the goal is detected, walk
     /// to a place near it and stop there; otherwise explore with `policy`'s long-term goals.
-    fn decide(&mut self, policy: &GoalPolicy, goal: &[f32], keep: bool) -> Option<(Action, Step)> {
-        let mut plan = self.explorer.begin(&self.map, self.pose)?;
+    /// An error when the policy's prediction cannot be ranked ([`long_term_goal`]).
+    fn decide(&mut self, policy: &GoalPolicy, goal: &[f32], keep: bool) -> crate::Result<Option<(Action, Step)>> {
+        let Some(mut plan) = self.explorer.begin(&self.map, self.pose) else {
+            return Ok(None);
+        };
+        let mut failure = None;
         let action = self.towards_detected(&plan).unwrap_or_else(|| {
             let m = self.map.frame.size;
             let map = &self.map;
             let mut prob = None;
-            let (action, chose) = self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| {
-                let (g, p) = long_term_goal(policy, map, grid, agent, goal, self.cfg.lambda, rng);
-                prob = p;
-                g
-            });
+            let (action, chose) =
+                self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| match long_term_goal(policy, map, grid, agent, goal, self.cfg.lambda, rng) {
+                    Ok((g, p)) => {
+                        prob = p;
+                        g
+                    }
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                        None
+                    }
+                });
             if keep && chose {
                 self.trace.long_term_goals.extend(self.explorer.goal().map(|g| plan.grid.center(g, m)));
                 if prob.is_some() {
@@ -457,7 +470,10 @@ impl<'w> EpisodeRun<'w> {
             }
             action
         });
-        Some((self.explorer.finish(action), plan))
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        Ok(Some((self.explorer.finish(action), plan)))
     }
 
     /// Stop when the map shows the goal within the stop distance, else walk to where stopping
@@ -526,8 +542,13 @@ pub fn spl(success: bool, shortest: f64, path: f64) -> f64 {
     if success && shortest.is_finite() { shortest / path.max(shortest).max(1e-9) } else { 0.0 }
 }
 
+/// The resampling design of episodes: clustered by scene ([`stats::EPISODE_UNIT`]).
+fn scene_design(results: &[&NavResult]) -> Design {
+    Design::nested(&results.iter().map(|r| vec![r.scene.as_str()]).collect::<Vec<_>>())
+}
+
 /// Mean Success, SPL and distance to goal of a set of results, each with its 95 % bootstrap
-/// interval over episodes ([`super::stats`]), and — for a policy other than FBE — the paired
+/// interval over scenes and their episodes ([`super::stats`]), and — for a policy other than FBE — the paired
 /// difference to FBE on the same episodes.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct NavSummary {
@@ -553,8 +574,9 @@ pub struct PairedNav {
     pub episodes: usize,
     pub success_diff: Interval,
     pub spl_diff: Interval,
-    /// `mean SPL / mean SPL of FBE`, pairs resampled together.
-    pub spl_ratio: Interval,
+    /// `mean SPL / mean SPL of FBE`, pairs resampled together; undefined (with the reason)
+    /// when FBE's SPL is 0 in every episode.
+    pub spl_ratio: Ratio,
 }
 
 impl NavSummary {
@@ -563,7 +585,9 @@ impl NavSummary {
         let success: Vec<f64> = results.iter().map(|r| r.success as u8 as f64).collect();
         let spl: Vec<f64> = results.iter().map(|r| r.spl).collect();
         let dtg: Vec<f64> = results.iter().map(|r| r.distance_to_goal).collect();
-        let (success_ci, spl_ci, distance_to_goal_ci) = (stats::mean_interval(&success, 1), stats::mean_interval(&spl, 2), stats::mean_interval(&dtg, 3));
+        let design = scene_design(&results);
+        let (success_ci, spl_ci, distance_to_goal_ci) =
+            (stats::mean_interval(&success, &design, 1), stats::mean_interval(&spl, &design, 2), stats::mean_interval(&dtg, &design, 3));
         NavSummary {
             episodes: results.len(),
             success: success_ci.mean,
@@ -590,13 +614,14 @@ impl NavSummary {
         if a.is_empty() {
             return self;
         }
+        let design = scene_design(&a);
         let succ = |v: &[&NavResult]| v.iter().map(|r| r.success as u8 as f64).collect::<Vec<_>>();
         let spl = |v: &[&NavResult]| v.iter().map(|r| r.spl).collect::<Vec<_>>();
         self.vs_fbe = Some(PairedNav {
             episodes: a.len(),
-            success_diff: stats::paired_difference(&succ(&a), &succ(&b), 4),
-            spl_diff: stats::paired_difference(&spl(&a), &spl(&b), 5),
-            spl_ratio: stats::ratio_interval(&spl(&a), &spl(&b), 6),
+            success_diff: stats::paired_difference(&succ(&a), &succ(&b), &design, 4),
+            spl_diff: stats::paired_difference(&spl(&a), &spl(&b), &design, 5),
+            spl_ratio: stats::ratio_interval(&spl(&a), &spl(&b), &design, 6),
         });
         self
     }

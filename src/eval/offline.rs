@@ -17,7 +17,7 @@ use super::nav::{GoalClass, NavConfig, goal_cells};
 use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
 use super::prior::CooccurrencePrior;
 use super::rooms::{DoorStats, House, RoomKnowledge, goal_input};
-use super::stats::{self, Interval};
+use super::stats::{self, Design, Interval, Ratio};
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
 use crate::plan::{PlanGrid, select_long_term_goal};
@@ -95,7 +95,7 @@ pub struct OfflineSummary {
     pub chance_ap_ci: Option<Interval>,
     /// `mean AP / mean chance AP`, cases resampled together: "× chance".
     #[serde(default)]
-    pub ap_over_chance: Option<Interval>,
+    pub ap_over_chance: Option<Ratio>,
     #[serde(default)]
     pub bce_ci: Option<Interval>,
     /// Hit rate minus FBE's on the same cases.
@@ -114,6 +114,9 @@ pub struct OfflineSummary {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseScore {
     pub split: String,
+    /// The case's scene and episode (manifest index): the clusters its interval resamples.
+    pub scene: String,
+    pub episode: usize,
     /// The case's goal is on the input map ([`OfflineCase::in_view`]).
     pub in_view: bool,
     /// The Eq. 6 goal lies within 1 m of a goal instance.
@@ -135,16 +138,21 @@ pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String
         .into_iter()
         .map(|name| {
             let idx: Vec<usize> = (0..scores.len()).filter(|&i| scores[i].split == name).collect();
+            let design_of = |cases: &[usize]| Design::nested(&cases.iter().map(|&i| vec![scores[i].scene.clone(), scores[i].episode.to_string()]).collect::<Vec<_>>());
+            let design = design_of(&idx);
             let hits: Vec<f64> = idx.iter().map(|&i| scores[i].hit as u8 as f64).collect();
-            let hit_rate_ci = stats::mean_interval(&hits, 11);
-            let hidden: Vec<f64> = idx.iter().filter(|&&i| !scores[i].in_view).map(|&i| scores[i].hit as u8 as f64).collect();
-            let scored: Vec<[f64; 3]> = idx.iter().filter_map(|&i| scores[i].scored).collect();
+            let hit_rate_ci = stats::mean_interval(&hits, &design, 11);
+            let hidden_idx: Vec<usize> = idx.iter().copied().filter(|&i| !scores[i].in_view).collect();
+            let hidden: Vec<f64> = hidden_idx.iter().map(|&i| scores[i].hit as u8 as f64).collect();
+            let scored_idx: Vec<usize> = idx.iter().copied().filter(|&i| scores[i].scored.is_some()).collect();
+            let scored: Vec<[f64; 3]> = scored_idx.iter().filter_map(|&i| scores[i].scored).collect();
+            let scored_design = design_of(&scored_idx);
             let col = |k: usize| scored.iter().map(|v| v[k]).collect::<Vec<f64>>();
-            let some = |k: usize, seed: u64| (!scored.is_empty()).then(|| stats::mean_interval(&col(k), seed));
+            let some = |k: usize, seed: u64| (!scored.is_empty()).then(|| stats::mean_interval(&col(k), &scored_design, seed));
             let (bce_ci, average_precision_ci, chance_ap_ci) = (some(0, 12), some(1, 13), some(2, 14));
             let hit_rate_vs_fbe = fbe.filter(|f| f.len() == scores.len()).map(|f| {
                 let theirs: Vec<f64> = idx.iter().map(|&i| f[i].hit as u8 as f64).collect();
-                stats::paired_difference(&hits, &theirs, 15)
+                stats::paired_difference(&hits, &theirs, &design, 15)
             });
             let summary = OfflineSummary {
                 cases: idx.len(),
@@ -155,11 +163,11 @@ pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String
                 hit_rate_ci,
                 average_precision_ci,
                 chance_ap_ci,
-                ap_over_chance: (!scored.is_empty()).then(|| stats::ratio_interval(&col(1), &col(2), 16)),
+                ap_over_chance: (!scored.is_empty()).then(|| stats::ratio_interval(&col(1), &col(2), &scored_design, 16)),
                 bce_ci,
                 hit_rate_vs_fbe,
                 cases_not_in_view: hidden.len(),
-                hit_rate_not_in_view: (!hidden.is_empty()).then(|| stats::mean_interval(&hidden, 17)),
+                hit_rate_not_in_view: (!hidden.is_empty()).then(|| stats::mean_interval(&hidden, &design_of(&hidden_idx), 17)),
             };
             (name.to_string(), summary)
         })
@@ -301,7 +309,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                     return Err(crate::Error::Config(format!("the room oracle has no room types for scene {scene}: it needs procedural houses (their <id>.layout.json)")));
                 };
                 let goal = goal_input(prior, doors, &case.goal_name, house, *knowledge)?;
-                long_term_goal(&GoalPolicy::Rooms(*knowledge), input, &grid, agent, &goal, lambda, &mut rng)
+                long_term_goal(&GoalPolicy::Rooms(*knowledge), input, &grid, agent, &goal, lambda, &mut rng)?
             }
             Method::Policy(policy) => {
                 let goal = match policy {
@@ -309,7 +317,7 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                     GoalPolicy::Prior(p) => p.goal_weights(&case.goal_name)?,
                     _ => Vec::new(),
                 };
-                long_term_goal(policy, input, &grid, agent, &goal, lambda, &mut rng)
+                long_term_goal(policy, input, &grid, agent, &goal, lambda, &mut rng)?
             }
         };
         let hit = ltg.is_some_and(|g| {
@@ -326,7 +334,14 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
             let (r0, c0) = crop_window(m, crop, grid.center(agent, m));
             score_window(&prob, &target(ep, input, case.goal), input, m, (r0, c0), crop)
         });
-        out.push(CaseScore { split: case.split.clone(), in_view: case.in_view, hit, scored });
+        out.push(CaseScore {
+            split: case.split.clone(),
+            scene: ds.manifest.episodes[case.sample.episode].scene.clone(),
+            episode: case.sample.episode,
+            in_view: case.in_view,
+            hit,
+            scored,
+        });
     }
     Ok(out)
 }
@@ -370,7 +385,7 @@ mod tests {
 
     #[test]
     fn the_not_in_view_hit_rate_counts_only_cases_whose_goal_is_off_the_map() {
-        let case = |split: &str, in_view: bool, hit: bool| CaseScore { split: split.into(), in_view, hit, scored: None };
+        let case = |split: &str, in_view: bool, hit: bool| CaseScore { split: split.into(), scene: "s".into(), episode: 0, in_view, hit, scored: None };
         // seen: 4 in view (all hits), 4 not (1 hit); unseen: never in view, 1 hit of 2
         let mut scores: Vec<CaseScore> = (0..4).map(|_| case("seen", true, true)).collect();
         scores.extend((0..4).map(|i| case("seen", false, i == 0)));

@@ -104,6 +104,12 @@ pub struct CheckpointInfo {
     pub categories: Vec<String>,
     /// The side of the map window it reads, in map cells ([`ModelConfig::window`]).
     pub window: usize,
+    /// The ids of the scenes it trained on (`train_scenes`; `None` in runs written before it
+    /// was recorded).
+    pub train_scenes: Option<Vec<String>>,
+    /// The generation config of the maps it trained on (`data_generation`; `None` in older
+    /// runs).
+    pub data_generation: Option<serde_json::Value>,
 }
 
 /// [`CheckpointInfo`] of checkpoint `path`, without loading the model.
@@ -111,7 +117,12 @@ pub fn checkpoint_info(path: &Path) -> Result<CheckpointInfo> {
     let (config_path, meta) = checkpoint_meta(path)?;
     let categories = categories_of(&config_path, &meta)?;
     let window = model_config_of(&config_path, &meta)?.window();
-    Ok(CheckpointInfo { config_path, categories, window })
+    let train_scenes = match meta.get("train_scenes") {
+        None => None,
+        Some(v) => Some(serde_json::from_value(v.clone()).map_err(|e| Error::format(&config_path, format!("`train_scenes` is not a list of scene ids: {e}")))?),
+    };
+    let data_generation = meta.get("data_generation").cloned();
+    Ok(CheckpointInfo { config_path, categories, window, train_scenes, data_generation })
 }
 
 impl Predictor {
@@ -285,6 +296,10 @@ pub fn coarse_probabilities(prob: &[f32], map_size: usize, side: usize) -> Vec<f
 /// A long-term goal (planning cell) for `policy` from the agent's planning cell, or `None`
 /// when nothing unexplored is reachable, by Eq. 6 with distance scale `lambda` (m) for the
 /// predicting policies. `prob` is the model's map (if any) for heat maps.
+///
+/// # Errors
+/// [`Error::Runtime`] naming the policy when its probabilities hold a NaN (a diverged
+/// checkpoint, say): Eq. 6 cannot rank them, and a NaN must not pick goals silently.
 pub fn long_term_goal(
     policy: &GoalPolicy,
     map: &CategoricalMap,
@@ -293,11 +308,21 @@ pub fn long_term_goal(
     goal: &[f32],
     lambda: f32,
     rng: &mut ChaCha8Rng,
-) -> (Option<usize>, Option<Vec<f32>>) {
+) -> Result<(Option<usize>, Option<Vec<f32>>)> {
     let side = grid.side;
-    match policy {
+    Ok(match policy {
         GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
             let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal).expect("a predicting policy");
+            if let Some(i) = prob.iter().position(|p| p.is_nan()) {
+                let what = match policy {
+                    GoalPolicy::Model(p) => format!("checkpoint {}", p.path.display()),
+                    _ => format!("policy {}", policy.name()),
+                };
+                return Err(Error::Runtime(format!(
+                    "{what} predicted NaN (map cell {i} and {} more) for a long-term goal; Eq. 6 cannot rank NaN — the model has diverged: evaluate an earlier epoch or retrain with a lower learning rate",
+                    prob.iter().filter(|p| p.is_nan()).count() - 1
+                )));
+            }
             let cp = coarse_probabilities(&prob, map.frame.size, side);
             (select_long_term_goal(&cp, &grid.passable, &grid.explored, side, side, agent, grid.cell, lambda), Some(prob))
         }
@@ -307,7 +332,7 @@ pub fn long_term_goal(
             let cells: Vec<usize> = (0..side * side).filter(|&c| !grid.explored[c] && dist[c].is_finite()).collect();
             ((!cells.is_empty()).then(|| cells[rng.random_range(0..cells.len())]), None)
         }
-    }
+    })
 }
 
 #[cfg(test)]

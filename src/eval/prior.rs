@@ -257,7 +257,7 @@ mod tests {
             grid.free(agent);
             for (i, policy) in [GoalPolicy::Prior(&p), GoalPolicy::Frontier, GoalPolicy::Random].iter().enumerate() {
                 let goal = if i == 0 { w.clone() } else { Vec::new() };
-                let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng);
+                let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng).unwrap();
                 let g = grid.center(g.expect("a frontier is reachable"), m);
                 let d2 = ((g / m) as f32 - (toilet / m) as f32).powi(2) + ((g % m) as f32 - (toilet % m) as f32).powi(2);
                 hits[i] += (d2.sqrt() <= 20.0) as usize;
@@ -266,5 +266,31 @@ mod tests {
         eprintln!("hits of {trials}: prior {} fbe {} random {}", hits[0], hits[1], hits[2]);
         assert!(hits[0] >= trials * 9 / 10, "{hits:?}");
         assert!(hits[0] > 3 * hits[1].max(hits[2]).max(1), "{hits:?}");
+    }
+
+    /// A prediction holding NaN is an error naming the policy, not a goal: `f32::max` in the
+    /// coarse map would drop the NaN silently, and a NaN first candidate used to win for good.
+    #[test]
+    fn a_nan_prediction_is_an_error_naming_the_policy() {
+        use crate::eval::policy::{GoalPolicy, long_term_goal};
+        use crate::plan::PlanGrid;
+        use rand::SeedableRng;
+        let mut p = prior();
+        p.config.floor = f32::NAN; // every cell's probability becomes NaN
+        let m = 96;
+        let mut map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell: 0.05 }, Vocabulary::embedded().categories().len());
+        for r in 40..56 {
+            map.explored[r * m + 40..r * m + 56].fill(255);
+        }
+        let mut grid = PlanGrid::new(&map, []);
+        let agent = grid.of(48 * m + 48, m);
+        grid.free(agent);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let goal = p.goal_weights("toilet").unwrap();
+        let err = long_term_goal(&GoalPolicy::Prior(&p), &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng).unwrap_err().to_string();
+        assert!(err.contains("cooccurrence") && err.contains("NaN"), "{err}");
+        // the same map without the NaN gives a goal
+        p.config.floor = 0.01;
+        assert!(long_term_goal(&GoalPolicy::Prior(&p), &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng).unwrap().0.is_some());
     }
 }

@@ -38,7 +38,7 @@ fn fmt_diff(v: Option<Interval>) -> String {
 /// `ΔSPL` and `Δhit` are the paired differences to FBE on the same episodes / cases, `×AP0`
 /// the AP over the chance AP.
 pub fn table(rows: &[Row]) -> String {
-    let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "cases", "hit", "Δhit vs fbe", "hit, not in view", "AP", "AP0", "×AP0"];
+    let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "SPL/fbe", "cases", "hit", "Δhit vs fbe", "hit, not in view", "AP", "AP0", "×AP0"];
     let mut lines = vec![head.map(String::from).to_vec()];
     for r in rows {
         let n = r.nav.as_ref();
@@ -50,13 +50,14 @@ pub fn table(rows: &[Row]) -> String {
             fmt_ci(n.map(|n| n.success_ci)),
             fmt_ci(n.map(|n| n.spl_ci)),
             fmt_diff(n.and_then(|n| n.vs_fbe.as_ref()).map(|d| d.spl_diff)),
+            n.and_then(|n| n.vs_fbe.as_ref()).map_or("–".into(), |d| d.spl_ratio.show(2)),
             o.map_or(0, |o| o.cases).to_string(),
             fmt_ci(o.map(|o| o.hit_rate_ci)),
             fmt_diff(o.and_then(|o| o.hit_rate_vs_fbe)),
             o.and_then(|o| o.hit_rate_not_in_view.map(|h| format!("{} ({})", h.show(), o.cases_not_in_view))).unwrap_or("–".into()),
             fmt_ci(o.and_then(|o| o.average_precision_ci)),
             fmt(o.and_then(|o| o.chance_ap)),
-            o.and_then(|o| o.ap_over_chance).map_or("–".into(), |v| format!("{:.1} [{:.1}, {:.1}]", v.mean, v.lo, v.hi)),
+            o.and_then(|o| o.ap_over_chance.as_ref()).map_or("–".into(), |v| v.show(1)),
         ]);
     }
     let widths: Vec<usize> = (0..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
@@ -66,12 +67,13 @@ pub fn table(rows: &[Row]) -> String {
         s += cells.join("  ").trim_end();
         s.push('\n');
     }
-    s += "intervals: 95 % bootstrap over episodes / cases; Δ: paired difference to fbe on the same episodes / cases\n";
+    s += "intervals: 95 % cluster bootstrap (scenes, then episodes within them, then offline cases within those); Δ: paired difference to fbe on the same episodes / cases; –: undefined (eval.json says why)\n";
     s += "hit, not in view: over the cases (how many) whose goal is not on the input map yet, the only ones where the long-term goal matters in closed loop\n";
     s
 }
 
-/// `eval.csv`: one line per row; `_lo`/`_hi` columns are the 95 % bootstrap interval.
+/// `eval.csv`: one line per row; `_lo`/`_hi` columns are the 95 % bootstrap interval; an
+/// undefined ratio has empty fields (`eval.json` gives the reason).
 pub fn csv(rows: &[Row]) -> String {
     let mut s = String::from(
         "method,epoch,split,episodes,success,success_lo,success_hi,spl,spl_lo,spl_hi,spl_vs_fbe,spl_vs_fbe_lo,spl_vs_fbe_hi,spl_ratio_fbe,spl_ratio_fbe_lo,spl_ratio_fbe_hi,distance_to_goal,distance_to_goal_lo,distance_to_goal_hi,\
@@ -93,14 +95,14 @@ pub fn csv(rows: &[Row]) -> String {
             iv(n.map(|n| n.success_ci)),
             iv(n.map(|n| n.spl_ci)),
             iv(d.map(|d| d.spl_diff)),
-            iv(d.map(|d| d.spl_ratio)),
+            iv(d.and_then(|d| d.spl_ratio.interval)),
             iv(n.map(|n| n.distance_to_goal_ci)),
             o.map_or(0, |o| o.cases),
             iv(o.map(|o| o.hit_rate_ci)),
             iv(o.and_then(|o| o.hit_rate_vs_fbe)),
             iv(o.and_then(|o| o.average_precision_ci)),
             opt(o.and_then(|o| o.chance_ap)),
-            iv(o.and_then(|o| o.ap_over_chance)),
+            iv(o.and_then(|o| o.ap_over_chance.as_ref().and_then(|r| r.interval))),
             opt(o.and_then(|o| o.bce)),
             o.map_or(0, |o| o.cases_not_in_view),
             iv(o.and_then(|o| o.hit_rate_not_in_view)),

@@ -127,6 +127,28 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
             return Err(Error::Config(format!("the goal embedding is {}-d but {} takes {}-d goals", goal.len(), p.path.display(), p.config.embed_dim)));
         }
     }
+    // the agent makes its map the way the checkpoint's training maps were made
+    let nav = match &job.checkpoint {
+        Some(path) => {
+            let info = super::policy::checkpoint_info(path)?;
+            match &info.data_generation {
+                Some(g) => {
+                    let generation: crate::factory::GenerateConfig =
+                        serde_json::from_value(g.clone()).map_err(|e| Error::format(&info.config_path, format!("`data_generation` is not a generation config: {e}")))?;
+                    if info.window > generation.map.size {
+                        return Err(Error::format(
+                            &info.config_path,
+                            format!("the model reads a window of {} map cells but its maps are {} cells wide", info.window, generation.map.size),
+                        ));
+                    }
+                    super::nav_for_dataset(&job.nav, &generation)
+                }
+                None => job.nav.clone(),
+            }
+        }
+        None => job.nav.clone(),
+    };
+    let job = &EpisodeJob { nav, ..job.clone() };
     job.nav.validate()?;
     let src = scene::source::discover(&job.scene)?.into_iter().next().ok_or_else(|| Error::format(&job.scene, "no scene here"))?;
     let sc = scene::load(&src, vocab, &LoadOptions::default())?;
@@ -169,7 +191,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
             frame_error = report::render_episode(r, &goal_points, &job.out.join(format!("frame-{:04}.png", r.steps))).err();
         }
     };
-    let r = run_episode_with(&world, &ep, &policy, &goal, &job.nav, job.seed, Recording { keep: true, every, on_frame: &mut on_frame });
+    let r = run_episode_with(&world, &ep, &policy, &goal, &job.nav, job.seed, Recording { keep: true, every, on_frame: &mut on_frame })?;
     if let Some(e) = frame_error {
         return Err(e);
     }

@@ -87,22 +87,31 @@ pub fn floor_coverage(map: &CategoricalMap, nav: &NavGrid) -> f32 {
 /// Long-term goal (paper Eq. 6, PEANUT `update_global_goal`): `argmax σ(P) · exp(−d / λ)` over
 /// unexplored cells reachable from the agent, `d` the geodesic distance on the agent's own
 /// passable grid. `prob` are probabilities (already sigmoid), `cell` the cell size and
-/// `lambda` λ in metres (PEANUT: 5 m). Ties go to the lower cell index. `None` if no unexplored
-/// cell is reachable.
+/// `lambda` λ in metres (PEANUT: 5 m). `None` if no unexplored cell is reachable.
+///
+/// Ranked in log space, `ln σ(P) − d / λ` in f64: the same order as the product, but
+/// `exp(−d / λ)` cannot underflow to 0 for a small λ (which made every far cell tie at 0 and
+/// the lowest cell index win). Ties go to the nearer cell, then the lower index; cells with
+/// probability 0 rank below every other and among themselves by distance. `prob` must not hold
+/// NaN (a NaN ranks nowhere; [`crate::eval::policy::long_term_goal`] refuses it first).
 #[allow(clippy::too_many_arguments)]
 pub fn select_long_term_goal(prob: &[f32], passable: &[bool], explored: &[bool], width: usize, depth: usize, agent: usize, cell: f32, lambda: f32) -> Option<usize> {
     let dist = geodesic_distance(passable, width, depth, &[agent]);
-    let mut best: Option<(f32, usize)> = None;
+    let mut best: Option<(f64, f32, usize)> = None;
     for c in 0..prob.len().min(dist.len()) {
         if explored[c] || !dist[c].is_finite() {
             continue;
         }
-        let v = prob[c] * (-(dist[c] * cell) / lambda).exp();
-        if best.map(|(b, _)| v > b).unwrap_or(true) {
-            best = Some((v, c));
+        let v = (prob[c] as f64).ln() - (dist[c] as f64 * cell as f64) / lambda as f64;
+        let better = match best {
+            None => true,
+            Some((b, bd, _)) => v > b || (v == b && dist[c] < bd),
+        };
+        if better {
+            best = Some((v, dist[c], c));
         }
     }
-    best.map(|(_, c)| c)
+    best.map(|(_, _, c)| c)
 }
 
 /// Frontier-based exploration's goal: the nearest reachable frontier cell — an unexplored
@@ -591,5 +600,31 @@ mod tests {
         assert_eq!(select_long_term_goal(&peaked, &walls, &explored, w, d, agent, 0.05, 1e6), Some(5));
         let all_explored = vec![true; w];
         assert_eq!(select_long_term_goal(&flat, &passable, &all_explored, w, d, agent, 0.05, 5.0), None);
+    }
+
+    /// At λ = 0.05 m the product `σ(P) · exp(−d / λ)` of every cell more than ~5.2 m away
+    /// underflows to 0 in f32, and the old argmax then took the lowest cell index among the
+    /// zeros. In log space the ranking stays exact: the cell the product would pick with
+    /// unlimited precision, and among equal scores the nearest.
+    #[test]
+    fn a_small_lambda_ranks_far_cells_exactly_instead_of_tying_them_at_zero() {
+        let (w, d) = (400, 1);
+        let passable = vec![true; w * d];
+        let agent = 399;
+        let mut explored = vec![false; w];
+        explored[250..].iter_mut().for_each(|e| *e = true); // the agent's end is explored
+        // every unexplored cell is ≥ 7.5 m away (150 cells of 5 cm): the f32 product is 0 for all
+        assert_eq!(0.9f32 * (-(150.0f32 * 0.05) / 0.05).exp(), 0.0, "the product underflows here");
+        let mut prob = vec![0.2f32; w];
+        prob[150] = 0.9; // 4.5× likelier, but 5 m further than the nearest unexplored cell
+        // the nearest unexplored cell is 249: at λ = 0.05 m, 5 m more (e^−100) outweighs 4.5×
+        assert_eq!(select_long_term_goal(&prob, &passable, &explored, w, d, agent, 0.05, 0.05), Some(249));
+        // a likelier cell right beside the nearest one wins (5 cm more costs e^−1 > 0.2 / 0.9)
+        prob[248] = 0.9;
+        assert_eq!(select_long_term_goal(&prob, &passable, &explored, w, d, agent, 0.05, 0.05), Some(248));
+        // all probabilities 0: the nearest cell, not the lowest index
+        let zero = vec![0f32; w];
+        assert_eq!(select_long_term_goal(&zero, &passable, &explored, w, d, agent, 0.05, 0.05), Some(249));
+        assert_eq!(select_long_term_goal(&zero, &passable, &explored, w, d, agent, 0.05, 5.0), Some(249));
     }
 }

@@ -200,6 +200,10 @@ pub struct FitJob {
     /// Continue from `out/resume/` (model, optimizer, schedule and data order of the last
     /// completed epoch); the result equals an uninterrupted run.
     pub resume: bool,
+    /// Remove the run already in `out` ([`RUN_FILES`]) before training. Without it (and
+    /// without `resume`), an `out` that holds a run is refused: its old `epoch-*` checkpoints
+    /// would otherwise sit beside the new run's and be scored as this run's.
+    pub overwrite: bool,
     /// Backend: `flex` (default, burn's pure-Rust CPU backend), `ndarray` (burn-ndarray), or
     /// `wgpu` (GPU; needs the `wgpu` cargo feature).
     pub device: String,
@@ -622,6 +626,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let _lock = crate::io::DirLock::acquire(&job.out)?;
     crate::io::remove_stale_temporaries(&job.out);
+    prepare_run_folder(&job.out, job.resume, job.overwrite)?;
     let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let k = names.len() + 1;
     let c = cfg.model.crop;
@@ -650,7 +655,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
     }
     let table_t = Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
-    write_run_config(&job.out, cfg, &ds, &table)?;
+    write_run_config(&job.out, cfg, &ds, &table, &trained_scene_ids(&ds, &train))?;
     let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
     // The schedule always spans the configured epochs; --max-steps only stops early.
     let total = steps_per_epoch * cfg.optim.epochs;
@@ -892,16 +897,68 @@ fn loss_and_grads(
     })
 }
 
-/// Writes the run's `config.json` (model and train configs, the dataset's vocabulary, the
-/// encoder and table hash). It records absolute paths, so `ovexp-eval` finds the dataset and
-/// table from any folder.
-fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable) -> Result<()> {
+/// What a run folder holds (`fit --out`): the files [`fit`] writes, the checkpoints
+/// `epoch-*.safetensors` and the `resume/` folder.
+pub const RUN_FILES: [&str; 7] = ["config.json", "metrics.jsonl", curves::STEP_LOSSES, curves::CURVES, "last.safetensors", "best.safetensors", "resume"];
+
+/// The entries of `out` that belong to a run ([`RUN_FILES`] and `epoch-*.safetensors`), sorted.
+pub fn run_entries(out: &Path) -> Result<Vec<String>> {
+    let mut found = Vec::new();
+    let rd = match std::fs::read_dir(out) {
+        Ok(rd) => rd,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(found),
+        Err(e) => return Err(Error::io(out, e)),
+    };
+    for e in rd {
+        let name = e.map_err(|e| Error::io(out, e))?.file_name().to_string_lossy().into_owned();
+        if RUN_FILES.contains(&name.as_str()) || (name.starts_with("epoch-") && name.ends_with(".safetensors")) {
+            found.push(name);
+        }
+    }
+    found.sort();
+    Ok(found)
+}
+
+/// Refuses an `out` that already holds a run unless `resume` (continue it) or `overwrite`
+/// (its run entries are removed first; other files stay).
+fn prepare_run_folder(out: &Path, resume: bool, overwrite: bool) -> Result<()> {
+    if resume && overwrite {
+        return Err(Error::Config("--resume continues the run in --out and --overwrite removes it: give one of them".into()));
+    }
+    let found = run_entries(out)?;
+    if found.is_empty() || resume {
+        return Ok(());
+    }
+    if !overwrite {
+        let shown = if found.len() > 6 { format!("{}, … ({} entries)", found[..6].join(", "), found.len()) } else { found.join(", ") };
+        return Err(Error::format(out, format!("this folder already holds a run ({shown}); pass --resume to continue it, --overwrite to replace it, or choose another --out")));
+    }
+    for name in found {
+        let p = out.join(&name);
+        let r = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        r.map_err(|e| Error::io(&p, e))?;
+    }
+    Ok(())
+}
+
+/// The ids of the scenes whose maps a run trains on (the samples' scenes), sorted: recorded in
+/// the run's `config.json` so that `ovexp-eval` can refuse to score them as held out.
+pub fn trained_scene_ids(ds: &Dataset, train: &[SampleRef]) -> Vec<String> {
+    let set: std::collections::BTreeSet<&str> = train.iter().map(|s| ds.manifest.episodes[s.episode].scene.as_str()).collect();
+    set.into_iter().map(String::from).collect()
+}
+
+/// Writes the run's `config.json` (model and train configs, the dataset's vocabulary and
+/// generation config, the scenes trained on, the encoder and table hash). It records absolute
+/// paths, so `ovexp-eval` finds the dataset and table from any folder.
+fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, train_scenes: &[String]) -> Result<()> {
     let mut recorded = cfg.clone();
     recorded.data.dir = absolute(&cfg.data.dir)?;
     recorded.data.table = absolute(&cfg.data.table)?;
     let meta = serde_json::json!({
         "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
         "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
+        "data_generation": ds.manifest.config, "train_scenes": train_scenes,
     });
     crate::io::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(&meta).expect("JSON values serialise"))
 }

@@ -23,7 +23,11 @@ fn tiny_run_with(dir: &Path, input_stride: usize) -> (std::path::PathBuf, std::p
     cfg.optim.batch_size = 4;
     cfg.optim.epochs = 1;
     let run = dir.join("run");
-    ovexp::train::fit(&FitJob { config: cfg, out: run.clone(), max_steps: Some(4), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded()).unwrap();
+    ovexp::train::fit(
+        &FitJob { config: cfg, out: run.clone(), max_steps: Some(4), progress: false, resume: false, overwrite: false, device: "flex".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap();
     (data, run)
 }
 
@@ -460,4 +464,96 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let o = eval(&["checkpoints", run.to_str().unwrap(), "--habitat-episodes", path.to_str().unwrap(), "--scenes", empty.path().to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains(&src.id), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Held out means held out: scoring the scenes a checkpoint trained on is refused, naming them,
+/// unless `--split train` asks for it (then labelled in the table and `eval.json`). Closed loop
+/// runs with the map settings of the dataset (a 480-cell dataset gives a 480-cell agent map), a
+/// checkpoint trained on another cell size is refused naming both sizes, and one whose window
+/// exceeds the map is an error, not a panic.
+#[test]
+fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = tiny_run(dir.path());
+    let args = |extra: &[&str], out: &Path| {
+        let mut v: Vec<String> =
+            ["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "30", "--out", out.to_str().unwrap()]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run_eval = |extra: &[&str], out: &Path| {
+        let a = args(extra, out);
+        eval(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let report = |out: &Path| serde_json::from_slice::<serde_json::Value>(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    // the default split (val) is held out
+    let out = dir.path().join("eval-val");
+    let o = run_eval(&[], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = report(&out);
+    assert_eq!((r["split"].as_str(), r["held_out"].as_bool()), (Some("val"), Some(true)));
+    assert_eq!(r["nav_config"]["map"]["size"], 240, "the agent's map is the dataset's");
+    assert!(r["intervals"]["episodes"].as_str().unwrap().contains("scenes"), "{}", r["intervals"]);
+    // --split train: scored on purpose and labelled
+    let out = dir.path().join("eval-train");
+    let o = run_eval(&["--split", "train"], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("NOT HELD OUT"), "{}", String::from_utf8_lossy(&o.stdout));
+    let r = report(&out);
+    assert_eq!(r["held_out"].as_bool(), Some(false));
+    let trained: Vec<String> =
+        serde_json::from_value(serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap()["train_scenes"].clone()).unwrap();
+    assert_eq!(r["trained_scenes_evaluated"].as_array().unwrap().len(), trained.len());
+    // a dataset that moved a training scene into val (regenerated with another split) is refused
+    let moved = dir.path().join("moved");
+    std::fs::create_dir_all(&moved).unwrap();
+    let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(data.join("manifest.json")).unwrap()).unwrap();
+    let victim = trained[0].clone();
+    for s in m["scenes"].as_array_mut().unwrap() {
+        if s["id"] == victim.as_str() {
+            s["split"] = "val".into();
+        }
+        let src = s["source"].as_str().unwrap().to_string();
+        if Path::new(&src).is_relative() {
+            s["source"] = data.join(&src).display().to_string().into();
+        }
+    }
+    std::fs::write(moved.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+    std::os::unix::fs::symlink(data.join("shards"), moved.join("shards")).unwrap();
+    let o = run_eval(&["--data", moved.to_str().unwrap()], &dir.path().join("eval-moved"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(&victim) && err.contains("not held out") && err.contains("--split train"), "{err}");
+
+    // a 480-cell dataset of the same houses: the agent maps 480 cells
+    let big = dir.path().join("maps480");
+    let mut c = ovexp::factory::GenerateConfig::default();
+    (c.steps, c.inputs_until, c.episodes_per_scene, c.map.size, c.min_explored_cells) = (60, 50, 1, 480, 200);
+    ovexp::factory::generate(&ovexp::factory::GenerateJob { config: c, scenes: None, houses: 5, out: big.clone(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
+    let out = dir.path().join("eval-480");
+    let o = run_eval(&["--data", big.to_str().unwrap()], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(report(&out)["nav_config"]["map"]["size"], 480);
+
+    // the run's config claims other maps: a 0.1 m cell size, then a window wider than the map
+    let cfg_path = run.join("config.json");
+    let original = std::fs::read_to_string(&cfg_path).unwrap();
+    let mut meta: serde_json::Value = serde_json::from_str(&original).unwrap();
+    meta["data_generation"]["map"]["cell"] = 0.1.into();
+    std::fs::write(&cfg_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+    let o = run_eval(&[], &dir.path().join("eval-cell"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("0.1 m cells") && err.contains("0.05 m cells") && err.contains("config.json"), "{err}");
+    let mut meta: serde_json::Value = serde_json::from_str(&original).unwrap();
+    meta["model"]["input_stride"] = 3.into(); // window 96 × 3 = 288 cells > 240
+    std::fs::write(&cfg_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+    let o = run_eval(&[], &dir.path().join("eval-window"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("288") && err.contains("240") && !err.contains("panicked"), "{err}");
+    std::fs::write(&cfg_path, original).unwrap();
 }

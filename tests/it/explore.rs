@@ -45,7 +45,7 @@ fn the_factory_explorer_and_the_fbe_baseline_take_the_same_path_while_no_goal_is
             shortest: 1.0,
         };
         let seed = out.entry.seed ^ ovexp::io::hash64(format!("{id}/{episode}").as_bytes());
-        let fbe = run_episode(&w, &ep, &GoalPolicy::Frontier, &[], &ncfg, seed, true);
+        let fbe = run_episode(&w, &ep, &GoalPolicy::Frontier, &[], &ncfg, seed, true).unwrap();
         assert_eq!(fbe.trajectory.len(), factory_path.len());
         let moved = fbe.trajectory.windows(2).filter(|p| p[0] != p[1]).count();
         assert!(moved > 20, "the agent explores ({moved} moves)");

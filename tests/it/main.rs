@@ -15,5 +15,6 @@ mod learning;
 mod model;
 mod mutation;
 mod nav;
+mod scripts;
 mod synth_roundtrip;
 mod train;
