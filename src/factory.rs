@@ -338,6 +338,20 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     if job.scenes.is_none() {
         sources.retain(|s| s.folder.split('-').next().and_then(|n| n.parse::<usize>().ok()).map(|i| i < job.houses).unwrap_or(false));
     }
+    // A scene id occurs once (a manifest lists each scene once; two copies, e.g. under val/ and
+    // minival/, would write the same shard and resume records at once): the first copy found
+    // is kept, the others are reported and skipped.
+    let mut first_at: BTreeMap<String, PathBuf> = BTreeMap::new();
+    sources.retain(|s| match first_at.get(&s.id) {
+        Some(first) => {
+            eprintln!("generate: skipping {}: scene {} is also at {} (the first copy is used)", s.glb.display(), s.id, first.display());
+            false
+        }
+        None => {
+            first_at.insert(s.id.clone(), s.glb.clone());
+            true
+        }
+    });
     if let Some((k, n)) = job.part {
         if n == 0 || k >= n {
             return Err(Error::Config(format!("--shard {k}/{n}: need K < N")));
@@ -404,6 +418,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
         }
     }
     manifest.summarize();
+    manifest.check(&job.out.join("manifest.json"))?;
     crate::io::write_atomic(&job.out.join("manifest.json"), &serde_json::to_vec_pretty(&manifest).expect("JSON values serialise"))?;
     // Best effort: `parts/` goes when empty (scratch of finished scenes); if not, it stays and is listed.
     let _ = std::fs::remove_dir(job.out.join("parts"));
@@ -529,13 +544,14 @@ impl Progress {
     }
 }
 
-/// `ovexp-data merge`: joins part folders (`--shard K/N` runs) into `out`.
+/// `ovexp-data merge`: joins part folders (`--shard K/N` runs) into `out`. Every part's manifest
+/// is checked when it is opened and the merged manifest before anything is written, so a bad
+/// part leaves no merged folder behind.
 pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
-    let _lock = DirLock::acquire(out)?;
     let mut merged: Option<Manifest> = None;
-    let shards = out.join("shards");
-    std::fs::create_dir_all(&shards).map_err(|e| Error::io(&shards, e))?;
+    let mut opened = Vec::with_capacity(parts.len());
     let mut seen = BTreeMap::new();
+    let mut seen_shards: BTreeMap<String, (String, PathBuf)> = BTreeMap::new();
     for p in parts {
         let d = crate::store::Dataset::open(p)?;
         let m = d.manifest.clone();
@@ -555,10 +571,11 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
                 return Err(Error::format(p.join("manifest.json"), format!("scene {} is also in {}", s.id, prev.display())));
             }
             if let Some(sh) = &s.shard {
-                let (from, to) = (d.shard_path(sh), shards.join(sh));
-                if std::fs::hard_link(&from, &to).is_err() {
-                    let bytes = crate::io::read(&from)?;
-                    crate::io::write_atomic(&to, &bytes)?;
+                if let Some((other, prev)) = seen_shards.insert(sh.clone(), (s.id.clone(), p.clone())) {
+                    return Err(Error::format(
+                        p.join("manifest.json"),
+                        format!("scene {}: shard {sh:?} is also the shard of scene {other} in {}; parts of one job have distinct shard files", s.id, prev.display()),
+                    ));
                 }
             }
         }
@@ -569,13 +586,61 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<DatasetSummary> {
                 base.episodes.extend(m.episodes);
             }
         }
+        opened.push(d);
     }
     let mut m = merged.ok_or_else(|| Error::Config("merge needs at least one part folder".into()))?;
     m.scenes.sort_by(|a, b| a.id.cmp(&b.id));
-    let order: BTreeMap<String, usize> = m.scenes.iter().enumerate().map(|(i, s)| (s.id.clone(), i)).collect();
-    m.episodes.sort_by_key(|e| (order[&e.scene], e.episode));
+    let order: BTreeMap<&str, usize> = m.scenes.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
+    // (each part was checked when opened, so every episode's scene is listed; no panic if not)
+    m.episodes.sort_by_key(|e| (order.get(e.scene.as_str()).copied().unwrap_or(usize::MAX), e.episode));
     m.summarize();
-    crate::io::write_atomic(&out.join("manifest.json"), &serde_json::to_vec_pretty(&m).expect("JSON values serialise"))?;
+    let manifest_path = out.join("manifest.json");
+    if let Some(problem) = m.inconsistency() {
+        return Err(Error::format(&manifest_path, format!("the merged manifest would be inconsistent, nothing was written: {problem}")));
+    }
+    let _lock = DirLock::acquire(out)?;
+    let shards = out.join("shards");
+    std::fs::create_dir_all(&shards).map_err(|e| Error::io(&shards, e))?;
+    for d in &opened {
+        for sh in d.manifest.scenes.iter().filter_map(|s| s.shard.as_deref()) {
+            let (from, to) = (d.shard_path(sh), shards.join(sh));
+            if std::fs::hard_link(&from, &to).is_err() {
+                let bytes = crate::io::read(&from)?;
+                crate::io::write_atomic(&to, &bytes)?;
+            }
+        }
+    }
+    crate::io::write_atomic(&manifest_path, &serde_json::to_vec_pretty(&m).expect("JSON values serialise"))?;
     crate::store::dataset::write_checksums(out)?;
     Ok(m.summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scene found twice under the scene path (HM3D's minival scenes are val scenes too) is
+    /// generated once, from the first copy: a manifest lists each scene once.
+    #[test]
+    fn a_scene_id_found_twice_is_generated_once() {
+        let root = tempfile::tempdir().unwrap();
+        let vocab = Vocabulary::embedded();
+        let house = crate::synth::generate(0, 0, vocab);
+        let first = house.write(root.path()).unwrap();
+        let copy = root.path().join("minival").join(&house.folder);
+        std::fs::create_dir_all(&copy).unwrap();
+        for f in std::fs::read_dir(&first).unwrap() {
+            let f = f.unwrap();
+            std::fs::copy(f.path(), copy.join(f.file_name())).unwrap();
+        }
+        let out = tempfile::tempdir().unwrap();
+        let mut config = GenerateConfig { steps: 50, inputs_until: 25, episodes_per_scene: 1, min_explored_cells: 0, ..GenerateConfig::default() };
+        config.map.size = 240;
+        let job = GenerateJob { config, scenes: Some(root.path().to_path_buf()), houses: 0, out: out.path().to_path_buf(), part: None, progress: false };
+        let r = generate(&job, vocab).unwrap();
+        assert_eq!(r.summary.scenes_ok, 1);
+        let ds = crate::store::Dataset::open(out.path()).unwrap();
+        assert_eq!(ds.manifest.scenes.iter().filter(|s| s.id == house.id).count(), 1);
+        assert_eq!(ds.manifest.episodes.len(), 1);
+    }
 }

@@ -142,7 +142,8 @@ impl Predictor {
         if table.dim != config.embed_dim {
             return Err(Error::format(&cfg_path, format!("the table {} is {}-d but the model takes {}-d goals", table_path.display(), table.dim, config.embed_dim)));
         }
-        let classes = crate::embed::langmap::class_table(&table, &categories, &other)?;
+        let classes = crate::embed::langmap::class_table(&table, &categories, &other)
+            .map_err(|e| Error::format(&cfg_path, format!("its categories against the embedding table {}: {e}", table_path.display())))?;
         let device = Device::flex();
         let model = checkpoint::load(path, &config, &device)?;
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);

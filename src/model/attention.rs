@@ -849,8 +849,8 @@ mod tests {
             let (ctx_ref, saved_ref) = forward_rowwise(&qkv, &s);
             let close = |a: &[f32], b: &[f32], tol: f32, what: &str| {
                 let scale = b.iter().fold(0f32, |m, x| m.max(x.abs()));
-                let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
-                assert!(d <= tol * scale, "dropout {dropout}, {what}: max |Δ| {d} (max |value| {scale})");
+                let d = crate::model::host::max_abs_diff(a, b);
+                assert!(d <= tol * scale && scale > 0.0, "dropout {dropout}, {what}: max |Δ| {d} (max |value| {scale})");
             };
             close(&ctx, &ctx_ref, 1e-5, "context");
             close(&saved.lse, &saved_ref.lse, 1e-6, "log-sum-exp");
@@ -859,12 +859,12 @@ mod tests {
         }
     }
 
-    /// The AVX2 primitives against the portable ones on lengths around the vector widths.
+    /// The AVX2 primitives against the portable ones on lengths around the vector widths
+    /// (skipped, visibly, without AVX2 + FMA: [`crate::model::host::simd_available`]).
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_primitives_equal_the_portable_ones() {
-        if !(std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
-            eprintln!("no AVX2 + FMA here: nothing to compare");
+        if !crate::model::host::simd_available("avx2") {
             return;
         }
         #[target_feature(enable = "avx2,fma")]
@@ -909,6 +909,13 @@ mod tests {
         }
     }
 
+    /// Elsewhere there is no AVX2 copy: the skip is reported (and fatal where declared).
+    #[cfg(not(target_arch = "x86_64"))]
+    #[test]
+    fn avx2_primitives_equal_the_portable_ones() {
+        assert!(!crate::model::host::simd_available("avx2"));
+    }
+
     #[test]
     fn the_polynomial_exp_is_within_3_ulp_of_exp_on_the_softmax_range() {
         let mut worst = 0f32;
@@ -916,7 +923,9 @@ mod tests {
             let x = -87.0 * i as f32 / 200_000.0;
             let b = x.exp();
             let a = exp_neg(x);
-            worst = worst.max((a - b).abs() / (b * f32::EPSILON));
+            let ulp = (a - b).abs() / (b * f32::EPSILON);
+            assert!(!ulp.is_nan(), "exp_neg({x}) = {a}"); // `f32::max` would drop a NaN
+            worst = worst.max(ulp);
         }
         assert!(worst <= 3.0, "{worst} ulp");
         assert_eq!(exp_neg(0.0), 1.0);
@@ -961,7 +970,7 @@ mod tests {
             let qkv = inputs(&s, 1);
             let (ctx, _) = forward(&qkv, &s);
             let r = reference(&qkv, &s);
-            let d = ctx.iter().zip(&r).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            let d = crate::model::host::max_abs_diff(&ctx, &r);
             assert!(d < 1e-5, "dropout {dropout}: max |Δ| {d}");
         }
     }

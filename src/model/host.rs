@@ -143,3 +143,109 @@ pub fn forward_heads(model: &GoalPredictor, tokens: Tensor<3>, goal: Tensor<2>, 
     }
     model.decode_heads(z, [b, g, g])
 }
+
+/// Whether a test may run the SIMD path `feature` of the host kernels on this CPU.
+///
+/// For tests that compare a SIMD path with its portable reference: on a CPU without
+/// `feature` the test prints `SKIPPED: <test>: this CPU lacks <feature>` to stderr and
+/// returns `false` (the caller skips the comparison), so a pass that compared nothing is
+/// visible in `cargo test -- --nocapture` output (and in a failing test's captured stderr).
+///
+/// `feature` is `"avx2"` (AVX2 + FMA, what the AVX2 copies are compiled for) or `"avx512f"`.
+///
+/// The environment variable `OVEXP_REQUIRE_SIMD` makes the skip fatal: a comma-separated list
+/// of those names (`OVEXP_REQUIRE_SIMD=avx2,avx512f`), or `all`, declares that the machine
+/// has them, and a test that finds one of them missing panics instead of skipping (a CI
+/// machine that lost its AVX-512, or a build whose detection broke, fails rather than passing
+/// without comparing). A name other than those panics too, so a misspelt requirement cannot
+/// quietly require nothing. Unset or empty: nothing is required.
+#[cfg(test)]
+pub(crate) fn simd_available(feature: &str) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    let present = match feature {
+        "avx2" => std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"),
+        "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
+        _ => false,
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let present = false;
+    let thread = std::thread::current();
+    let test = thread.name().unwrap_or("<unnamed test>");
+    match simd_decision(feature, present, &std::env::var("OVEXP_REQUIRE_SIMD").unwrap_or_default()) {
+        Ok(true) => true,
+        Ok(false) => {
+            eprintln!("SKIPPED: {test}: this CPU lacks {}", lacks(feature));
+            false
+        }
+        Err(e) => panic!("{test}: {e}"),
+    }
+}
+
+/// `max |a − b|` for the kernels' equality tests: NaN where any difference is NaN (a fold with
+/// `f32::max` drops NaNs, so a kernel writing NaN — or leaving a NaN-filled output unwritten —
+/// would pass every `d < tol`), and the lengths must match (`zip` would compare a prefix).
+#[cfg(test)]
+pub(crate) fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "compared slices differ in length");
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, |m, d| if d > m || d.is_nan() { d } else { m })
+}
+
+#[cfg(test)]
+const SIMD_FEATURES: [&str; 2] = ["avx2", "avx512f"];
+
+#[cfg(test)]
+fn lacks(feature: &str) -> &str {
+    if feature == "avx2" { "avx2 + fma" } else { feature }
+}
+
+/// [`simd_available`]'s decision for a CPU that has `feature` or not (`present`) under
+/// `OVEXP_REQUIRE_SIMD = required`: run (`Ok(true)`), skip (`Ok(false)`), or fail.
+#[cfg(test)]
+fn simd_decision(feature: &str, present: bool, required: &str) -> Result<bool, String> {
+    if !SIMD_FEATURES.contains(&feature) {
+        return Err(format!("unknown SIMD feature {feature:?} (one of {SIMD_FEATURES:?})"));
+    }
+    let mut declared = false;
+    for name in required.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if name != "all" && !SIMD_FEATURES.contains(&name) {
+            return Err(format!("OVEXP_REQUIRE_SIMD={required:?}: unknown feature {name:?} (one of {SIMD_FEATURES:?}, or all)"));
+        }
+        declared |= name == "all" || name == feature;
+    }
+    match (present, declared) {
+        (true, _) => Ok(true),
+        (false, false) => Ok(false),
+        (false, true) => Err(format!("this CPU lacks {}, but OVEXP_REQUIRE_SIMD={required:?} declares that the machine has {feature}", lacks(feature))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{max_abs_diff, simd_decision};
+
+    #[test]
+    fn max_abs_diff_keeps_nans_and_checks_lengths() {
+        assert_eq!(max_abs_diff(&[1.0, 2.0, 3.0], &[1.0, 2.5, 2.0]), 1.0);
+        assert!(max_abs_diff(&[1.0, f32::NAN, 3.0], &[1.0, 2.0, 3.0]).is_nan());
+        assert!(max_abs_diff(&[f32::NAN, 0.0], &[0.0, 5.0]).is_nan(), "a NaN is not replaced by a later difference");
+        assert!(std::panic::catch_unwind(|| max_abs_diff(&[1.0], &[1.0, 2.0])).is_err());
+    }
+
+    /// The helper of the SIMD tests: a present feature runs, a missing one skips unless
+    /// `OVEXP_REQUIRE_SIMD` declares it (by name or `all`), and unknown names are errors.
+    #[test]
+    fn a_missing_simd_feature_skips_unless_declared_and_then_fails() {
+        for required in ["", "avx2", "avx512f", "avx2,avx512f", " avx2 , avx512f ", "all"] {
+            assert_eq!(simd_decision("avx2", true, required), Ok(true), "{required:?}");
+            assert_eq!(simd_decision("avx512f", true, required), Ok(true), "{required:?}");
+        }
+        assert_eq!(simd_decision("avx512f", false, ""), Ok(false));
+        assert_eq!(simd_decision("avx512f", false, "avx2"), Ok(false));
+        let e = simd_decision("avx512f", false, "avx2,avx512f").unwrap_err();
+        assert!(e.contains("lacks avx512f") && e.contains("declares that the machine has avx512f"), "{e}");
+        assert!(simd_decision("avx512f", false, "all").is_err());
+        assert!(simd_decision("avx2", false, "avx2").unwrap_err().contains("lacks avx2 + fma"));
+        assert!(simd_decision("avx2", true, "avx512").unwrap_err().contains("unknown feature \"avx512\""), "a misspelt requirement");
+        assert!(simd_decision("sse9", true, "").is_err(), "an unknown feature asked for");
+    }
+}

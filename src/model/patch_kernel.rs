@@ -584,24 +584,31 @@ mod wide_tests {
 
     /// The wide path equals the general GEMM, plain and transposed `lhs`, with a row count
     /// that is not a multiple of the register tile and a column count that is not a multiple
-    /// of the task width.
+    /// of the task width; each instruction set the CPU has (the others are skipped visibly,
+    /// [`crate::model::host::simd_available`]), and the path takes every one of these shapes.
     #[test]
     fn the_wide_matmul_equals_the_general_gemm() {
         let k = 37usize;
+        let isas: Vec<bool> = [(false, "avx2"), (true, "avx512f")].into_iter().filter(|&(_, f)| crate::model::host::simd_available(f)).map(|(avx512, _)| avx512).collect();
         // whole 1024-column tasks, and a last task of 96 columns
         for (m, n) in [(1usize, 32 * 64 * 3), (5, 32 * 64 * 3), (8, 32 * 64 * 3), (5, 1024 + 96)] {
             let lhs: Vec<f32> = (0..m * k).map(|i| ((i * 31 % 17) as f32 - 8.0) / 9.0).collect();
             let rhs: Vec<f32> = (0..k * n).map(|i| ((i * 13 % 11) as f32 - 5.0) / 7.0).collect();
-            for (transposed, avx512) in [(false, false), (true, false), (false, true), (true, true)] {
-                let (mut fast, mut reference) = (vec![f32::NAN; m * n], vec![0f32; m * n]);
-                if !wide::matmul_isa(&mut fast, &lhs, transposed, &rhs, m, k, n, avx512) {
-                    eprintln!("no {} here: that wide path is not compared", if avx512 { "AVX-512" } else { "AVX2 + FMA" });
-                    continue;
+            for &avx512 in &isas {
+                for transposed in [false, true] {
+                    let (mut fast, mut reference) = (vec![f32::NAN; m * n], vec![0f32; m * n]);
+                    assert!(wide::matmul_isa(&mut fast, &lhs, transposed, &rhs, m, k, n, avx512), "m {m}, n {n}, AVX-512 {avx512}: the wide path declined");
+                    gemm_matmul(&mut reference, &lhs, transposed, &rhs, m, k, n);
+                    // NaN-keeping: `fast` starts as NaN, so an element the path leaves unwritten fails
+                    let d = crate::model::host::max_abs_diff(&fast, &reference);
+                    assert!(d < 1e-4, "m {m}, n {n}, transposed {transposed}, AVX-512 {avx512}: max |Δ| {d}");
                 }
-                gemm_matmul(&mut reference, &lhs, transposed, &rhs, m, k, n);
-                let d = fast.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-                assert!(d < 1e-4, "m {m}, n {n}, transposed {transposed}, AVX-512 {avx512}: max |Δ| {d}");
             }
+        }
+        // shapes the wide path does not take go to the general GEMM
+        let mut dst = vec![0f32; 5 * 1000];
+        for avx512 in [false, true] {
+            assert!(!wide::matmul_isa(&mut dst, &[0.5; 5 * 3], false, &[1.0; 3 * 1000], 5, 3, 1000, avx512), "1000 columns: not a multiple of 32");
         }
     }
 }

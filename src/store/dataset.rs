@@ -1,4 +1,6 @@
-//! Dataset folders: the manifest, shard files and random-access reading of samples.
+//! Dataset folders: the manifest, shard files and random-access reading of samples. A manifest
+//! is checked for consistency ([`Manifest::check`]) when it is opened, verified, and before
+//! `generate` or `merge` writes one.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -103,16 +105,116 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// Recomputes the summary from scenes and episodes.
-    pub fn summarize(&mut self) {
-        self.summary = DatasetSummary {
+    /// The summary that the scenes and episodes add up to.
+    pub fn recount(&self) -> DatasetSummary {
+        DatasetSummary {
             scenes_ok: self.scenes.iter().filter(|s| s.status == "ok").count(),
             scenes_failed: self.scenes.iter().filter(|s| s.status != "ok").count(),
             episodes: self.episodes.len(),
             maps: self.episodes.iter().map(|e| e.steps.len().saturating_sub(1)).sum(),
             skipped_snapshots: self.episodes.iter().map(|e| e.skipped_snapshots as usize).sum(),
-            bytes: self.episodes.iter().map(|e| e.length).sum(),
+            bytes: self.episodes.iter().fold(0u64, |a, e| a.saturating_add(e.length)),
+        }
+    }
+
+    /// Recomputes the summary from scenes and episodes.
+    pub fn summarize(&mut self) {
+        self.summary = self.recount();
+    }
+
+    /// Checks that the manifest is consistent; an [`Error::Format`] for `path` (where the
+    /// manifest is or is to be written) naming the first inconsistent entry otherwise. See
+    /// [`Manifest::inconsistency`] for the rules.
+    pub fn check(&self, path: &Path) -> Result<()> {
+        match self.inconsistency() {
+            Some(msg) => Err(Error::format(path, msg)),
+            None => Ok(()),
+        }
+    }
+
+    /// The first inconsistency of the manifest, naming the entry and how to fix it, or `None`:
+    /// - scene ids are unique, and no shard file is named by two scenes;
+    /// - every episode names a scene of `scenes` whose status is `ok`, and lies in that scene's
+    ///   shard; no two episodes have the same scene and episode number;
+    /// - the byte ranges (`offset`, `length`) of the records of one shard do not overlap;
+    /// - `summary` is what [`Manifest::summarize`] computes.
+    ///
+    /// Every manifest that `generate` and `merge` write satisfies these (both check before
+    /// writing). That records lie inside their shard files is checked when they are read.
+    pub fn inconsistency(&self) -> Option<String> {
+        use std::collections::HashMap;
+        const FIX: &str = "the manifest was edited or is corrupt; restore it or regenerate the dataset";
+        let mut scenes: HashMap<&str, (usize, &SceneEntry)> = HashMap::with_capacity(self.scenes.len());
+        let mut shards: HashMap<&str, &str> = HashMap::new();
+        for (i, s) in self.scenes.iter().enumerate() {
+            if let Some((j, _)) = scenes.insert(s.id.as_str(), (i, s)) {
+                return Some(format!("scene {} is listed twice in scenes (entries {j} and {i}); a scene is generated once per dataset: {FIX}", s.id));
+            }
+            if let Some(sh) = s.shard.as_deref() {
+                if let Some(other) = shards.insert(sh, s.id.as_str()) {
+                    return Some(format!("scenes {other} and {} both name shard {sh:?}; each scene has its own shard file: {FIX}", s.id));
+                }
+            }
+        }
+        let mut episodes: HashMap<(&str, u32), usize> = HashMap::with_capacity(self.episodes.len());
+        let mut ranges: HashMap<&str, Vec<(u64, u64, usize)>> = HashMap::new();
+        for (i, e) in self.episodes.iter().enumerate() {
+            let what = || format!("episode record {i} ({} #{})", e.scene, e.episode);
+            let Some(&(_, s)) = scenes.get(e.scene.as_str()) else {
+                return Some(format!("{} names scene {:?}, which is not in scenes; {FIX}", what(), e.scene));
+            };
+            if s.status != "ok" {
+                return Some(format!("{} belongs to scene {}, whose status is {:?}, not \"ok\" (a failed scene has no episodes); {FIX}", what(), s.id, s.status));
+            }
+            if s.shard.as_deref() != Some(e.shard.as_str()) {
+                let scene_shard = s.shard.as_deref().map_or("none".to_string(), |sh| format!("{sh:?}"));
+                return Some(format!("{} is stored in shard {:?}, but its scene {} names shard {scene_shard}; {FIX}", what(), e.shard, s.id));
+            }
+            if let Some(j) = episodes.insert((e.scene.as_str(), e.episode), i) {
+                return Some(format!("episode records {j} and {i} are both episode #{} of scene {}; {FIX}", e.episode, e.scene));
+            }
+            let Some(end) = e.offset.checked_add(e.length) else {
+                return Some(format!("{}: offset {} + length {} is past any file; {FIX}", what(), e.offset, e.length));
+            };
+            ranges.entry(e.shard.as_str()).or_default().push((e.offset, end, i));
+        }
+        let mut shard_names: Vec<&str> = ranges.keys().copied().collect();
+        shard_names.sort_unstable();
+        for sh in shard_names {
+            let r = ranges.get_mut(sh).expect("a listed shard");
+            r.sort_unstable();
+            // the record reaching furthest so far: the next one must start at or after its end
+            let mut last = r[0];
+            for &cur in &r[1..] {
+                if cur.0 < last.1 && cur.1 > cur.0 {
+                    let (a, b) = (&self.episodes[last.2], &self.episodes[cur.2]);
+                    return Some(format!(
+                        "episode records {} ({} #{}, bytes {}..{}) and {} ({} #{}, bytes {}..{}) overlap in shard {sh:?}; {FIX}",
+                        last.2, a.scene, a.episode, last.0, last.1, cur.2, b.scene, b.episode, cur.0, cur.1
+                    ));
+                }
+                if cur.1 > last.1 {
+                    last = cur;
+                }
+            }
+        }
+        let (s, want) = (&self.summary, self.recount());
+        let mut wrong = Vec::new();
+        let mut field = |name: &str, found: u64, expected: u64| {
+            if found != expected {
+                wrong.push(format!("summary.{name} is {found}, the entries add up to {expected}"));
+            }
         };
+        field("scenes_ok", s.scenes_ok as u64, want.scenes_ok as u64);
+        field("scenes_failed", s.scenes_failed as u64, want.scenes_failed as u64);
+        field("episodes", s.episodes as u64, want.episodes as u64);
+        field("maps", s.maps as u64, want.maps as u64);
+        field("skipped_snapshots", s.skipped_snapshots as u64, want.skipped_snapshots as u64);
+        field("bytes", s.bytes, want.bytes);
+        if !wrong.is_empty() {
+            return Some(format!("{}; {FIX}", wrong.join(", ")));
+        }
+        None
     }
 }
 
@@ -137,7 +239,8 @@ pub fn is_plain_file_name(name: &str) -> bool {
 }
 
 impl Dataset {
-    /// Opens `root/manifest.json`.
+    /// Opens `root/manifest.json` and checks it: its format, plain shard file names and its
+    /// consistency ([`Manifest::check`]).
     pub fn open(root: &Path) -> Result<Self> {
         let path = root.join("manifest.json");
         let text = crate::io::read_text(&path)?;
@@ -158,6 +261,7 @@ impl Dataset {
                 return Err(Error::format(&path, format!("scene {}: shard {sh:?} is not a plain file name under shards/", s.id)));
             }
         }
+        manifest.check(&path)?;
         Ok(Dataset { root: root.to_path_buf(), manifest })
     }
 
@@ -256,16 +360,17 @@ impl Dataset {
         maps.snapshots.get(s.snapshot).map(|m| m.to_dense()).ok_or_else(|| Error::Config(format!("episode {} has no snapshot {}", s.episode, s.snapshot)))
     }
 
-    /// Checks every record's checksum and decodes it; returns the number of records checked.
     /// Whether the folder has a [`CHECKSUMS`] file (datasets written before it existed have not).
     pub fn has_checksums(&self) -> bool {
         self.root.join(CHECKSUMS).exists()
     }
 
-    /// Checks the vocabulary hash, `config.json` against the manifest, every file against
-    /// [`CHECKSUMS`] (when present) and every record's CRC32 and decoding; returns the records.
+    /// Checks the manifest's consistency ([`Manifest::check`]), the vocabulary hash,
+    /// `config.json` against the manifest, every file against [`CHECKSUMS`] (when present) and
+    /// every record's CRC32 and decoding; returns the records.
     pub fn verify(&self) -> Result<usize> {
         let path = self.root.join("manifest.json");
+        self.manifest.check(&path)?;
         let v = &self.manifest.vocab;
         if crate::vocab::category_hash(v.categories.iter().map(String::as_str), &v.other) != v.hash {
             return Err(Error::format(
@@ -371,4 +476,82 @@ fn verify_checksums(root: &Path) -> Result<()> {
         return Err(Error::format(root.join(&extra), format!("not listed in {CHECKSUMS}: a file was added to the dataset after it was written; remove it or regenerate")));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(id: &str, ok: bool) -> SceneEntry {
+        let status = if ok { "ok" } else { "failed" };
+        SceneEntry { id: id.into(), split: "train".into(), source: String::new(), status: status.into(), error: None, shard: ok.then(|| format!("{id}.shard")), navigable_m2: 1.0 }
+    }
+
+    fn episode(scene: &str, episode: u32, offset: u64, length: u64) -> EpisodeEntry {
+        EpisodeEntry {
+            scene: scene.into(),
+            episode,
+            seed: 0,
+            start: Pose { x: 0.0, z: 0.0, heading: 0.0 },
+            shard: format!("{scene}.shard"),
+            offset,
+            length,
+            crc32: 0,
+            steps: vec![25, 50],
+            skipped_snapshots: 1,
+            explored_cells_final: 0,
+            floor_coverage: 0.0,
+        }
+    }
+
+    /// Two ok scenes of two records each and a failed scene without shard or episodes.
+    fn manifest() -> Manifest {
+        let vocab = VocabInfo { name: "v".into(), hash: "h".into(), other: "other".into(), categories: vec![] };
+        let mut m = Manifest {
+            format: MANIFEST_FORMAT.into(),
+            format_version: MANIFEST_VERSION,
+            generator: "test".into(),
+            config: serde_json::Value::Null,
+            vocab,
+            part: None,
+            scenes: vec![scene("a", true), scene("b", true), scene("c", false)],
+            episodes: vec![episode("a", 0, 0, 10), episode("a", 1, 10, 5), episode("b", 1, 7, 3), episode("b", 0, 0, 7)],
+            summary: DatasetSummary::default(),
+        };
+        m.summarize();
+        m
+    }
+
+    #[test]
+    fn a_consistent_manifest_passes_and_each_inconsistency_names_its_entry() {
+        let path = Path::new("ds/manifest.json");
+        manifest().check(path).unwrap();
+        let cases: Vec<(fn(&mut Manifest), &str)> = vec![
+            (|m| m.episodes[2].scene = "x".into(), "episode record 2 (x #1) names scene \"x\", which is not in scenes"),
+            (|m| m.scenes[1].status = "failed".into(), "episode record 2 (b #1) belongs to scene b, whose status is \"failed\""),
+            (|m| m.episodes[0].shard = "b.shard".into(), "episode record 0 (a #0) is stored in shard \"b.shard\", but its scene a names shard \"a.shard\""),
+            (|m| m.episodes[3].episode = 1, "episode records 2 and 3 are both episode #1 of scene b"),
+            (|m| m.scenes.push(scene("c", false)), "scene c is listed twice in scenes (entries 2 and 3)"),
+            (|m| m.scenes[2].shard = Some("a.shard".into()), "scenes a and c both name shard \"a.shard\""),
+            (|m| m.episodes[1].offset = 9, "episode records 0 (a #0, bytes 0..10) and 1 (a #1, bytes 9..14) overlap in shard \"a.shard\""),
+            (|m| m.episodes[1].offset = u64::MAX, "episode record 1 (a #1): offset 18446744073709551615 + length 5 is past any file"),
+            (|m| m.summary.maps = 3, "summary.maps is 3, the entries add up to 4"),
+            (|m| m.summary.skipped_snapshots = 0, "summary.skipped_snapshots is 0, the entries add up to 4"),
+            (|m| m.summary.bytes += 1, "summary.bytes is 26, the entries add up to 25"),
+            (|m| m.summary.scenes_failed = 0, "summary.scenes_failed is 0, the entries add up to 1"),
+        ];
+        for (edit, says) in cases {
+            let mut m = manifest();
+            edit(&mut m);
+            let e = m.check(path).unwrap_err().to_string();
+            assert!(e.starts_with("ds/manifest.json: ") && e.contains(says) && e.contains("regenerate"), "want {says:?}: {e}");
+        }
+        // a zero-length range inside another record is no overlap (its decoding fails instead),
+        // and records need not be in shard order
+        let mut m = manifest();
+        m.episodes[1].length = 0;
+        m.episodes[1].offset = 3;
+        m.summarize();
+        m.check(path).unwrap();
+    }
 }

@@ -45,7 +45,7 @@ fn one_batch_is_overfit_far_below_its_start_and_the_base_rate_loss() {
     cfg.optim.overfit_batches = Some(1);
     cfg.optim.epochs = 400; // one step each: the same four samples, goals and crops
     cfg.optim.weight_decay = 0.0;
-    let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: None, progress: false, resume: false, device: "flex".into() };
+    let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: None, progress: false, resume: false, overwrite: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
     assert_eq!(r.steps, 400);
     assert!(r.base_rate_loss > 0.0);
@@ -83,7 +83,7 @@ fn the_goal_agnostic_copy_task_is_learnt_to_a_high_ap_on_a_held_out_house() {
     let mut cfg = config(data.path());
     cfg.data.target = TargetKind::VisibleAny;
     cfg.optim.epochs = 50;
-    let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(300), progress: false, resume: false, device: "flex".into() };
+    let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(300), progress: false, resume: false, overwrite: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
     let m = metrics(out.path());
     let curve: Vec<(f64, f64)> = m.iter().map(|e| (e["val_ap"].as_f64().unwrap_or(0.0), e["val_chance_ap"].as_f64().unwrap_or(0.0))).collect();
@@ -145,7 +145,7 @@ fn the_goal_conditioned_copy_task_is_learnt_with_the_goal_affinity_channels() {
         cfg.model.affinity_channels = affinity_channels;
         cfg.model.affinity_rank = 4;
         cfg.optim.epochs = 50;
-        let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(240), progress: false, resume: false, device: "flex".into() };
+        let job = FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(240), progress: false, resume: false, overwrite: false, device: "flex".into() };
         ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
         let m = metrics(out.path());
         let last = m.last().unwrap();

@@ -32,9 +32,14 @@ fn fixture_tensor<const D: usize>(dir: &str, name: &str, device: &Device) -> (Te
 }
 
 fn max_diff(a: Tensor<4>, b: &[f32]) -> f32 {
-    let a: Vec<f32> = a.into_data().try_to_vec::<f32>().unwrap();
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    max_abs_diff(&a.into_data().try_to_vec::<f32>().unwrap(), b)
+}
+
+/// `max |a − b|`, NaN where any difference is NaN (`f32::max` would drop it, and a NaN output
+/// would pass every `d < tol`); the lengths must match (`zip` would compare a prefix).
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "compared slices differ in length");
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, |m, d| if d > m || d.is_nan() { d } else { m })
 }
 
 fn load_fixture(dir: &str, device: &Device) -> (ModelConfig, ovexp::model::GoalPredictor) {
@@ -86,7 +91,7 @@ fn goal_affinity_on_class_weights_equals_it_on_the_language_map() {
     let a = model.affinity.as_ref().unwrap();
     let via_classes = a.from_weights(s, g.clone(), table, 8).into_data().try_to_vec::<f32>().unwrap();
     let via_map = a.from_map(Tensor::<4>::from_data(TensorData::new(lang, [2, 10, 32, 32]), &device), g, 8).into_data().try_to_vec::<f32>().unwrap();
-    let d = via_classes.iter().zip(&via_map).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let d = max_abs_diff(&via_classes, &via_map);
     assert!(d < 1e-3, "max |Δ| = {d}");
     assert!(via_classes.iter().any(|&v| v.abs() > 0.1), "the affinity tokens are not all ~0");
 }
@@ -227,8 +232,8 @@ fn kernel_equals_sparse(dir: &str) {
     // the inference path folds the whole table once: the same tokens
     let mut prefolded = Vec::new();
     kernel.forward_prefolded(&plan, &kernel.fold_all(&tv), &mut prefolded, &mut Default::default());
-    let fold_diff = tokens.iter().zip(&prefolded).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-    assert!(prefolded.len() == tokens.len() && fold_diff < 1e-5, "prefolded tokens differ by {fold_diff}");
+    let fold_diff = max_abs_diff(&tokens, &prefolded);
+    assert!(fold_diff < 1e-5, "prefolded tokens differ by {fold_diff}");
     let g = Tensor::<2>::from_data(TensorData::new(gv.clone(), [2, 8]), &device);
     let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, cfg.patch_dim]), &device);
     let table = Tensor::<2>::from_data(TensorData::new(tv, [5, 8]), &device);
@@ -242,15 +247,22 @@ fn kernel_equals_sparse(dir: &str) {
 
 #[test]
 fn host_training_steps_equal_burn_autodiff_and_adamw() {
-    host_steps_equal_autodiff(0);
+    host_steps_equal_autodiff(0, false);
 }
 
 #[test]
 fn host_training_steps_with_goal_affinity_equal_burn_autodiff_and_adamw() {
-    host_steps_equal_autodiff(3);
+    host_steps_equal_autodiff(3, false);
 }
 
-fn host_steps_equal_autodiff(affinity_channels: usize) {
+/// With the room head and its cross-entropy in the objective (as `fit` trains it): its
+/// gradient reaches the shared layers through the host segments as through autodiff.
+#[test]
+fn host_training_steps_with_the_room_head_equal_burn_autodiff_and_adamw() {
+    host_steps_equal_autodiff(0, true);
+}
+
+fn host_steps_equal_autodiff(affinity_channels: usize, room_head: bool) {
     use burn::optim::{AdamWConfig, GradientsParams};
     use ovexp::model::patch_kernel::{AdamW, PatchKernel, PatchPlan};
     use ovexp::train::bce_with_logits;
@@ -266,16 +278,39 @@ fn host_steps_equal_autodiff(affinity_channels: usize) {
         crop: 32,
         affinity_channels,
         affinity_rank: 2,
+        room_head,
         ..ModelConfig::default()
     }
     .with_patch(8);
+    // room-type labels at the head's grid (0 = none), one-hot as `fit` builds them, weighted
+    // well above `optim.room_loss`'s default so that a lost gradient shows
+    let (types, side) = (ovexp::model::ROOM_TYPES.len(), 32 / cfg.up_strides[1]);
+    let labels: Vec<usize> = (0..2 * side * side).map(|i| (i * 7 + i / 5) % (types + 1)).collect();
+    let mut onehot = vec![0f32; 2 * types * side * side];
+    for (i, &l) in labels.iter().enumerate().filter(|(_, l)| **l > 0) {
+        onehot[((i / (side * side)) * types + l - 1) * side * side + i % (side * side)] = 1.0;
+    }
+    let room_count = labels.iter().filter(|&&l| l > 0).count();
+    let room_targets = Tensor::<4>::from_data(TensorData::new(onehot, [2, types, side, side]), &device);
+    let objective = |logits: Tensor<4>, rooms: Option<Tensor<4>>, y: Tensor<4>| {
+        let bce = bce_with_logits(logits, y, None);
+        assert_eq!(rooms.is_some(), room_head, "room logits exactly with a room head");
+        match rooms {
+            Some(r) => (bce.clone() + ovexp::train::room_cross_entropy(r, room_targets.clone(), room_count) * 2.0, bce),
+            None => (bce.clone(), bce),
+        }
+    };
     let init = cfg.init_seeded(11, &device);
     let table_v: Vec<f32> = (0..5 * 8).map(|i| ((i * 37 % 11) as f32 - 5.0) / 10.0).collect();
     let table = Tensor::<2>::from_data(TensorData::new(table_v.clone(), [5, 8]), &device);
-    let goal = Tensor::<2>::from_data(TensorData::new((0..16).map(|i| (i as f32 - 8.0) / 9.0).collect::<Vec<_>>(), [2, 8]), &device);
+    // goals near class embeddings (a goal in view), so that the affinity channels fire: on
+    // unrelated goals every channel stays below its threshold and gets no gradient
+    let goal_v: Vec<f32> = if affinity_channels > 0 { [&table_v[0..8], &table_v[16..24]].concat() } else { (0..16).map(|i| (i as f32 - 8.0) / 9.0).collect() };
+    let goal = Tensor::<2>::from_data(TensorData::new(goal_v, [2, 8]), &device);
     let clip = Some(0.05f32); // small enough to bite
     let new_optim = || AdamWConfig::new().with_weight_decay(1e-2).with_epsilon(1e-8).with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(0.05))).init();
     let (mut opt_a, mut opt_b) = (new_optim(), new_optim());
+    let start = checkpoint::state_dict(&init);
     let (mut a, mut b) = (init.clone(), init);
     let mut kernel = PatchKernel::new(b.patch_weight_host(), 10, 64, 16);
     let kopt = AdamW::new(1e-2, 1e-8, clip);
@@ -286,7 +321,8 @@ fn host_steps_equal_autodiff(affinity_channels: usize) {
         let lr = 1e-2;
         // reference: burn end to end
         let x = Tensor::<4>::from_data(TensorData::new(planes.clone(), [2, 2, 32, 32]), &device);
-        let loss = bce_with_logits(a.forward_sparse(x, &sparse, goal.clone(), table.clone()), y.clone(), None);
+        let (logits, rooms) = a.forward_sparse_heads(x, &sparse, goal.clone(), table.clone());
+        let (loss, _) = objective(logits, rooms, y.clone());
         let grads = GradientsParams::from_grads(loss.backward(), &a);
         a = opt_a.step(lr, a, grads);
         // host: patch embedding and attention kernels, the rest in burn by segments
@@ -295,30 +331,31 @@ fn host_steps_equal_autodiff(affinity_channels: usize) {
         kernel.forward(&plan, &table_v, &mut tokens);
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [2, 16, 16]), &device);
         let affinity = b.affinity_tokens(Tensor::<4>::from_data(TensorData::new(planes, [2, 2, 32, 32]), &device), &sparse, goal.clone(), table.clone());
-        let out = ovexp::model::host::forward_backward(
-            &b,
-            t,
-            goal.clone(),
-            affinity,
-            |logits, _| {
-                let v = bce_with_logits(logits, y, None);
-                (v.clone(), v)
-            },
-            step,
-        );
+        let out = ovexp::model::host::forward_backward(&b, t, goal.clone(), affinity, |logits, rooms| objective(logits, rooms, y), step);
         kernel.backward(&plan, &out.dtokens);
         kernel.step(lr, &kopt);
         b = opt_b.step(lr, b, out.grads);
     }
     let wa = a.patch_weight_host();
     let scale = wa.iter().fold(0f32, |m, x| m.max(x.abs()));
-    let d = wa.iter().zip(&kernel.weight).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    let d = max_abs_diff(&wa, &kernel.weight);
     // Adam normalises each gradient: a float-order difference in a near-zero gradient moves that
     // weight by up to a step; 1e-4 is 1 % of one lr = 1e-2 step (seen: 1.6e-5 for seed 11).
     assert!(d < 1e-4 * scale.max(1.0), "patch weights after 3 steps differ by {d}");
     let b = b.with_patch_weight(kernel.weight.clone());
-    for ((name, _, va), (_, _, vb)) in checkpoint::state_dict(&a).into_iter().zip(checkpoint::state_dict(&b)) {
-        let d = va.iter().zip(&vb).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    let (sa, sb) = (checkpoint::state_dict(&a), checkpoint::state_dict(&b));
+    let names = |s: &[(String, Vec<usize>, Vec<f32>)]| s.iter().map(|(n, _, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&sa), names(&sb), "the same parameters");
+    assert_eq!(names(&sa).iter().any(|n| n.starts_with("decoder.rooms.")), room_head, "{:?}", names(&sa));
+    for ((name, _, va), (_, _, v0)) in sa.iter().zip(&start) {
+        // both paths trained it: a step of Adam moves a weight by up to lr = 1e-2, decay alone by lr·1e-2·|w|
+        // both paths trained it: Adam moves a weight with a gradient by ~lr = 1e-2 a step, the
+        // decay alone by lr · 1e-2 · |w| (a path whose gradient is 0 compares nothing)
+        let (moved, size) = (max_abs_diff(va, v0), v0.iter().fold(0f32, |m, x| m.max(x.abs())));
+        assert!(moved > 2e-3 + 3e-4 * size, "{name} moved by {moved} only in 3 steps (max |w| {size}): no gradient reached it");
+    }
+    for ((name, _, va), (_, _, vb)) in sa.into_iter().zip(sb) {
+        let d = max_abs_diff(&va, &vb);
         // Adam normalises each gradient, so float-order differences in near-zero gradients show
         // up at ~1e-5 after a few lr = 1e-2 steps; 1e-4 is 1 % of one step.
         assert!(d < 1e-4, "{name} differs by {d}");

@@ -1,7 +1,14 @@
 //! Seeded mutation tests (stable Rust, run by CI; `fuzz/` holds the cargo-fuzz targets): every
 //! parser of a file a user hands us answers truncated, bit-flipped, spliced, zeroed and
 //! garbage-extended versions of a valid file with an error or a valid parse — never a panic,
-//! never a hang. A failure names the target, the seed and the mutation index.
+//! never a hang. A failure names the target, the seed and the mutation index. Where a parser
+//! reads a file (it takes a path), its errors must name that file; parsers of bytes
+//! (`decode_record`, `EmbeddingTable::from_bytes`) return messages without one, which their
+//! callers put beside the file's path.
+//!
+//! `manifest.json` is also mutated field by field (scene names, shards, offsets, summary
+//! counts, duplicates): each inconsistency is an error naming the manifest and the entry, from
+//! `Dataset::open`, `Dataset::verify`, `merge` (which then writes nothing) and `ovexp-data`.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -13,7 +20,9 @@ use rand_chacha::ChaCha8Rng;
 use ovexp::mapping::{CategoricalMap, MapFrame};
 use ovexp::scene::Aabb;
 use ovexp::sim::Pose;
+use ovexp::store::Dataset;
 use ovexp::vocab::Vocabulary;
+use serde_json::{Value, json};
 
 const SEED: u64 = 0x0e5a_11ed;
 
@@ -69,8 +78,9 @@ fn no_panic_no_hang(target: &str, inputs: Vec<Vec<u8>>, deadline: Duration, pars
     let name = target.to_string();
     std::thread::spawn(move || {
         for (i, input) in inputs.iter().enumerate() {
-            if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| parse(input))).is_err() {
-                let _ = tx.send(Err(format!("{name}: mutation {i} (seed {SEED:#x}) panicked; {} bytes", input.len())));
+            if let Err(payload) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| parse(input))) {
+                let why = payload.downcast_ref::<String>().cloned().or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                let _ = tx.send(Err(format!("{name}: mutation {i} (seed {SEED:#x}) panicked; {} bytes: {why}", input.len())));
                 return;
             }
         }
@@ -80,6 +90,19 @@ fn no_panic_no_hang(target: &str, inputs: Vec<Vec<u8>>, deadline: Duration, pars
         Ok(Ok(n)) => eprintln!("{target}: {n} mutations, no panic"),
         Ok(Err(e)) => panic!("{e}"),
         Err(_) => panic!("{target}: mutations did not finish within {deadline:?} (a hang?)"),
+    }
+}
+
+/// Panics unless the error message `err` names one of `files` (its path or its file name).
+fn names_one_of(err: &str, files: &[&Path]) {
+    let named = files.iter().any(|f| err.contains(&*f.to_string_lossy()) || f.file_name().is_some_and(|n| err.contains(&*n.to_string_lossy())));
+    assert!(named, "the error does not name the file read ({}): {err}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+}
+
+/// Panics if `r` is an error that does not name one of `files`.
+fn err_names<T>(r: ovexp::Result<T>, files: &[&Path]) {
+    if let Err(e) = r {
+        names_one_of(&e.to_string(), files);
     }
 }
 
@@ -96,7 +119,7 @@ fn semantic_txt_mutations_are_errors_not_panics() {
     let valid = std::fs::read(folder.join(format!("{id}.semantic.txt"))).unwrap();
     let other = b"HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n".to_vec();
     no_panic_no_hang("semantic.txt", mutations(&valid, &other, SEED, 600), Duration::from_secs(60), |b| {
-        let _ = ovexp::scene::semantic_txt::SemanticTable::parse(&String::from_utf8_lossy(b), Path::new("x.semantic.txt"));
+        err_names(ovexp::scene::semantic_txt::SemanticTable::parse(&String::from_utf8_lossy(b), Path::new("x.semantic.txt")), &[Path::new("x.semantic.txt")]);
     });
 }
 
@@ -113,7 +136,7 @@ fn glb_mutations_are_errors_not_panics() {
     let path = work.path().join("m.semantic.glb");
     no_panic_no_hang("glb", mutations(&valid, &other, SEED, 150), Duration::from_secs(240), move |b| {
         std::fs::write(&path, b).unwrap();
-        let _ = ovexp::scene::glb::read_glb(&path, &table);
+        err_names(ovexp::scene::glb::read_glb(&path, &table), &[&path]);
     });
 }
 
@@ -150,6 +173,7 @@ fn shard_record_mutations_are_errors_not_panics() {
     let raw = zstd::decode_all(&valid[..]).unwrap();
     let mut inputs = mutations(&valid, &other, SEED, 600);
     inputs.extend(mutations(&raw, &zstd::decode_all(&other[..]).unwrap(), SEED + 1, 900).into_iter().map(|m| zstd::encode_all(&m[..], 1).unwrap()));
+    // (bytes in, a message without a file out: Dataset::read_episode names the shard)
     no_panic_no_hang("shard record", inputs, Duration::from_secs(120), |b| {
         let _ = ovexp::store::decode_record(b);
     });
@@ -163,14 +187,21 @@ fn manifest_and_shard_mutations_are_errors_not_panics() {
     let manifest = std::fs::read(root.join("manifest.json")).unwrap();
     let shard = std::fs::read_dir(root.join("shards")).unwrap().next().unwrap().unwrap().path();
     let shard_bytes = std::fs::read(&shard).unwrap();
-    let check = |root: &Path| {
-        if let Ok(ds) = ovexp::store::Dataset::open(root) {
-            let _ = ds.verify();
-            for i in 0..ds.manifest.episodes.len() {
-                let _ = ds.read_episode(i);
-            }
-            for s in ds.samples(None).into_iter().take(2) {
-                let _ = ds.sample_dense(s);
+    // An error opening names manifest.json; one reading names the file read: with the manifest
+    // mutated, a file of the dataset (the shard, config.json, checksums.sha256 or the manifest
+    // itself); with the shard mutated, the shard.
+    let check = |root: &Path, read: &[&Path]| {
+        let manifest = root.join("manifest.json");
+        match ovexp::store::Dataset::open(root) {
+            Err(e) => names_one_of(&e.to_string(), &[&manifest]),
+            Ok(ds) => {
+                err_names(ds.verify(), read);
+                for i in 0..ds.manifest.episodes.len() {
+                    err_names(ds.read_episode(i), read);
+                }
+                for s in ds.samples(None).into_iter().take(2) {
+                    err_names(ds.sample_dense(s), read);
+                }
             }
         }
     };
@@ -178,13 +209,13 @@ fn manifest_and_shard_mutations_are_errors_not_panics() {
     let m = manifest.clone();
     no_panic_no_hang("manifest.json", mutations(&manifest, br#"{"episodes": [{"offset": 18446744073709551615}]}"#, SEED, 300), Duration::from_secs(120), move |b| {
         std::fs::write(r.join("manifest.json"), b).unwrap();
-        check(&r);
+        check(&r, &[&r]);
         std::fs::write(r.join("manifest.json"), &m).unwrap();
     });
     let r = root.clone();
     no_panic_no_hang("shard file", mutations(&shard_bytes, &manifest, SEED, 300), Duration::from_secs(120), move |b| {
         std::fs::write(&shard, b).unwrap();
-        check(&r);
+        check(&r, &[&shard]);
     });
 }
 
@@ -210,13 +241,194 @@ fn merge_of_mutated_part_manifests_is_an_error_or_a_merge_and_writes_only_inside
     no_panic_no_hang("part manifest.json (merge)", mutations(&manifest, escape, SEED, 200), Duration::from_secs(120), move |b| {
         std::fs::write(part.join("manifest.json"), b).unwrap();
         let out = work.join("out/merged");
-        let _ = ovexp::factory::merge(std::slice::from_ref(&part), &out);
+        // an error names a file of the part (its manifest, a shard) or of the output
+        err_names(ovexp::factory::merge(std::slice::from_ref(&part), &out), &[&work]);
         let _ = std::fs::remove_dir_all(work.join("out"));
         let mut after_work = listing(&work);
         after_work.retain(|n| n != "out");
         assert_eq!((listing(part.parent().unwrap().parent().unwrap()), after_work, listing(&part)), before, "merge wrote outside its output folder");
         std::fs::write(part.join("manifest.json"), &m).unwrap();
     });
+}
+
+/// Copies a dataset folder's manifest and shards (enough to open, read and merge it).
+fn copy_dataset(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to.join("shards")).unwrap();
+    std::fs::copy(from.join("manifest.json"), to.join("manifest.json")).unwrap();
+    for e in std::fs::read_dir(from.join("shards")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join("shards").join(e.file_name())).unwrap();
+    }
+}
+
+/// `manifest.json` mutated field by field through serde_json: every inconsistency (an episode's
+/// scene or a scene's id renamed, shards renamed or shared, overlapping records, duplicates,
+/// summary counts) is an error of `Dataset::open` and `Dataset::verify` naming the manifest and
+/// the entry; `merge` refuses the renamed scene before writing anything, and so does
+/// `ovexp-data` (`merge`, `verify`: exit 1, the file named).
+#[test]
+fn manifest_field_mutations_are_consistency_errors_naming_the_manifest_and_the_entry() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    let mut c = crate::util::one_episode_config();
+    c.episodes_per_scene = 2;
+    let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses: 2, out: ds.clone(), part: None, progress: false };
+    ovexp::factory::generate(&job, Vocabulary::embedded()).unwrap();
+    let manifest = ds.join("manifest.json");
+    let original = std::fs::read(&manifest).unwrap();
+    assert_eq!(Dataset::open(&ds).unwrap().verify().unwrap(), 4);
+    let valid: Value = serde_json::from_slice(&original).unwrap();
+    let id = |i: usize| valid["scenes"][i]["id"].as_str().unwrap().to_string();
+    let shard = |i: usize| valid["scenes"][i]["shard"].as_str().unwrap().to_string();
+    let (a, b) = (id(0), id(1));
+    let layout: Vec<(String, u64, String)> =
+        valid["episodes"].as_array().unwrap().iter().map(|e| (e["scene"].as_str().unwrap().into(), e["episode"].as_u64().unwrap(), e["shard"].as_str().unwrap().into())).collect();
+    assert_eq!(layout, [(a.clone(), 0, shard(0)), (a.clone(), 1, shard(0)), (b.clone(), 0, shard(1)), (b.clone(), 1, shard(1))], "two scenes of two episodes each");
+    assert_eq!(valid["episodes"][1]["offset"], valid["episodes"][0]["length"], "records follow each other in the shard");
+
+    type Edit = Box<dyn Fn(&mut Value)>;
+    fn eps(v: &mut Value) -> &mut Vec<Value> {
+        v["episodes"].as_array_mut().unwrap()
+    }
+    let (sh0, sh1) = (shard(0), shard(1));
+    let mut cases: Vec<(&str, Edit, Vec<String>)> = vec![
+        (
+            "an episode's scene renamed",
+            Box::new(|v: &mut Value| v["episodes"][0]["scene"] = json!("renamed-scene")),
+            vec!["episode record 0".into(), "\"renamed-scene\"".into(), "not in scenes".into()],
+        ),
+        ("a scene's id renamed", Box::new(|v: &mut Value| v["scenes"][0]["id"] = json!("renamed-id")), vec!["episode record 0".into(), format!("{a:?}"), "not in scenes".into()]),
+        (
+            "a scene's shard renamed",
+            Box::new(|v: &mut Value| v["scenes"][0]["shard"] = json!("elsewhere.shard")),
+            vec!["episode record 0".into(), format!("shard {sh0:?}"), format!("scene {a} names shard \"elsewhere.shard\"")],
+        ),
+        (
+            "an episode's shard renamed",
+            Box::new(move |v: &mut Value| v["episodes"][1]["shard"] = json!(sh1)),
+            vec!["episode record 1".into(), format!("shard {:?}", shard(1)), format!("its scene {a}")],
+        ),
+        (
+            "a failed scene keeps its episodes",
+            Box::new(|v: &mut Value| v["scenes"][1]["status"] = json!("failed")),
+            vec!["episode record 2".into(), format!("scene {b}"), "\"failed\"".into()],
+        ),
+        (
+            "an episode duplicated",
+            Box::new(move |v: &mut Value| {
+                let e = v["episodes"][3].clone();
+                eps(v).push(e)
+            }),
+            vec!["episode records 3 and 4".into(), format!("#1 of scene {b}")],
+        ),
+        (
+            "a scene duplicated",
+            Box::new(|v: &mut Value| {
+                let s = v["scenes"][0].clone();
+                v["scenes"].as_array_mut().unwrap().push(s)
+            }),
+            vec![format!("scene {a} is listed twice")],
+        ),
+        (
+            "two scenes point at one shard",
+            Box::new({
+                let sh0 = sh0.clone();
+                move |v: &mut Value| {
+                    v["scenes"][1]["shard"] = json!(sh0);
+                    v["episodes"][2]["shard"] = json!(sh0);
+                    v["episodes"][3]["shard"] = json!(sh0);
+                }
+            }),
+            vec![format!("scenes {a} and {b} both name shard {:?}", shard(0))],
+        ),
+        (
+            "two records at one offset",
+            Box::new(|v: &mut Value| v["episodes"][1]["offset"] = json!(0)),
+            vec!["overlap in shard".into(), format!("{:?}", shard(0)), format!("{a} #0"), format!("{a} #1")],
+        ),
+        (
+            "a length reaching into the next record",
+            Box::new(|v: &mut Value| v["episodes"][0]["length"] = json!(v["episodes"][0]["length"].as_u64().unwrap() + 1)),
+            vec!["episode records 0".into(), "and 1".into(), "overlap in shard".into()],
+        ),
+        ("an offset past any file", Box::new(|v: &mut Value| v["episodes"][2]["offset"] = json!(u64::MAX)), vec!["episode record 2".into(), format!("{b} #0"), "offset".into()]),
+        (
+            "an episode removed, the summary kept",
+            Box::new(move |v: &mut Value| drop(eps(v).pop())),
+            vec!["summary.episodes is 4, the entries add up to 3".into(), "summary.bytes".into()],
+        ),
+        (
+            "a scene failed and its episodes removed, the summary kept",
+            Box::new(move |v: &mut Value| {
+                v["scenes"][1]["status"] = json!("failed");
+                v["scenes"][1].as_object_mut().unwrap().remove("shard");
+                eps(v).truncate(2);
+            }),
+            vec!["summary.scenes_ok is 2, the entries add up to 1".into(), "summary.scenes_failed is 0".into(), "summary.episodes".into()],
+        ),
+    ];
+    for field in ["scenes_ok", "scenes_failed", "episodes", "maps", "skipped_snapshots", "bytes"] {
+        cases.push((
+            "a summary count off by one",
+            Box::new(move |v: &mut Value| v["summary"][field] = json!(v["summary"][field].as_u64().unwrap() + 1)),
+            vec![format!("summary.{field} is ")],
+        ));
+    }
+    let edited = |edit: &Edit| {
+        let mut v = valid.clone();
+        edit(&mut v);
+        v
+    };
+    for (what, edit, says) in &cases {
+        let v = edited(edit);
+        std::fs::write(&manifest, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+        let e = Dataset::open(&ds).expect_err(&format!("{what}: opened")).to_string();
+        assert!(
+            e.contains(&*manifest.to_string_lossy()) && says.iter().all(|s| e.contains(s.as_str())),
+            "{what}: the error should name {} and say {says:?}: {e}",
+            manifest.display()
+        );
+        // verify checks a manifest that was not opened from the file as well
+        let unchecked = Dataset { root: ds.clone(), manifest: serde_json::from_value(v).unwrap() };
+        assert_eq!(unchecked.verify().expect_err(&format!("{what}: verified")).to_string(), e, "{what}");
+    }
+    std::fs::write(&manifest, &original).unwrap();
+    assert_eq!(Dataset::open(&ds).unwrap().verify().unwrap(), 4, "the restored manifest");
+
+    // merge: the part with a renamed scene is refused before anything is written (the output
+    // folder is not even made), by the library and by the binary; verify of it exits 1
+    let renamed = serde_json::to_vec_pretty(&edited(&cases[0].1)).unwrap();
+    std::fs::write(&manifest, &renamed).unwrap();
+    let out = dir.path().join("merged");
+    let e = ovexp::factory::merge(std::slice::from_ref(&ds), &out).unwrap_err().to_string();
+    assert!(e.contains(&*manifest.to_string_lossy()) && e.contains("renamed-scene") && e.contains("not in scenes"), "{e}");
+    assert!(!out.exists(), "a refused merge made its output folder");
+    let data = env!("CARGO_BIN_EXE_ovexp-data");
+    let o = std::process::Command::new(data).arg("merge").arg("--out").arg(&out).arg(&ds).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && text.contains(&*manifest.to_string_lossy()) && text.contains("renamed-scene") && !text.contains("panicked"), "merge: {o:?}");
+    assert!(!out.join("manifest.json").exists(), "ovexp-data merge wrote a manifest");
+    let o = std::process::Command::new(data).arg("verify").arg(&ds).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && text.contains(&*manifest.to_string_lossy()) && text.contains("renamed-scene") && !text.contains("panicked"), "verify: {o:?}");
+    std::fs::write(&manifest, &original).unwrap();
+
+    // two parts, each consistent, whose scenes name the same shard file: refused, naming it
+    let copy = dir.path().join("copy");
+    copy_dataset(&ds, &copy);
+    let mut v = valid.clone();
+    for s in v["scenes"].as_array_mut().unwrap() {
+        s["id"] = json!(format!("{}-copy", s["id"].as_str().unwrap()));
+    }
+    for e in v["episodes"].as_array_mut().unwrap() {
+        e["scene"] = json!(format!("{}-copy", e["scene"].as_str().unwrap()));
+    }
+    std::fs::write(copy.join("manifest.json"), serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    assert_eq!(Dataset::open(&copy).unwrap().verify().unwrap(), 4, "the copy on its own");
+    let e = ovexp::factory::merge(&[ds.clone(), copy.clone()], &out).unwrap_err().to_string();
+    let copy_manifest = copy.join("manifest.json");
+    assert!(e.contains(&*copy_manifest.to_string_lossy()) && e.contains(&format!("scene {a}-copy: shard {:?} is also the shard of scene {a}", shard(0))), "{e}");
+    assert!(!out.exists(), "a refused merge made its output folder");
 }
 
 #[test]
@@ -228,6 +440,7 @@ fn embedding_table_mutations_are_errors_not_panics() {
     let head = valid[..8 + n].to_vec();
     let mut inputs = mutations(&valid, &head, SEED, 200);
     inputs.extend(mutations(&head, &valid, SEED + 1, 400));
+    // (bytes in, a message without a file out: EmbeddingTable::load names the file)
     no_panic_no_hang("embedding table", inputs, Duration::from_secs(120), |b| {
         let _ = ovexp::embed::EmbeddingTable::from_bytes(b);
     });
@@ -247,7 +460,7 @@ fn checkpoint_and_config_mutations_are_errors_not_panics() {
     let c2 = cfg.clone();
     no_panic_no_hang("checkpoint", mutations(&valid, &valid[..valid.len() / 3], SEED, 300), Duration::from_secs(120), move |b| {
         std::fs::write(&p, b).unwrap();
-        let _ = ovexp::model::checkpoint::load(&p, &c2, &burn::tensor::Device::flex());
+        err_names(ovexp::model::checkpoint::load(&p, &c2, &burn::tensor::Device::flex()), &[&p]);
     });
     // config.json beside a checkpoint, read by the evaluator
     let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors");
@@ -258,6 +471,7 @@ fn checkpoint_and_config_mutations_are_errors_not_panics() {
     });
     let good = serde_json::to_vec_pretty(&meta).unwrap();
     let cfg_dir = dir.path().to_path_buf();
+    let table_path = table.clone();
     std::fs::write(cfg_dir.join("config.json"), &good).unwrap();
     let mut m = meta.clone();
     m["model"]["embed_dim"] = 384.into();
@@ -267,7 +481,9 @@ fn checkpoint_and_config_mutations_are_errors_not_panics() {
     let good = serde_json::to_vec(&m).unwrap();
     no_panic_no_hang("checkpoint config.json", mutations(&good, b"{\"model\": {\"crop\": 0, \"patch\": 0}}", SEED, 120), Duration::from_secs(180), move |b| {
         std::fs::write(cfg_dir.join("config.json"), b).unwrap();
-        let _ = ovexp::eval::policy::Predictor::load(&ckpt);
+        // it reads config.json, then the embedding table and the checkpoint that it names; a
+        // category of config.json missing from the table names config.json and the table
+        err_names(ovexp::eval::policy::Predictor::load(&ckpt), &[&cfg_dir.join("config.json"), &table_path, &ckpt]);
     });
 }
 
@@ -279,7 +495,7 @@ fn toml_config_mutations_are_errors_not_panics() {
     let p = work.path().join("c.toml");
     no_panic_no_hang("train TOML", mutations(&valid, &other, SEED, 600), Duration::from_secs(60), move |b| {
         std::fs::write(&p, b).unwrap();
-        let _ = ovexp::train::TrainConfig::load(&p);
+        err_names(ovexp::train::TrainConfig::load(&p), &[&p]);
     });
 }
 
@@ -302,7 +518,8 @@ fn objectnav_episode_file_mutations_are_errors_not_panics() {
     inputs.extend(mutations(&gz, &plain, SEED + 1, 200));
     no_panic_no_hang("ObjectNav episodes", inputs, Duration::from_secs(60), move |b| {
         std::fs::write(&p, b).unwrap();
-        let _ = ovexp::eval::episodes::EpisodeSet::load(&p);
+        // a file without episodes is a split index: its `content/` folder is read next
+        err_names(ovexp::eval::episodes::EpisodeSet::load(&p), &[&p, &p.with_file_name("content")]);
     });
 }
 

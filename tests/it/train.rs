@@ -27,7 +27,8 @@ fn loss_decreases_on_a_tiny_dataset_and_artifacts_are_written() {
     let data = tempfile::tempdir().unwrap();
     tiny_dataset(data.path());
     let out = tempfile::tempdir().unwrap();
-    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false, resume: false, device: "flex".into() };
+    let job =
+        FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(40), progress: false, resume: false, overwrite: false, device: "flex".into() };
     let r = ovexp::train::fit(&job, Vocabulary::embedded()).unwrap();
     assert_eq!(r.steps, 40);
     let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
@@ -50,9 +51,12 @@ fn bad_configs_fail_before_training() {
     tiny_dataset(data.path());
     let run = |cfg: TrainConfig| {
         let out = tempfile::tempdir().unwrap();
-        ovexp::train::fit(&FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded())
-            .unwrap_err()
-            .to_string()
+        ovexp::train::fit(
+            &FitJob { config: cfg, out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, overwrite: false, device: "flex".into() },
+            Vocabulary::embedded(),
+        )
+        .unwrap_err()
+        .to_string()
     };
     let mut c = tiny_config(data.path());
     c.model.crop = 100;
@@ -95,14 +99,14 @@ fn bad_configs_fail_before_training() {
     // an unknown backend, and ndarray (burn-ndarray, kept selectable) runs a step
     let out = tempfile::tempdir().unwrap();
     let e = ovexp::train::fit(
-        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "tpu".into() },
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, overwrite: false, device: "tpu".into() },
         Vocabulary::embedded(),
     )
     .unwrap_err()
     .to_string();
     assert!(e.contains("unknown device"), "{e}");
     ovexp::train::fit(
-        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "ndarray".into() },
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, overwrite: false, device: "ndarray".into() },
         Vocabulary::embedded(),
     )
     .unwrap();
@@ -110,8 +114,11 @@ fn bad_configs_fail_before_training() {
     let mut c = tiny_config(data.path());
     c.data.exclude = Some("objectnav6".into());
     let out = tempfile::tempdir().unwrap();
-    ovexp::train::fit(&FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, resume: false, device: "flex".into() }, Vocabulary::embedded())
-        .unwrap();
+    ovexp::train::fit(
+        &FitJob { config: c, out: out.path().to_path_buf(), max_steps: Some(2), progress: false, resume: false, overwrite: false, device: "flex".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap();
 }
 
 /// Separate processes, as a user runs it (burn's device RNG is per process; tests in this binary
@@ -151,18 +158,22 @@ fn resume_equals_an_uninterrupted_run() {
     let text = std::fs::read_to_string(&m).unwrap();
     std::fs::write(&m, text.replacen("\"epoch\"", "\"ep0ch", 1)).unwrap();
     let c2 = cfg.clone();
-    let e =
-        ovexp::train::fit(&FitJob { config: c2, out: damaged.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded())
-            .unwrap_err()
-            .to_string();
+    let e = ovexp::train::fit(
+        &FitJob { config: c2, out: damaged.path().to_path_buf(), max_steps: None, progress: false, resume: true, overwrite: false, device: "flex".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("metrics.jsonl") && e.contains("line 1"), "{e}");
     // a different config is refused
     let mut other = cfg.clone();
     other.optim.lr = 1e-2;
-    let e =
-        ovexp::train::fit(&FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, device: "flex".into() }, Vocabulary::embedded())
-            .unwrap_err()
-            .to_string();
+    let e = ovexp::train::fit(
+        &FitJob { config: other, out: part.path().to_path_buf(), max_steps: None, progress: false, resume: true, overwrite: false, device: "flex".into() },
+        Vocabulary::embedded(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("different config"), "{e}");
 }
 
@@ -238,7 +249,7 @@ fn a_second_fit_into_the_same_folder_is_refused_with_the_holders_pid() {
     let out = tempfile::tempdir().unwrap();
     let _lock = ovexp::io::DirLock::acquire(out.path()).unwrap();
     let e = ovexp::train::fit(
-        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() },
+        &FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, overwrite: false, device: "flex".into() },
         Vocabulary::embedded(),
     )
     .unwrap_err()
@@ -279,7 +290,8 @@ fn a_dataset_of_another_vocabulary_is_refused_naming_both_hashes() {
     let misc = Vocabulary::load(&file).unwrap();
     assert_ne!(misc.hash(), Vocabulary::embedded().hash());
     let out = tempfile::tempdir().unwrap();
-    let job = FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, device: "flex".into() };
+    let job =
+        FitJob { config: tiny_config(data.path()), out: out.path().to_path_buf(), max_steps: Some(1), progress: false, resume: false, overwrite: false, device: "flex".into() };
     let e = ovexp::train::fit(&job, &misc).unwrap_err().to_string();
     assert!(e.contains("manifest.json") && e.contains(misc.hash()) && e.contains(Vocabulary::embedded().hash()) && e.contains("--vocab"), "{e}");
     assert!(!out.path().join("config.json").exists(), "nothing is written");
@@ -322,8 +334,10 @@ fn a_room_target_adds_the_goals_room_to_the_samples_fit_trains_on() {
     for batch in ovexp::train::epoch_batches(&plain, &train, 0).iter().take(3) {
         let a = ovexp::train::export::prepare_batch(&ds, batch, &plain, &setup_plain).unwrap();
         let b = ovexp::train::export::prepare_batch(&ds, batch, &room, &setup_room).unwrap();
+        assert_eq!(a.len(), b.len());
         for (a, b) in a.iter().zip(&b) {
             assert_eq!(a.goal, b.goal);
+            assert_eq!(a.target.len(), b.target.len());
             assert!(a.target.iter().zip(&b.target).all(|(x, y)| y >= x));
             gained += b.target.iter().zip(&a.target).any(|(y, x)| y > x) as usize;
             samples += 1;
@@ -332,11 +346,68 @@ fn a_room_target_adds_the_goals_room_to_the_samples_fit_trains_on() {
     assert!(gained > 0, "no sample of {samples} gained a room target");
 }
 
+/// The room head's scores on `samples`, scored as `fit`'s validation scores it (centre crops, at
+/// the head's grid: the centre pixel of each `k × k` block, labelled pixels only, unexplored
+/// ones only if `unexplored_only`): (accuracy, the most common type's share of the same pixels —
+/// the accuracy of naming it everywhere —, their count).
+fn room_scores(
+    model: &ovexp::model::GoalPredictor,
+    cfg: &TrainConfig,
+    ds: &ovexp::store::Dataset,
+    setup: &ovexp::train::data::SampleSetup,
+    samples: &[ovexp::store::SampleRef],
+    unexplored_only: bool,
+) -> (f64, f64, usize) {
+    use burn::tensor::{Tensor, TensorData};
+    let table = ovexp::embed::EmbeddingTable::load(&cfg.data.table).unwrap();
+    let names = &ds.manifest.vocab.categories;
+    let classes = ovexp::embed::langmap::class_table(&table, names, &ds.manifest.vocab.other).unwrap();
+    let (c, k, e) = (cfg.model.crop, cfg.model.up_strides[1], cfg.model.embed_dim);
+    let side = c / k;
+    let device = burn::tensor::Device::flex();
+    let table_t = Tensor::<2>::from_data(TensorData::new(classes, [names.len() + 1, e]), &device);
+    let (vcfg, batches) = ovexp::train::validation_batches(cfg, samples);
+    let (mut right, mut by_type) = (0usize, vec![0usize; ovexp::model::ROOM_TYPES.len() + 1]);
+    for batch in &batches {
+        let prepared = ovexp::train::export::prepare_batch(ds, batch, &vcfg, setup).unwrap();
+        let n = prepared.len();
+        let (mut planes, mut goals, mut sparse) = (Vec::new(), Vec::new(), ovexp::model::SparseClasses::default());
+        for (b, p) in prepared.iter().enumerate() {
+            planes.extend_from_slice(&p.planes);
+            for &(px, class, v) in &p.entries {
+                sparse.push(b, px as usize, class as usize, v, c, cfg.model.patch);
+            }
+            goals.extend_from_slice(table.get(&names[p.goal as usize]).unwrap());
+        }
+        let x = Tensor::<4>::from_data(TensorData::new(planes, [n, 2, c, c]), &device);
+        let g = Tensor::<2>::from_data(TensorData::new(goals, [n, e]), &device);
+        let (_, rooms) = model.forward_sparse_heads(x, &sparse, g, table_t.clone());
+        let best: Vec<i64> = rooms.expect("room logits").argmax(1).into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+        assert_eq!(best.len(), n * side * side);
+        for (b, p) in prepared.iter().enumerate() {
+            assert_eq!(p.rooms.len(), c * c, "every house here has a layout");
+            for (cell, &guess) in best[b * side * side..(b + 1) * side * side].iter().enumerate() {
+                let px = ((cell / side) * k + k / 2) * c + (cell % side) * k + k / 2;
+                let (label, explored) = (p.rooms[px] as usize, p.planes[c * c + px]);
+                if label > 0 && (explored == 0.0 || !unexplored_only) {
+                    by_type[label] += 1;
+                    right += (guess + 1 == label as i64) as usize;
+                }
+            }
+        }
+    }
+    let labelled: usize = by_type.iter().sum();
+    assert!(labelled > 0, "no labelled pixel in {} samples", samples.len());
+    (right as f64 / labelled as f64, *by_type.iter().max().unwrap() as f64 / labelled as f64, labelled)
+}
+
 /// `model.room_head`: `validate` reads every procedural house's room types, the samples `fit`
 /// trains on carry a room-type label on the house's floor (types of `ROOM_TYPES`, the house's
 /// own), the reported loss is the goal's BCE alone (the first step's equals the headless
 /// model's: same weights, same batch), validation reports the head's accuracy on unexplored
-/// pixels, and the checkpoint loads with its head.
+/// pixels and the majority type's share (the same numbers as scoring the checkpoint here), the
+/// head learns the training houses' room types well above naming the most common type
+/// everywhere, and the checkpoint loads with its head.
 #[test]
 fn a_room_head_learns_the_layouts_room_types_beside_the_goal() {
     let data = tempfile::tempdir().unwrap();
@@ -357,21 +428,97 @@ fn a_room_head_learns_the_layouts_room_types_beside_the_goal() {
     }
     let fit = |cfg: &TrainConfig, steps: usize| {
         let out = tempfile::tempdir().unwrap();
-        let job = FitJob { config: cfg.clone(), out: out.path().to_path_buf(), max_steps: Some(steps), progress: false, resume: false, device: "flex".into() };
+        let job = FitJob { config: cfg.clone(), out: out.path().to_path_buf(), max_steps: Some(steps), progress: false, resume: false, overwrite: false, device: "flex".into() };
         (ovexp::train::fit(&job, Vocabulary::embedded()).unwrap(), out)
     };
     let (a, _) = fit(&plain, 1);
     let (b, _) = fit(&head, 1);
     assert_eq!(a.first_loss, b.first_loss, "the reported loss is the goal's BCE");
-    let (_, out) = fit(&head, 12);
+    // Learning the types, on the training pixels. This tiny model's head sits at or below naming
+    // the majority type everywhere for its first ~100–200 steps (with the default room_loss 0.1
+    // and lr 5e-3 cosine still after 300: 0.439 vs 0.437), then leaves that plateau at a step that
+    // depends on the seed; a constant lr of 3e-3 with room_loss 3 leaves it earliest. 300 steps of
+    // that: 0.621 vs 0.437 with this seed, 0.553 / 0.607 / 0.604 with seeds 1 / 2 / 3 (200 steps
+    // were not enough for seed 2: 0.450), so a margin of 0.05 has headroom; a head that learnt
+    // nothing fails it (the majority type everywhere scores the majority share; room_loss 0:
+    // 0.116).
+    let mut learn = head.clone();
+    (learn.optim.room_loss, learn.optim.lr, learn.optim.min_lr, learn.optim.epochs) = (3.0, 3e-3, 3e-3, 50);
+    let steps = 300;
+    let (r, out) = fit(&learn, steps);
+    assert_eq!(r.steps, steps);
     let metrics = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
     let last: serde_json::Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+    assert_eq!(last["step"], steps, "the last validation scores the last checkpoint");
     let acc = last["val_room_accuracy"].as_f64().unwrap_or_else(|| panic!("no room accuracy in {metrics}"));
-    let majority = last["val_room_majority"].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&acc) && majority >= 1.0 / ovexp::model::ROOM_TYPES.len() as f64 && majority <= 1.0, "{acc} {majority}");
+    let majority = last["val_room_majority"].as_f64().unwrap_or_else(|| panic!("no room majority in {metrics}"));
     let device = burn::tensor::Device::flex();
-    let m = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &head.model, &device).unwrap();
+    let m = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &learn.model, &device).unwrap();
     assert!(m.decoder.rooms.is_some());
+    // validation's numbers are the checkpoint's (its host kernels against burn's path here: an
+    // argmax near a tie may differ)
+    let (val_acc, val_majority, val_n) = room_scores(&m, &learn, &ds, &setup, &ds.samples(Some("val")), true);
+    assert!(
+        (acc - val_acc).abs() <= 0.01 && (majority - val_majority).abs() < 1e-9,
+        "reported accuracy {acc} / majority {majority}, scored {val_acc} / {val_majority} on {val_n} pixels"
+    );
+    let (train_acc, train_majority, train_n) = room_scores(&m, &learn, &ds, &setup, &train, false);
+    eprintln!("room head after {steps} steps: training pixels {train_acc:.3} (majority {train_majority:.3}, {train_n} pixels), held-out house {acc:.3} (majority {majority:.3})");
+    assert!(
+        train_acc >= train_majority + 0.05,
+        "room head accuracy on its {train_n} training pixels {train_acc:.3}, naming the most common type {train_majority:.3}: it learnt nothing"
+    );
     let e = ovexp::model::checkpoint::load(&out.path().join("last.safetensors"), &plain.model, &device).map(|_| ());
     assert!(e.is_ok(), "a headless config reads the goal path of a checkpoint with a head");
+}
+
+/// A second `fit` into a folder that holds a run is refused and leaves the first run's files
+/// byte-identical; `--overwrite` replaces the run (its old checkpoints gone, other files kept);
+/// `--resume` with `--overwrite` is refused. The run's `config.json` records the scenes it
+/// trained on and the generation config of its maps.
+#[test]
+fn a_second_fit_into_a_run_folder_is_refused_unless_resumed_or_overwritten() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let out = tempfile::tempdir().unwrap();
+    let job = |max_steps: usize, overwrite: bool, resume: bool| FitJob {
+        config: tiny_config(data.path()),
+        out: out.path().to_path_buf(),
+        max_steps: Some(max_steps),
+        progress: false,
+        resume,
+        overwrite,
+        device: "flex".into(),
+    };
+    ovexp::train::fit(&job(2, false, false), Vocabulary::embedded()).unwrap();
+    // a stale checkpoint of an older, longer run, and a file of the user's
+    std::fs::copy(out.path().join("epoch-000.safetensors"), out.path().join("epoch-007.safetensors")).unwrap();
+    std::fs::write(out.path().join("notes.txt"), "mine").unwrap();
+    let snapshot = |dir: &Path| {
+        let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.path().is_file() && !e.file_name().to_string_lossy().starts_with('.'))
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
+            .collect();
+        v.sort();
+        v
+    };
+    let before = snapshot(out.path());
+    let e = ovexp::train::fit(&job(1, false, false), Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains(&out.path().display().to_string()) && e.contains("already holds a run") && e.contains("epoch-007.safetensors") && e.contains("--overwrite"), "{e}");
+    assert!(before == snapshot(out.path()), "the refused run changed the folder");
+    let e = ovexp::train::fit(&job(1, true, true), Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains("--resume") && e.contains("--overwrite"), "{e}");
+    // --overwrite: the old run's entries go, the user's file stays
+    ovexp::train::fit(&job(1, true, false), Vocabulary::embedded()).unwrap();
+    assert!(!out.path().join("epoch-007.safetensors").exists(), "the old run's checkpoint is still there");
+    assert_eq!(std::fs::read_to_string(out.path().join("notes.txt")).unwrap(), "mine");
+    assert_eq!(ovexp::train::run_entries(out.path()).unwrap().iter().filter(|n| n.starts_with("epoch-")).count(), 1);
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("config.json")).unwrap()).unwrap();
+    let ds = ovexp::store::Dataset::open(data.path()).unwrap();
+    let train: Vec<&str> = ds.manifest.scenes.iter().filter(|s| s.split == "train").map(|s| s.id.as_str()).collect();
+    let recorded: Vec<&str> = meta["train_scenes"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert!(!recorded.is_empty() && recorded.iter().all(|s| train.contains(s)), "{recorded:?} vs {train:?}");
+    assert_eq!(meta["data_generation"], ds.manifest.config);
 }
