@@ -13,7 +13,7 @@ same file, or with `--versus`: one EVAL_DIR:POLICY per run, in the same order, w
 commands on the same house set, whose episodes are identical).
 
 `--unit scene` (the default) is the cluster bootstrap of eval.json (`intervals.episodes`):
-resample the scenes (houses, keyed by run and scene id) with replacement, then the paired
+resample the scenes (houses, by scene id, so a house two runs scored is one cluster) with replacement, then the paired
 episodes within each drawn scene with replacement. `--unit episode` resamples the episodes as if
 independent — the intervals ovexp printed before 2026-12-22, too narrow when episodes of a house
 share its difficulty; kept for comparison. Standard library only.
@@ -35,7 +35,7 @@ def episodes(spec):
 
 
 def clusters(pairs, unit):
-    """The pairs grouped into resampling clusters: by (run, scene), or one cluster per pair."""
+    """The pairs grouped into resampling clusters: by scene id, or one cluster per pair."""
     if unit == "episode":
         return [[p] for _, p in pairs]
     groups = {}
@@ -74,7 +74,8 @@ def main():
         base = episodes(a.versus[i]) if a.versus else episodes(spec.rpartition(":")[0] + ":fbe")
         for k, spl in mine.items():
             if k in base:
-                pairs.setdefault(k[2], []).append(((i, k[0]), (spl, base[k])))
+                # a house is one cluster even when two runs score it (overlapping house sets)
+                pairs.setdefault(k[2], []).append((k[0], (spl, base[k])))
     against = "baseline" if a.versus else "FBE"
     rng = random.Random(a.seed)
     lo, hi = int(0.025 * a.samples), int(0.975 * a.samples) - 1

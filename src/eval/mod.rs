@@ -316,6 +316,7 @@ fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], gen
         warnings.extend(differs("camera", format!("{:?}", trained.camera), format!("{:?}", generation.camera)));
         warnings.extend(differs("agent", format!("{:?}", trained.agent), format!("{:?}", generation.agent)));
         warnings.extend(differs("mapping", format!("{trained_map:?}"), format!("{map:?}")));
+        warnings.extend(differs("explorer", format!("{:?}", trained.explore), format!("{:?}", generation.explore)));
     }
     Ok(warnings)
 }

@@ -150,7 +150,9 @@ pub fn summarise(scores: &[CaseScore], fbe: Option<&[CaseScore]>) -> Vec<(String
             let col = |k: usize| scored.iter().map(|v| v[k]).collect::<Vec<f64>>();
             let some = |k: usize, seed: u64| (!scored.is_empty()).then(|| stats::mean_interval(&col(k), &scored_design, seed));
             let (bce_ci, average_precision_ci, chance_ap_ci) = (some(0, 12), some(1, 13), some(2, 14));
-            let hit_rate_vs_fbe = fbe.filter(|f| f.len() == scores.len()).map(|f| {
+            // FBE's scores pair by position: the same cases in the same order (checked)
+            let same_cases = |f: &&[CaseScore]| f.len() == scores.len() && f.iter().zip(scores).all(|(a, b)| (&a.scene, a.episode, &a.split) == (&b.scene, b.episode, &b.split));
+            let hit_rate_vs_fbe = fbe.filter(same_cases).map(|f| {
                 let theirs: Vec<f64> = idx.iter().map(|&i| f[i].hit as u8 as f64).collect();
                 stats::paired_difference(&hits, &theirs, &design, 15)
             });

@@ -143,7 +143,21 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
                     }
                     super::nav_for_dataset(&job.nav, &generation)
                 }
-                None => job.nav.clone(),
+                None => {
+                    eprintln!(
+                        "episode: warning: {} records no data_generation (a run of an older ovexp): the agent maps with the default settings ({} cells of {} m)",
+                        info.config_path.display(),
+                        job.nav.map.size,
+                        job.nav.map.cell
+                    );
+                    if info.window > job.nav.map.size {
+                        return Err(Error::format(
+                            &info.config_path,
+                            format!("the model reads a window of {} map cells but the default map is {} cells wide", info.window, job.nav.map.size),
+                        ));
+                    }
+                    job.nav.clone()
+                }
             }
         }
         None => job.nav.clone(),

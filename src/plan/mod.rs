@@ -103,6 +103,8 @@ pub fn select_long_term_goal(prob: &[f32], passable: &[bool], explored: &[bool],
             continue;
         }
         let v = (prob[c] as f64).ln() - (dist[c] as f64 * cell as f64) / lambda as f64;
+        // a negative probability (ln = NaN) ranks below every cell, as 0 does
+        let v = if v.is_nan() { f64::NEG_INFINITY } else { v };
         let better = match best {
             None => true,
             Some((b, bd, _)) => v > b || (v == b && dist[c] < bd),
@@ -130,7 +132,26 @@ pub fn frontier_goal(grid: &PlanGrid, agent: usize) -> Option<usize> {
             grid.explored[c] || !borders
         })
         .collect();
-    select_long_term_goal(&vec![1.0; n], &grid.passable, &not_frontier, side, side, agent, grid.cell, LAMBDA)
+    nearest_cell(&grid.passable, &not_frontier, side, side, agent, grid.cell)
+}
+
+/// The nearest reachable cell that is not `excluded` — Eq. 6 with a flat prediction — ranked as
+/// it always was, by the f32 `exp(−d / λ)` at λ = [`LAMBDA`] with ties to the lower index, so
+/// FBE and the map factory's explorer walk exactly the paths they walked before Eq. 6 moved to
+/// log space (f64 would tell apart distances one f32 ulp apart that this merges).
+fn nearest_cell(passable: &[bool], excluded: &[bool], width: usize, depth: usize, agent: usize, cell: f32) -> Option<usize> {
+    let dist = geodesic_distance(passable, width, depth, &[agent]);
+    let mut best: Option<(f32, usize)> = None;
+    for c in 0..dist.len() {
+        if excluded[c] || !dist[c].is_finite() {
+            continue;
+        }
+        let v = 1.0f32 * (-(dist[c] * cell) / LAMBDA).exp();
+        if best.map(|(b, _)| v > b).unwrap_or(true) {
+            best = Some((v, c));
+        }
+    }
+    best.map(|(_, c)| c)
 }
 
 /// This step's planning grid and the agent's planning cell on it ([`Explorer::begin`]).

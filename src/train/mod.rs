@@ -626,7 +626,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let _lock = crate::io::DirLock::acquire(&job.out)?;
     crate::io::remove_stale_temporaries(&job.out);
-    prepare_run_folder(&job.out, job.resume, job.overwrite)?;
+    prepare_run_folder(&job.out, job.resume, job.overwrite, &serde_json::to_value(recorded_config(cfg)?).expect("configs serialise"))?;
     let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let k = names.len() + 1;
     let c = cfg.model.crop;
@@ -920,13 +920,33 @@ pub fn run_entries(out: &Path) -> Result<Vec<String>> {
 }
 
 /// Refuses an `out` that already holds a run unless `resume` (continue it) or `overwrite`
-/// (its run entries are removed first; other files stay).
-fn prepare_run_folder(out: &Path, resume: bool, overwrite: bool) -> Result<()> {
+/// (its run entries are removed first; other files stay). `recorded` is this run's `train`
+/// config as `config.json` records it: a `resume` without a resume state (the run stopped
+/// before an epoch finished, or an older ovexp wrote it) restarts from the beginning only
+/// when the folder's run had that same config, so that no checkpoint of another config stays.
+fn prepare_run_folder(out: &Path, resume: bool, overwrite: bool, recorded: &serde_json::Value) -> Result<()> {
     if resume && overwrite {
         return Err(Error::Config("--resume continues the run in --out and --overwrite removes it: give one of them".into()));
     }
     let found = run_entries(out)?;
-    if found.is_empty() || resume {
+    if found.is_empty() {
+        return Ok(());
+    }
+    if resume {
+        if out.join("resume").join("state.json").exists() {
+            return Ok(()); // the state's own config check follows
+        }
+        let cfg_path = out.join("config.json");
+        let same = crate::io::read_text(&cfg_path).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).is_some_and(|m| m.get("train") == Some(recorded));
+        if !same {
+            return Err(Error::format(
+                out,
+                format!(
+                    "--resume: nothing to resume here (no resume/state.json) and the run in it ({}) was not started with this config; pass --overwrite to replace it or choose another --out",
+                    found.join(", ")
+                ),
+            ));
+        }
         return Ok(());
     }
     if !overwrite {
@@ -941,6 +961,14 @@ fn prepare_run_folder(out: &Path, resume: bool, overwrite: bool) -> Result<()> {
     Ok(())
 }
 
+/// `cfg` as the run's `config.json` records it: with absolute paths.
+fn recorded_config(cfg: &TrainConfig) -> Result<TrainConfig> {
+    let mut recorded = cfg.clone();
+    recorded.data.dir = absolute(&cfg.data.dir)?;
+    recorded.data.table = absolute(&cfg.data.table)?;
+    Ok(recorded)
+}
+
 /// The ids of the scenes whose maps a run trains on (the samples' scenes), sorted: recorded in
 /// the run's `config.json` so that `ovexp-eval` can refuse to score them as held out.
 pub fn trained_scene_ids(ds: &Dataset, train: &[SampleRef]) -> Vec<String> {
@@ -952,9 +980,7 @@ pub fn trained_scene_ids(ds: &Dataset, train: &[SampleRef]) -> Vec<String> {
 /// generation config, the scenes trained on, the encoder and table hash). It records absolute
 /// paths, so `ovexp-eval` finds the dataset and table from any folder.
 fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, train_scenes: &[String]) -> Result<()> {
-    let mut recorded = cfg.clone();
-    recorded.data.dir = absolute(&cfg.data.dir)?;
-    recorded.data.table = absolute(&cfg.data.table)?;
+    let recorded = recorded_config(cfg)?;
     let meta = serde_json::json!({
         "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
         "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),

@@ -521,4 +521,13 @@ fn a_second_fit_into_a_run_folder_is_refused_unless_resumed_or_overwritten() {
     let recorded: Vec<&str> = meta["train_scenes"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
     assert!(!recorded.is_empty() && recorded.iter().all(|s| train.contains(s)), "{recorded:?} vs {train:?}");
     assert_eq!(meta["data_generation"], ds.manifest.config);
+    // stopped inside its first epoch, the run has checkpoints but no resume state: --resume
+    // with another config is refused (its checkpoints would stay beside the new run's), with
+    // the same config it starts again from the beginning
+    assert!(!out.path().join("resume/state.json").exists(), "this test needs a run without a resume state");
+    let mut other = job(1, false, true);
+    other.config.optim.lr *= 2.0;
+    let e = ovexp::train::fit(&other, Vocabulary::embedded()).unwrap_err().to_string();
+    assert!(e.contains("nothing to resume") && e.contains("--overwrite"), "{e}");
+    ovexp::train::fit(&job(1, false, true), Vocabulary::embedded()).unwrap();
 }
