@@ -464,6 +464,47 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let o = eval(&["checkpoints", run.to_str().unwrap(), "--habitat-episodes", path.to_str().unwrap(), "--scenes", empty.path().to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains(&src.id), "{}", String::from_utf8_lossy(&o.stderr));
+    // episodes on a house the checkpoint trained on are refused, naming it; --split train
+    // scores them on purpose, labelled
+    let trained = std::fs::read_dir(data.join("houses/train")).unwrap().next().unwrap().unwrap().path();
+    let tsrc = ovexp::scene::source::discover(&trained).unwrap().remove(0);
+    let tnav = ovexp::sim::NavGrid::build(&ovexp::scene::load(&tsrc, v, &Default::default()).unwrap(), &Default::default());
+    let tcells = tnav.navigable_cells();
+    let (tx, tz) = tnav.center(tcells[tcells.len() / 2]);
+    let file = serde_json::json!({"episodes": [{
+        "episode_id": "0", "scene_id": format!("hm3d/val/00801-{0}/{0}.basis.glb", tsrc.id),
+        "start_position": [tx, tnav.floor, tz], "start_rotation": [0.0, 0.0, 0.0, 1.0],
+        "object_category": "chair", "info": {"geodesic_distance": 3.0}
+    }], "category_to_task_category_id": {"chair": 0}});
+    let tpath = dir.path().join("train.json.gz");
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    gz.write_all(file.to_string().as_bytes()).unwrap();
+    std::fs::write(&tpath, gz.finish().unwrap()).unwrap();
+    let houses = data.join("houses");
+    let common = [
+        "checkpoints",
+        run.to_str().unwrap(),
+        "--habitat-episodes",
+        tpath.to_str().unwrap(),
+        "--scenes",
+        houses.to_str().unwrap(),
+        "--max-steps",
+        "20",
+        "--offline-cases",
+        "2",
+        "--renders",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = eval(&common);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(&tsrc.id) && err.contains("Habitat") && err.contains("not held out"), "{err}");
+    let o = eval(&[&common[..], &["--split", "train"]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!((report["split"].as_str(), report["held_out"].as_bool()), (Some("habitat"), Some(false)));
 }
 
 /// Held out means held out: scoring the scenes a checkpoint trained on is refused, naming them,
