@@ -62,7 +62,8 @@ enum Command {
         /// turns). Costs as many model passes.
         #[arg(long, default_value_t = 1, value_name = "VIEWS")]
         tta: usize,
-        /// Scene split to evaluate on.
+        /// Scene split to evaluate on. Scenes a checkpoint trained on are refused unless this
+        /// is `train` (then the table and eval.json say NOT HELD OUT; with --habitat-episodes too).
         #[arg(long, default_value = "val")]
         split: String,
         /// Output folder (default: the first run folder).

@@ -321,9 +321,12 @@ fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], gen
     Ok(warnings)
 }
 
-/// Whether scene ids `a` and `b` name the same scene (`00800-TEEsavR23oF` is `TEEsavR23oF`).
+/// Whether scene ids `a` and `b` name the same scene: equal, or one is the other behind an
+/// HM3D folder number (`00800-TEEsavR23oF` is `TEEsavR23oF`).
 fn same_scene(a: &str, b: &str) -> bool {
-    a == b || a.ends_with(&format!("-{b}")) || b.ends_with(&format!("-{a}"))
+    let numbered =
+        |long: &str, short: &str| long.len() == short.len() + 6 && long.ends_with(short) && long.as_bytes()[5] == b'-' && long.as_bytes()[..5].iter().all(u8::is_ascii_digit);
+    a == b || numbered(a, b) || numbered(b, a)
 }
 
 /// The evaluated scenes each checkpoint trained on. Any is an error unless `allow` (an explicit
@@ -650,4 +653,16 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     crate::io::write_atomic(&job.out.join("eval.csv"), report::csv(&report.rows).as_bytes())?;
     report::plot(&report.rows, &job.out.join("eval.png"))?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn scene_ids_match_with_or_without_the_hm3d_folder_number_only() {
+        use super::same_scene;
+        assert!(same_scene("TEEsavR23oF", "TEEsavR23oF"));
+        assert!(same_scene("00800-TEEsavR23oF", "TEEsavR23oF") && same_scene("TEEsavR23oF", "00800-TEEsavR23oF"));
+        assert!(!same_scene("house-TEEsavR23oF", "TEEsavR23oF"), "only a five-digit folder number");
+        assert!(!same_scene("00800-xTEEsavR23oF", "TEEsavR23oF") && !same_scene("a-b", "b") && !same_scene("TEEsavR23oF", "TEEsavR23oG"));
+    }
 }

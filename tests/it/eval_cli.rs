@@ -433,22 +433,15 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     gz.write_all(file.to_string().as_bytes()).unwrap();
     std::fs::write(&path, gz.finish().unwrap()).unwrap();
     let out = dir.path().join("eval");
-    let o = eval(&[
-        "checkpoints",
-        run.to_str().unwrap(),
-        "--habitat-episodes",
-        path.to_str().unwrap(),
-        "--scenes",
-        data.join("houses").to_str().unwrap(),
-        "--max-steps",
-        "40",
-        "--offline-cases",
-        "2",
-        "--renders",
-        "0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let houses = data.join("houses");
+    // the closed-loop run of an episode file on the dataset's houses
+    let habitat = |file: &Path, extra: &[&str]| {
+        let mut args = vec!["checkpoints", run.to_str().unwrap(), "--habitat-episodes", file.to_str().unwrap(), "--scenes", houses.to_str().unwrap()];
+        args.extend(["--max-steps", "40", "--offline-cases", "2", "--renders", "0", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        eval(&args)
+    };
+    let o = habitat(&path, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let eps = report["episodes"].as_array().unwrap();
@@ -480,28 +473,11 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     gz.write_all(file.to_string().as_bytes()).unwrap();
     std::fs::write(&tpath, gz.finish().unwrap()).unwrap();
-    let houses = data.join("houses");
-    let common = [
-        "checkpoints",
-        run.to_str().unwrap(),
-        "--habitat-episodes",
-        tpath.to_str().unwrap(),
-        "--scenes",
-        houses.to_str().unwrap(),
-        "--max-steps",
-        "20",
-        "--offline-cases",
-        "2",
-        "--renders",
-        "0",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    let o = eval(&common);
+    let o = habitat(&tpath, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains(&tsrc.id) && err.contains("Habitat") && err.contains("not held out"), "{err}");
-    let o = eval(&[&common[..], &["--split", "train"]].concat());
+    let o = habitat(&tpath, &["--split", "train"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!((report["split"].as_str(), report["held_out"].as_bool()), (Some("habitat"), Some(false)));
