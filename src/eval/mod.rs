@@ -294,8 +294,6 @@ fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], gen
             ));
             continue;
         };
-        let trained: crate::factory::GenerateConfig =
-            serde_json::from_value(trained.clone()).map_err(|e| Error::format(&info.config_path, format!("`data_generation` is not a generation config: {e}")))?;
         if trained.map.cell != map.cell {
             return Err(Error::format(
                 &info.config_path,

@@ -109,7 +109,7 @@ pub struct CheckpointInfo {
     pub train_scenes: Option<Vec<String>>,
     /// The generation config of the maps it trained on (`data_generation`; `None` in older
     /// runs).
-    pub data_generation: Option<serde_json::Value>,
+    pub data_generation: Option<crate::factory::GenerateConfig>,
 }
 
 /// [`CheckpointInfo`] of checkpoint `path`, without loading the model.
@@ -121,7 +121,10 @@ pub fn checkpoint_info(path: &Path) -> Result<CheckpointInfo> {
         None => None,
         Some(v) => Some(serde_json::from_value(v.clone()).map_err(|e| Error::format(&config_path, format!("`train_scenes` is not a list of scene ids: {e}")))?),
     };
-    let data_generation = meta.get("data_generation").cloned();
+    let data_generation = match meta.get("data_generation") {
+        None => None,
+        Some(v) => Some(serde_json::from_value(v.clone()).map_err(|e| Error::format(&config_path, format!("`data_generation` is not a generation config: {e}")))?),
+    };
     Ok(CheckpointInfo { config_path, categories, window, train_scenes, data_generation })
 }
 

@@ -131,18 +131,8 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
     let nav = match &job.checkpoint {
         Some(path) => {
             let info = super::policy::checkpoint_info(path)?;
-            match &info.data_generation {
-                Some(g) => {
-                    let generation: crate::factory::GenerateConfig =
-                        serde_json::from_value(g.clone()).map_err(|e| Error::format(&info.config_path, format!("`data_generation` is not a generation config: {e}")))?;
-                    if info.window > generation.map.size {
-                        return Err(Error::format(
-                            &info.config_path,
-                            format!("the model reads a window of {} map cells but its maps are {} cells wide", info.window, generation.map.size),
-                        ));
-                    }
-                    super::nav_for_dataset(&job.nav, &generation)
-                }
+            let nav = match &info.data_generation {
+                Some(generation) => super::nav_for_dataset(&job.nav, generation),
                 None => {
                     eprintln!(
                         "episode: warning: {} records no data_generation (a run of an older ovexp): the agent maps with the default settings ({} cells of {} m)",
@@ -150,15 +140,13 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
                         job.nav.map.size,
                         job.nav.map.cell
                     );
-                    if info.window > job.nav.map.size {
-                        return Err(Error::format(
-                            &info.config_path,
-                            format!("the model reads a window of {} map cells but the default map is {} cells wide", info.window, job.nav.map.size),
-                        ));
-                    }
                     job.nav.clone()
                 }
+            };
+            if info.window > nav.map.size {
+                return Err(Error::format(&info.config_path, format!("the model reads a window of {} map cells but the agent's map is {} cells wide", info.window, nav.map.size)));
             }
+            nav
         }
         None => job.nav.clone(),
     };

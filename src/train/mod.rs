@@ -626,7 +626,8 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let _lock = crate::io::DirLock::acquire(&job.out)?;
     crate::io::remove_stale_temporaries(&job.out);
-    prepare_run_folder(&job.out, job.resume, job.overwrite, &serde_json::to_value(recorded_config(cfg)?).expect("configs serialise"))?;
+    let recorded = recorded_config(cfg)?;
+    prepare_run_folder(&job.out, job.resume, job.overwrite, &serde_json::to_value(&recorded).expect("configs serialise"))?;
     let classes: Vec<f32> = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let k = names.len() + 1;
     let c = cfg.model.crop;
@@ -655,7 +656,7 @@ pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
         }
     }
     let table_t = Tensor::<2>::from_data(TensorData::new(classes.clone(), [k, cfg.model.embed_dim]), &device);
-    write_run_config(&job.out, cfg, &ds, &table, &trained_scene_ids(&ds, &train))?;
+    write_run_config(&job.out, cfg, &recorded, &ds, &table, &trained_scene_ids(&ds, &train))?;
     let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
     // The schedule always spans the configured epochs; --max-steps only stops early.
     let total = steps_per_epoch * cfg.optim.epochs;
@@ -979,8 +980,8 @@ pub fn trained_scene_ids(ds: &Dataset, train: &[SampleRef]) -> Vec<String> {
 /// Writes the run's `config.json` (model and train configs, the dataset's vocabulary and
 /// generation config, the scenes trained on, the encoder and table hash). It records absolute
 /// paths, so `ovexp-eval` finds the dataset and table from any folder.
-fn write_run_config(out: &Path, cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, train_scenes: &[String]) -> Result<()> {
-    let recorded = recorded_config(cfg)?;
+/// `recorded` is `cfg` with absolute paths ([`recorded_config`]).
+fn write_run_config(out: &Path, cfg: &TrainConfig, recorded: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, train_scenes: &[String]) -> Result<()> {
     let meta = serde_json::json!({
         "model": cfg.model, "train": recorded, "vocab": ds.manifest.vocab, "encoder": table.encoder,
         "table_weights_sha256": table.weights_sha256, "generator": concat!("ovexp ", env!("CARGO_PKG_VERSION")),
