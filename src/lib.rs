@@ -19,6 +19,7 @@
 //! | [`embed`] | text encoders (MiniLM, CLIP) in burn, embedding tables, language maps (Eq. 1, 2), crops |
 //! | [`model`] | the goal predictor in burn (PyTorch names), safetensors checkpoints |
 //! | [`train`] | `ovexp-train fit`: samples, augmentation, BCE + AdamW + cosine schedule |
+//! | [`metrics`] | average precision and the seeded cluster-bootstrap intervals, shared by train and eval |
 //! | [`eval`] | `ovexp-eval`: offline goal ranking and closed-loop ObjectNav against FBE, with intervals |
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
@@ -36,6 +37,7 @@ pub mod factory;
 pub mod inspect;
 pub mod io;
 pub mod mapping;
+pub mod metrics;
 pub mod model;
 pub mod plan;
 pub mod render;

@@ -13,7 +13,7 @@ pub mod policy;
 pub mod prior;
 pub mod report;
 pub mod rooms;
-pub mod stats;
+pub use crate::metrics::stats;
 pub mod watch;
 
 use std::path::{Path, PathBuf};

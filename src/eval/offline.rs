@@ -18,6 +18,7 @@ use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goa
 use super::prior::CooccurrencePrior;
 use super::rooms::{DoorStats, House, RoomKnowledge, goal_input};
 use super::stats::{self, Design, Interval, Ratio};
+pub use crate::metrics::average_precision;
 use crate::Result;
 use crate::mapping::{MapConfig, MapFrame};
 use crate::plan::{PlanGrid, select_long_term_goal};
@@ -243,24 +244,6 @@ pub fn cases(
     Ok(out)
 }
 
-/// Average precision of `scores` for binary `labels` (ties broken by order; 0 without positives).
-pub fn average_precision(scores: &[f32], labels: &[bool]) -> f64 {
-    let mut idx: Vec<usize> = (0..scores.len()).collect();
-    idx.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
-    let positives = labels.iter().filter(|&&l| l).count();
-    if positives == 0 {
-        return 0.0;
-    }
-    let (mut tp, mut ap) = (0usize, 0.0);
-    for (rank, &i) in idx.iter().enumerate() {
-        if labels[i] {
-            tp += 1;
-            ap += tp as f64 / (rank + 1) as f64;
-        }
-    }
-    ap / positives as f64
-}
-
 /// Which method scores a case.
 pub enum Method<'a> {
     Policy(GoalPolicy<'a>),
@@ -375,15 +358,6 @@ fn score_window(prob: &[f32], target: &[u32], input: &crate::mapping::Categorica
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn average_precision_is_one_for_a_perfect_ranking_and_the_rate_for_a_constant_one() {
-        let labels = [true, false, true, false, false];
-        assert!((average_precision(&[0.9, 0.1, 0.8, 0.2, 0.3], &labels) - 1.0).abs() < 1e-12);
-        // worst ranking: positives last (ranks 4 and 5) → (1/4 + 2/5) / 2
-        assert!((average_precision(&[0.1, 0.9, 0.2, 0.8, 0.7], &labels) - (0.25 + 0.4) / 2.0).abs() < 1e-12);
-        assert_eq!(average_precision(&[0.5; 3], &[false; 3]), 0.0);
-    }
 
     #[test]
     fn the_not_in_view_hit_rate_counts_only_cases_whose_goal_is_off_the_map() {

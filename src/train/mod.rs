@@ -1099,7 +1099,7 @@ fn batch_ap(logits: &[f32], target: &[f32], explored: &[f32], n: usize, all_cell
             continue;
         }
         let scores: Vec<f32> = keep.iter().map(|&j| logits[j]).collect();
-        ap += crate::eval::offline::average_precision(&scores, &labels);
+        ap += crate::metrics::average_precision(&scores, &labels);
         chance += pos as f64 / labels.len() as f64;
         k += 1;
     }
