@@ -184,3 +184,56 @@ pub fn f32_safetensors(tensors: &[(&str, Vec<usize>, &[f32])], meta: Option<std:
         .collect();
     safetensors::serialize(views, meta).expect("serialising in-memory tensors")
 }
+
+/// A progress bar on stderr for a long stage (`generate`, `fit`, `eval`): an indicatif bar with
+/// ETA on a terminal, a plain line every 5 % otherwise (logs, CI), nothing when disabled.
+pub struct StageBar {
+    bar: Option<indicatif::ProgressBar>,
+    plain: Option<&'static str>,
+    total: u64,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl StageBar {
+    /// A bar over `total` units (`unit`: "episodes", "steps"); `stage` prefixes the plain lines.
+    pub fn new(enabled: bool, stage: &'static str, total: u64, unit: &str) -> Self {
+        use std::io::IsTerminal;
+        let tty = std::io::stderr().is_terminal();
+        let bar = (enabled && tty).then(|| {
+            let b = indicatif::ProgressBar::new(total);
+            let template = format!("{stage}: {{bar:30}} {{pos}}/{{len}} {unit}  {{msg}}  ETA {{eta}}");
+            b.set_style(indicatif::ProgressStyle::with_template(&template).expect("valid template"));
+            b
+        });
+        StageBar { bar, plain: (enabled && !tty).then_some(stage), total, done: std::sync::atomic::AtomicU64::new(0) }
+    }
+
+    /// Advances by `n` units; `msg` says what the units gave so far (a loss, a rate).
+    pub fn inc(&self, n: u64, msg: impl FnOnce() -> String) {
+        let after = self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n;
+        if let Some(b) = &self.bar {
+            b.set_position(after);
+            b.set_message(msg());
+        } else if let Some(stage) = self.plain {
+            let step = (self.total / 20).max(1);
+            if n > 0 && (after / step != (after - n) / step || after == self.total) {
+                eprintln!("{stage}: {after}/{} {}", self.total, msg());
+            }
+        }
+    }
+
+    /// Prints a line above the bar (or on its own without one).
+    pub fn println(&self, line: &str) {
+        match &self.bar {
+            Some(b) => b.println(line),
+            None => eprintln!("{line}"),
+        }
+    }
+
+    /// Removes the bar from the terminal.
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
