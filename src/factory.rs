@@ -175,11 +175,7 @@ pub struct EpisodeOutput {
     pub steps: usize,
 }
 
-/// The seed of an episode's explorer (its random turns) from the episode's seed: the
-/// evaluation's FBE agent, seeded the same, walks the same path ([`crate::eval::nav`]).
-pub fn explorer_seed(episode_seed: u64) -> u64 {
-    crate::io::hash_seed(&[b"explorer", &episode_seed.to_le_bytes()])
-}
+pub use crate::plan::explorer_seed;
 
 /// Runs one exploration episode with the frontier explorer ([`crate::plan`]: the same agent as
 /// the evaluation's FBE baseline) and encodes its record.

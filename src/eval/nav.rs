@@ -333,11 +333,11 @@ pub struct Recording<'f> {
     pub on_frame: &'f mut dyn FnMut(&NavResult),
 }
 
-/// The seed of an episode's explorer: the factory's [`crate::factory::explorer_seed`] of
+/// The seed of an episode's explorer: the factory's [`crate::plan::explorer_seed`] of
 /// `seed ^ hash(scene/id)`, so the evaluation's FBE agent and a factory episode with that
 /// episode seed walk the same path from the same start.
 pub fn episode_explorer_seed(seed: u64, ep: &NavEpisode) -> u64 {
-    crate::factory::explorer_seed(seed ^ crate::io::hash64(format!("{}/{}", ep.scene, ep.id).as_bytes()))
+    crate::plan::explorer_seed(seed ^ crate::io::hash64(format!("{}/{}", ep.scene, ep.id).as_bytes()))
 }
 
 /// [`run_episode`], calling `rec.on_frame` with the episode so far (map, trajectory, actions,

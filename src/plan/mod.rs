@@ -93,7 +93,7 @@ pub fn floor_coverage(map: &CategoricalMap, nav: &NavGrid) -> f32 {
 /// `exp(−d / λ)` cannot underflow to 0 for a small λ (which made every far cell tie at 0 and
 /// the lowest cell index win). Ties go to the nearer cell, then the lower index; cells with
 /// probability 0 rank below every other and among themselves by distance. `prob` must not hold
-/// NaN (a NaN ranks nowhere; [`crate::eval::policy::long_term_goal`] refuses it first).
+/// NaN (a NaN ranks nowhere; `eval::policy::long_term_goal` refuses it first).
 #[allow(clippy::too_many_arguments)]
 pub fn select_long_term_goal(prob: &[f32], passable: &[bool], explored: &[bool], width: usize, depth: usize, agent: usize, cell: f32, lambda: f32) -> Option<usize> {
     let dist = geodesic_distance(passable, width, depth, &[agent]);
@@ -476,6 +476,13 @@ impl Navigator {
         }
         self.since = usize::MAX; // replan
     }
+}
+
+/// The seed of an episode's explorer (its random turns) from the episode's seed: the
+/// evaluation's FBE agent, seeded the same, walks the same path (the map factory and
+/// `eval::nav` both call it).
+pub fn explorer_seed(episode_seed: u64) -> u64 {
+    crate::io::hash_seed(&[b"explorer", &episode_seed.to_le_bytes()])
 }
 
 #[cfg(test)]

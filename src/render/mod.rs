@@ -78,7 +78,7 @@ impl Canvas {
 
     /// Writes the canvas as PNG, atomically.
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        crate::io::write_atomic(path, &crate::synth::glb_writer::encode_png(self.width, self.height, &self.rgb))
+        crate::io::write_atomic(path, &encode_png(self.width, self.height, &self.rgb))
     }
 }
 
@@ -169,6 +169,14 @@ pub fn plot_font() -> &'static str {
         assert!(plotters::style::register_font(PLOT_FONT, plotters::style::FontStyle::Normal, FONT_BYTES).is_ok(), "the embedded font parses");
     });
     PLOT_FONT
+}
+
+/// Encodes an RGB8 image as PNG (deterministic).
+pub fn encode_png(w: u32, h: u32, rgb: &[u8]) -> Vec<u8> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out).write_image(rgb, w, h, image::ExtendedColorType::Rgb8).expect("encoding an in-memory RGB8 image cannot fail");
+    out
 }
 
 #[cfg(test)]

@@ -290,3 +290,34 @@ fn detect_floors(grid: &VoxelGrid, objects: &[ObjectInstance]) -> Vec<f32> {
     }
     floors.into_iter().map(|(y, _)| grid.origin[1] + (y + 1) as f32 * grid.size).collect()
 }
+
+/// The frame of a top-down map of a scene: world `(x, z)` of its centre, its side in cells and
+/// the cell side in metres. Shared by every stage that draws or reads maps (mapping, plan,
+/// store, train, eval), so it lives here at the bottom of the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MapFrame {
+    pub center_x: f32,
+    pub center_z: f32,
+    pub size: usize,
+    pub cell: f32,
+}
+
+impl MapFrame {
+    /// Cell index (`row * size + col`) of world point `(x, z)`, if inside.
+    #[inline]
+    pub fn cell_of(&self, x: f32, z: f32) -> Option<u32> {
+        let half = self.size as f32 / 2.0;
+        let c = ((x - self.center_x) / self.cell + half).floor();
+        let r = ((z - self.center_z) / self.cell + half).floor();
+        if c >= 0.0 && r >= 0.0 && (c as usize) < self.size && (r as usize) < self.size { Some((r as usize * self.size + c as usize) as u32) } else { None }
+    }
+
+    /// World `(x, z)` of a cell centre.
+    #[inline]
+    pub fn center(&self, cell: u32) -> (f32, f32) {
+        let (r, c) = ((cell as usize / self.size) as f32, (cell as usize % self.size) as f32);
+        let half = self.size as f32 / 2.0;
+        (self.center_x + (c - half + 0.5) * self.cell, self.center_z + (r - half + 0.5) * self.cell)
+    }
+}
+

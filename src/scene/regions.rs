@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use super::Scene;
-use crate::mapping::MapFrame;
+use super::MapFrame;
 use crate::{Error, Result};
 
 /// Region id per floor column (`-1` where no floor instance lies).

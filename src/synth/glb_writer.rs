@@ -162,13 +162,8 @@ pub fn glb_container(json_bytes: &[u8], bin: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Encodes an RGB8 image as PNG (deterministic).
-pub fn encode_png(w: u32, h: u32, rgb: &[u8]) -> Vec<u8> {
-    use image::ImageEncoder;
-    let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out).write_image(rgb, w, h, image::ExtendedColorType::Rgb8).expect("encoding an in-memory RGB8 image cannot fail");
-    out
-}
+/// The PNG encoder, shared with every image the toolkit writes ([`crate::render::encode_png`]).
+pub use crate::render::encode_png;
 
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
