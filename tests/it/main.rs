@@ -11,6 +11,7 @@ mod explore;
 mod factory;
 mod faults;
 mod glb_reader;
+mod layering;
 mod learning;
 mod model;
 mod mutation;
