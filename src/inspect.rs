@@ -229,10 +229,34 @@ pub(crate) fn content_box(maps: &[&crate::mapping::CategoricalMap]) -> (usize, u
 }
 
 /// Draws map snapshots side by side (cropped to the explored area) with the trajectory up to each
-/// snapshot's step in red and a category legend; used by `ovexp-data render`.
+/// snapshot's step in red and a category legend; used by `ovexp-data render --sample`.
 pub fn render_maps(panels: &[(&crate::mapping::CategoricalMap, &str, usize)], trajectory: &[crate::sim::Pose], vocab_names: &[String], title: &str, path: &Path) -> Result<()> {
     let maps: Vec<&crate::mapping::CategoricalMap> = panels.iter().map(|p| p.0).collect();
-    let (r0, r1, c0, c1) = content_box(&maps);
+    draw_panels(panels, trajectory, vocab_names, title, content_box(&maps), path)
+}
+
+/// Draws an episode's snapshot strip (`ovexp-data render --episode`): every stored snapshot, then
+/// the ground truth, each with the trajectory up to its step. Every panel is cropped to the
+/// house's bounds (the ground-truth map's extent), so all panels show the house at one scale,
+/// however far the depth rays explored beyond its walls.
+pub fn render_episode(maps: &crate::store::EpisodeMaps, vocab_names: &[String], title: &str, path: &Path) -> Result<()> {
+    let labels: Vec<String> = maps.steps.iter().map(|s| format!("step {s}")).chain(["ground truth".to_string()]).collect();
+    let mut panels: Vec<(&crate::mapping::CategoricalMap, &str, usize)> =
+        maps.snapshots.iter().zip(&labels).zip(&maps.steps).map(|((m, l), s)| (m, l.as_str(), *s as usize)).collect();
+    panels.push((&maps.ground_truth, labels.last().expect("a label per panel"), 0));
+    draw_panels(&panels, &maps.trajectory, vocab_names, title, content_box(&[&maps.ground_truth]), path)
+}
+
+/// [`render_maps`] and [`render_episode`] with the crop box `(r0, r1, c0, c1)` (inclusive cells).
+fn draw_panels(
+    panels: &[(&crate::mapping::CategoricalMap, &str, usize)],
+    trajectory: &[crate::sim::Pose],
+    vocab_names: &[String],
+    title: &str,
+    (r0, r1, c0, c1): (usize, usize, usize, usize),
+    path: &Path,
+) -> Result<()> {
+    let maps: Vec<&crate::mapping::CategoricalMap> = panels.iter().map(|p| p.0).collect();
     let (h, w) = (r1 - r0 + 1, c1 - c0 + 1);
     let scale = ((420 / h.max(w).max(1)).clamp(1, 4)) as i64;
     let (pw, ph) = (w as i64 * scale, h as i64 * scale);
