@@ -184,7 +184,7 @@ pub fn run_episode(world: &EpisodeWorld, cfg: &GenerateConfig, scene_id: &str, e
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cells = world.nav.navigable_cells();
     if cells.is_empty() {
-        return Err(Error::Config(format!("scene {scene_id} has no navigable floor for a {} m agent", cfg.agent.radius)));
+        return Err(Error::Runtime(format!("scene {scene_id} has no navigable floor for a {} m agent", cfg.agent.radius)));
     }
     // A start from which the agent can step forward in at least two of the headings its turns
     // reach (a navigable cell can sit in a pocket or a dead-end lane too narrow for 0.25 m steps:
@@ -289,7 +289,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
     crate::io::remove_stale_temporaries(&job.out);
     // The folder's config must match (a different config means a different dataset).
     let cfg_path = job.out.join("config.json");
-    let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?;
+    let cfg_json = serde_json::to_value(cfg).map_err(|e| Error::Runtime(format!("serialising the generation config: {e}")))?;
     let identity = serde_json::json!({"config": cfg_json, "vocab": vocab.hash(), "scenes": job.scenes.as_ref().map(|p| p.display().to_string()), "houses": job.houses, "explorer_version": crate::plan::EXPLORER_VERSION, "house_generator_version": job.scenes.is_none().then_some(crate::synth::GENERATOR_VERSION)});
     if cfg_path.exists() {
         let old: serde_json::Value = serde_json::from_str(&crate::io::read_text(&cfg_path)?).map_err(|e| Error::format(&cfg_path, e.to_string()))?;
@@ -390,7 +390,7 @@ pub fn generate(job: &GenerateJob, vocab: &Vocabulary) -> Result<GenerateReport>
         format: MANIFEST_FORMAT.into(),
         format_version: MANIFEST_VERSION,
         generator: generator_name(job.scenes.is_none()),
-        config: serde_json::to_value(cfg).map_err(|e| Error::Config(e.to_string()))?,
+        config: serde_json::to_value(cfg).map_err(|e| Error::Runtime(format!("serialising the generation config: {e}")))?,
         vocab: vocab_info(vocab),
         part: job.part.map(|(k, n)| format!("{k}/{n}")),
         scenes: Vec::new(),

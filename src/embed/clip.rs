@@ -191,7 +191,7 @@ impl ClipTextEncoder {
         let x = self.final_norm.forward(x);
         let eot = ids.iter().enumerate().max_by_key(|&(i, &v)| (v, std::cmp::Reverse(i))).map(|(i, _)| i).unwrap_or(l - 1);
         let pooled = x.slice([eot..eot + 1]); // [1, H]
-        let out: Vec<f32> = self.projection.forward(pooled).into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("reading the embedding: {e:?}")))?;
+        let out: Vec<f32> = self.projection.forward(pooled).into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading the embedding: {e:?}")))?;
         if !normalize {
             return Ok(out);
         }

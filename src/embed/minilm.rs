@@ -168,7 +168,7 @@ impl SentenceEncoder {
             x = layer.output_norm.forward(layer.output.forward(inner) + x);
         }
         let pooled = x.mean_dim(0); // [1, H]
-        let v: Vec<f32> = pooled.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("reading the embedding: {e:?}")))?;
+        let v: Vec<f32> = pooled.into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading the embedding: {e:?}")))?;
         let norm = v.iter().map(|a| a * a).sum::<f32>().sqrt().max(1e-12);
         Ok(v.into_iter().map(|a| a / norm).collect())
     }
