@@ -3,6 +3,7 @@
 mod util;
 
 mod cli_data;
+mod docs;
 mod embed;
 mod episodes;
 mod eval_cli;
