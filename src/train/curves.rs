@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use super::EpochMetrics;
+use super::metrics::EpochMetrics;
 use crate::{Error, Result};
 
 /// File name of the per-step training losses in a run folder.
