@@ -123,7 +123,7 @@ pub(super) fn load_batch(
     Ok(b)
 }
 
-/// `goal + n` rescaled to `|goal|`, `n` Gaussian with `E|n| ≈ sigma·|goal|` ([`DataConfig::goal_noise`]).
+/// `goal + n` rescaled to `|goal|`, `n` Gaussian with `E|n| ≈ sigma·|goal|` ([`DataConfig::goal_noise`](super::DataConfig::goal_noise)).
 fn noisy_goal(goal: &[f32], sigma: f32, rng: &mut ChaCha8Rng) -> Vec<f32> {
     use rand::RngExt;
     let norm = goal.iter().map(|v| v * v).sum::<f32>().sqrt();

@@ -205,3 +205,34 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     }
     data::SampleSetup::load(cfg, ds, excluded, vocab)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The defaults are the paper's optimisation (Sec. 4.2) and PEANUT's data: no goal hiding,
+    /// noise or widened targets.
+    #[test]
+    fn the_defaults_are_the_papers() {
+        let o = OptimConfig::default();
+        assert_eq!((o.epochs, o.batch_size, o.lr, o.weight_decay, o.min_lr), (20, 8, 1e-4, 1e-4, 0.0));
+        assert_eq!((o.grad_clip, o.pos_weight, o.overfit_batches, o.eval_every), (None, None, None, None));
+        let d = DataConfig::default();
+        assert_eq!((d.target, d.goals, d.hide_goal, d.goal_noise, d.target_radius, d.target_room), (TargetKind::Final, GoalChoice::Any, 0.0, 0.0, 0.0, 0.0));
+        // an empty file is the defaults
+        assert_eq!(toml::from_str::<TrainConfig>("").unwrap(), TrainConfig::default());
+    }
+
+    /// A misspelt key is refused, naming the file, rather than silently left at its default.
+    #[test]
+    fn an_unknown_key_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("train.toml");
+        std::fs::write(&path, "[optim]\nlearning_rate = 0.1\n").unwrap();
+        let e = TrainConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("train.toml") && e.contains("learning_rate"), "{e}");
+        std::fs::write(&path, "[optim]\nlr = 0.1\nepochs = 2\n").unwrap();
+        let cfg = TrainConfig::load(&path).unwrap();
+        assert_eq!((cfg.optim.lr, cfg.optim.epochs, cfg.optim.batch_size), (0.1, 2, 8));
+    }
+}

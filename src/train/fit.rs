@@ -34,11 +34,13 @@ pub struct FitJob {
     pub config: TrainConfig,
     pub out: PathBuf,
     pub max_steps: Option<usize>,
+    /// A progress bar over the steps (loss, learning rate, samples/s, ETA) and a line per
+    /// validation on stderr.
     pub progress: bool,
     /// Continue from `out/resume/` (model, optimizer, schedule and data order of the last
     /// completed epoch); the result equals an uninterrupted run.
     pub resume: bool,
-    /// Remove the run already in `out` ([`RUN_FILES`]) before training. Without it (and
+    /// Remove the run already in `out` ([`RUN_FILES`](super::RUN_FILES)) before training. Without it (and
     /// without `resume`), an `out` that holds a run is refused: its old `epoch-*` checkpoints
     /// would otherwise sit beside the new run's and be scored as this run's.
     pub overwrite: bool,
@@ -88,7 +90,7 @@ pub fn learning_rate(o: &OptimConfig, step: usize, total: usize) -> f64 {
 }
 
 /// AdamW with the run's weight decay and optional gradient-norm clipping (paper Sec. 4.2).
-fn adamw(o: &OptimConfig) -> burn::optim::ModuleOptimizer {
+fn adamw(o: &OptimConfig) -> ModuleOptimizer {
     let mut a = AdamWConfig::new().with_weight_decay(o.weight_decay as f32).with_epsilon(1e-8);
     if let Some(clip) = o.grad_clip {
         a = a.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(clip as f32)));
@@ -102,6 +104,7 @@ fn uses_patch_kernel(device: &str) -> bool {
     matches!(device, "flex" | "cpu" | "ndarray")
 }
 
+/// The host patch kernel, starting from the model's patch-embedding weight.
 fn patch_kernel_of(model: &GoalPredictor, cfg: &ModelConfig) -> PatchKernel {
     PatchKernel::new(model.patch_weight_host(), cfg.embed_dim + 2, cfg.patch * cfg.patch, cfg.patch_dim)
 }
@@ -521,3 +524,32 @@ fn loader_fault_point(epoch: usize, batch: usize) {
 }
 
 static LOADER_FAULT: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Linear warm-up to `lr` over `warmup_steps`, then a cosine from `lr` to `min_lr` at the
+    /// schedule's end, flat after it.
+    #[test]
+    fn the_learning_rate_warms_up_then_decays_on_a_cosine() {
+        let o = OptimConfig { lr: 1e-3, min_lr: 1e-5, warmup_steps: 10, ..OptimConfig::default() };
+        let total = 110;
+        assert!((learning_rate(&o, 0, total) - 1e-4).abs() < 1e-15);
+        assert!((learning_rate(&o, 9, total) - 1e-3).abs() < 1e-15);
+        assert!((learning_rate(&o, 10, total) - 1e-3).abs() < 1e-15);
+        assert!((learning_rate(&o, 60, total) - (1e-3 + 1e-5) / 2.0).abs() < 1e-12);
+        assert!((learning_rate(&o, total, total) - 1e-5).abs() < 1e-15);
+        assert!((learning_rate(&o, total + 50, total) - 1e-5).abs() < 1e-15);
+        let rates: Vec<f64> = (10..=total).map(|s| learning_rate(&o, s, total)).collect();
+        assert!(rates.windows(2).all(|w| w[1] <= w[0]));
+    }
+
+    /// Only the CPU backends train the patch embedding with the host kernel.
+    #[test]
+    fn the_cpu_backends_use_the_patch_kernel() {
+        assert!(uses_patch_kernel("flex") && uses_patch_kernel("cpu") && uses_patch_kernel("ndarray"));
+        assert!(!uses_patch_kernel("wgpu") && !uses_patch_kernel("gpu"));
+        assert!(pick_device("tpu").unwrap_err().to_string().contains("flex, ndarray or wgpu"));
+    }
+}

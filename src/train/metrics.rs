@@ -23,7 +23,7 @@ pub(super) struct EpochMetrics {
     pub(super) epoch: usize,
     pub(super) step: usize,
     pub(super) train_loss: f64,
-    /// [`base_rate_loss`] of the epoch's training targets.
+    /// [`base_rate_loss`](super::base_rate_loss) of the epoch's training targets.
     #[serde(default)]
     pub(super) train_base_rate_loss: Option<f64>,
     /// The least loss reachable on them (their mean entropy).
@@ -204,4 +204,49 @@ pub(super) fn finished_epochs_metrics(path: &Path, start_epoch: usize) -> Result
 pub(super) fn write_metrics(path: &Path, metrics: &[EpochMetrics]) -> Result<()> {
     let lines: String = metrics.iter().map(|m| serde_json::to_string(m).expect("serialise") + "\n").collect();
     crate::io::write_atomic(path, lines.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Samples without a target are not scored; explored cells are left out unless all cells
+    /// count; chance AP is the share of targets among the cells scored.
+    #[test]
+    fn batch_ap_scores_the_unexplored_cells_of_samples_with_a_target() {
+        // two samples of four cells; sample 0's target is cell 1, ranked second behind an
+        // explored cell; sample 1 has no target
+        let logits = [0.9, 0.5, 0.1, 0.0, 0.3, 0.2, 0.1, 0.0];
+        let target = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let explored = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let (ap, chance, scored) = batch_ap(&logits, &target, &explored, 2, false);
+        assert_eq!(scored, 1);
+        assert!((ap - 1.0).abs() < 1e-12 && (chance - 1.0 / 3.0).abs() < 1e-12, "{ap} {chance}");
+        let (ap, chance, scored) = batch_ap(&logits, &target, &explored, 2, true);
+        assert_eq!(scored, 1);
+        assert!((ap - 0.5).abs() < 1e-12 && (chance - 0.25).abs() < 1e-12, "{ap} {chance}");
+    }
+
+    fn record(epoch: usize, step: usize) -> EpochMetrics {
+        EpochMetrics::new(epoch, step, &[0.5, 0.25], TargetStats::default(), None, 1e-4, 8.0, 1.0)
+    }
+
+    /// `metrics.jsonl` reads back the records of the epochs a resumed run finished; a bad line is
+    /// an error naming it, and a missing file is an empty history only for a fresh run.
+    #[test]
+    fn a_resume_reads_back_the_finished_epochs_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.jsonl");
+        write_metrics(&path, &[record(0, 5), record(0, 10), record(1, 20)]).unwrap();
+        let back = finished_epochs_metrics(&path, 1).unwrap();
+        assert_eq!(back.iter().map(|m| (m.epoch, m.step)).collect::<Vec<_>>(), [(0, 5), (0, 10)]);
+        assert!((back[0].train_loss - 0.375).abs() < 1e-12);
+        assert_eq!(finished_epochs_metrics(&path, 2).unwrap().len(), 3);
+        std::fs::write(&path, "{\"epoch\": 0}\n").unwrap();
+        let e = finished_epochs_metrics(&path, 1).unwrap_err().to_string();
+        assert!(e.contains("metrics.jsonl") && e.contains("line 1"), "{e}");
+        let missing = dir.path().join("none.jsonl");
+        assert!(finished_epochs_metrics(&missing, 0).unwrap().is_empty());
+        assert!(finished_epochs_metrics(&missing, 1).is_err());
+    }
 }

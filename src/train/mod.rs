@@ -3,13 +3,13 @@
 //! (paper Sec. 3.4, 4.2).
 //!
 //! The parts, in the order a run uses them:
-//! - [`config`]: the TOML config (`[data]`, `[model]`, `[optim]`) and its checks against the data;
+//! - `config`: the TOML config (`[data]`, `[model]`, `[optim]`) and its checks against the data;
 //! - [`data`]: one sample prepared from a stored episode (crop, augmentation, goal, target);
-//! - [`batch`]: the epoch's batches and a batch assembled into the model's tensors;
-//! - [`loss`]: BCE, the room head's cross-entropy and the targets' reference losses;
-//! - [`fit`](mod@fit): the epoch loop, a small state machine (open, run an epoch, end it);
-//! - [`metrics`]: validation (loss, AP against chance, room accuracy) and `metrics.jsonl`;
-//! - [`resume`]: the run folder, its `config.json` and the resume state of every epoch;
+//! - `batch`: the epoch's batches and a batch assembled into the model's tensors;
+//! - `loss`: BCE, the room head's cross-entropy and the targets' reference losses;
+//! - `fit`: [`fit()`] and its epoch loop, a small state machine (open, run an epoch, end it);
+//! - `metrics`: validation (loss, AP against chance, room accuracy) and `metrics.jsonl`;
+//! - `resume`: the run folder, its `config.json` and the resume state of every epoch;
 //! - [`curves`]: `train_loss.csv` and `curves.png`;
 //! - [`export`]: the same batches written out for other frameworks.
 

@@ -100,7 +100,7 @@ pub(super) fn read_resume_state(resume_dir: &Path, cfg_json: &serde_json::Value)
     Ok(Some(st))
 }
 
-/// What a run folder holds (`fit --out`): the files [`fit`] writes, the checkpoints
+/// What a run folder holds (`fit --out`): the files [`fit`](fn@super::fit) writes, the checkpoints
 /// `epoch-*.safetensors` and the `resume/` folder.
 pub const RUN_FILES: [&str; 7] = ["config.json", "metrics.jsonl", curves::STEP_LOSSES, curves::CURVES, "last.safetensors", "best.safetensors", "resume"];
 
@@ -244,4 +244,34 @@ fn load_kernel_moments(kernel: &mut PatchKernel, path: &Path, time: i32) -> Resu
 /// `path` made absolute (symlinks resolved where it exists).
 fn absolute(path: &Path) -> Result<PathBuf> {
     std::fs::canonicalize(path).or_else(|_| std::path::absolute(path)).map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A folder holding a run is refused unless resumed or overwritten; `--overwrite` removes the
+    /// run's entries only, and `--resume` without a state needs the folder's run to have this
+    /// config.
+    #[test]
+    fn a_folder_holding_a_run_is_refused_unless_resumed_or_overwritten() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path();
+        let recorded = serde_json::json!({"optim": {"lr": 0.1}});
+        prepare_run_folder(out, false, false, &recorded).unwrap();
+        for name in ["last.safetensors", "epoch-003.safetensors", "notes.txt"] {
+            std::fs::write(out.join(name), b"x").unwrap();
+        }
+        std::fs::write(out.join("config.json"), serde_json::to_vec(&serde_json::json!({"train": recorded})).unwrap()).unwrap();
+        assert_eq!(run_entries(out).unwrap(), ["config.json", "epoch-003.safetensors", "last.safetensors"]);
+        let e = prepare_run_folder(out, false, false, &recorded).unwrap_err().to_string();
+        assert!(e.contains("already holds a run") && e.contains("epoch-003.safetensors"), "{e}");
+        assert!(prepare_run_folder(out, true, true, &recorded).is_err());
+        prepare_run_folder(out, true, false, &recorded).unwrap();
+        let e = prepare_run_folder(out, true, false, &serde_json::json!({"optim": {"lr": 0.2}})).unwrap_err().to_string();
+        assert!(e.contains("nothing to resume"), "{e}");
+        prepare_run_folder(out, false, true, &recorded).unwrap();
+        assert!(run_entries(out).unwrap().is_empty());
+        assert!(out.join("notes.txt").exists());
+    }
 }
