@@ -34,8 +34,8 @@ pub struct FitJob {
     pub config: TrainConfig,
     pub out: PathBuf,
     pub max_steps: Option<usize>,
-    /// A progress bar over the steps (loss, learning rate, samples/s, ETA) and a line per
-    /// validation on stderr.
+    /// A progress bar over the steps (loss, learning rate, samples/s, ETA) on stderr, with a
+    /// line per validation and per epoch.
     pub progress: bool,
     /// Continue from `out/resume/` (model, optimizer, schedule and data order of the last
     /// completed epoch); the result equals an uninterrupted run.
@@ -111,8 +111,8 @@ fn patch_kernel_of(model: &GoalPredictor, cfg: &ModelConfig) -> PatchKernel {
 
 /// Trains; writes `out/{epoch-NNN,last,best}.safetensors`, `out/config.json`, `out/metrics.jsonl`,
 /// and the learning curves `out/train_loss.csv` and `out/curves.png` ([`curves`]). With
-/// `job.progress`, a progress bar over the run's steps (loss, learning rate, samples/s, ETA) and
-/// a line per validation on stderr.
+/// `job.progress`, a progress bar over the run's steps (loss, learning rate, samples/s, ETA) on
+/// stderr, with a line above it per validation and per epoch.
 pub fn fit(job: &FitJob, vocab: &Vocabulary) -> Result<FitReport> {
     let mut run = FitRun::open(job, vocab)?;
     while !run.finished() {
