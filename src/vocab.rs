@@ -6,6 +6,9 @@
 //! from HM3DSem v0.2 by `scripts/derive_vocab.py` (provenance inside the file). Goal splits:
 //! `objectnav6` (chair, sofa, bed, toilet, plant, tv_monitor; held out in the open-vocabulary
 //! setting) and `unseen` (categories that never appear in training: they are `other` in every map).
+//!
+//! It also names the ten HM3DSem room types ([`RoomType`]) that procedural houses are built from
+//! and the model's room head predicts.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
@@ -15,6 +18,106 @@ use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
 use crate::{Error, Result};
+
+/// A room type of HM3DSem's region proposals: the rooms procedural houses are built from and
+/// the classes of the model's room head. The order of [`RoomType::ALL`] is the column order of
+/// `datasets/vocab/hm3dsem_room_mixes.tsv` and the room head's channel order; it must not change.
+///
+/// Room names in real HM3DSem scenes and in `layout.json` files are free strings: parse them with
+/// [`RoomType::from_name`] (or [`str::parse`]) where they are read, and write [`RoomType::as_str`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoomType {
+    Bathroom,
+    Bedroom,
+    DiningRoom,
+    Garage,
+    Hallway,
+    Kitchen,
+    Laundry,
+    LivingRoom,
+    Office,
+    RecRoom,
+}
+
+impl RoomType {
+    /// Every room type, in channel order ([`RoomType::index`]).
+    pub const ALL: [RoomType; 10] = [
+        RoomType::Bathroom,
+        RoomType::Bedroom,
+        RoomType::DiningRoom,
+        RoomType::Garage,
+        RoomType::Hallway,
+        RoomType::Kitchen,
+        RoomType::Laundry,
+        RoomType::LivingRoom,
+        RoomType::Office,
+        RoomType::RecRoom,
+    ];
+
+    /// The names of [`RoomType::ALL`], in the same order.
+    pub const NAMES: [&'static str; 10] = {
+        let mut names = [""; 10];
+        let mut i = 0;
+        while i < names.len() {
+            names[i] = RoomType::ALL[i].as_str();
+            i += 1;
+        }
+        names
+    };
+
+    /// The HM3DSem name (`living_room`), as files write it.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            RoomType::Bathroom => "bathroom",
+            RoomType::Bedroom => "bedroom",
+            RoomType::DiningRoom => "dining_room",
+            RoomType::Garage => "garage",
+            RoomType::Hallway => "hallway",
+            RoomType::Kitchen => "kitchen",
+            RoomType::Laundry => "laundry",
+            RoomType::LivingRoom => "living_room",
+            RoomType::Office => "office",
+            RoomType::RecRoom => "rec_room",
+        }
+    }
+
+    /// Position in [`RoomType::ALL`] (the room head's channel, the room-mix column).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The room type named exactly `name` (`None` for any other string: HM3DSem's free room
+    /// names such as `Unknown room` are no room type).
+    pub fn from_name(name: &str) -> Option<RoomType> {
+        RoomType::ALL.into_iter().find(|t| t.as_str() == name)
+    }
+}
+
+impl std::fmt::Display for RoomType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A name that is none of the [`RoomType`]s.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownRoomType(pub String);
+
+impl std::fmt::Display for UnknownRoomType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "unknown room type {:?}; room types are {:?}", self.0, RoomType::NAMES)
+    }
+}
+
+impl std::error::Error for UnknownRoomType {}
+
+impl std::str::FromStr for RoomType {
+    type Err = UnknownRoomType;
+    fn from_str(name: &str) -> std::result::Result<Self, Self::Err> {
+        RoomType::from_name(name).ok_or_else(|| UnknownRoomType(name.to_string()))
+    }
+}
 
 /// The embedded vocabulary file.
 pub const EMBEDDED_VOCAB_JSON: &str = include_str!("../datasets/vocab/hm3dsem-ovexp92.json");
@@ -283,6 +386,37 @@ mod tests {
         }
         assert_eq!(v.classify("definitely not an hm3d name"), Label::Other);
         assert_eq!(v.classify("chair /otherroom"), Label::Category(v.category_index("chair").unwrap()));
+    }
+
+    #[test]
+    fn room_types_round_trip_through_their_names() {
+        for (i, t) in RoomType::ALL.into_iter().enumerate() {
+            assert_eq!(t.index(), i);
+            assert_eq!(RoomType::NAMES[i], t.as_str());
+            assert_eq!(t.to_string(), t.as_str());
+            assert_eq!(RoomType::from_name(t.as_str()), Some(t));
+            assert_eq!(t.as_str().parse::<RoomType>(), Ok(t));
+            assert_eq!(serde_json::to_string(&t).unwrap(), format!("{:?}", t.as_str()));
+            assert_eq!(serde_json::from_str::<RoomType>(&format!("{:?}", t.as_str())).unwrap(), t);
+        }
+        assert!(RoomType::ALL.windows(2).all(|w| w[0] < w[1]), "ALL is sorted by name and by index");
+        for bad in ["Unknown room", "Living_Room", "living room", ""] {
+            assert_eq!(RoomType::from_name(bad), None);
+            let e = bad.parse::<RoomType>().unwrap_err().to_string();
+            assert!(e.contains("unknown room type") && e.contains("rec_room"), "{e}");
+        }
+    }
+
+    #[test]
+    fn room_types_are_the_columns_of_the_room_mixes_and_the_rows_of_the_room_stats() {
+        let mixes = include_str!("../datasets/vocab/hm3dsem_room_mixes.tsv");
+        let header = mixes.lines().find(|l| !l.starts_with('#')).expect("a header line");
+        let columns: Vec<&str> = header.split('\t').collect();
+        assert_eq!(columns[..10], RoomType::NAMES, "column order of hm3dsem_room_mixes.tsv");
+        assert_eq!(columns[10..], ["scenes"]);
+        let stats = include_str!("../datasets/vocab/room_object_stats.tsv");
+        let rows: std::collections::BTreeSet<&str> = stats.lines().filter(|l| !l.starts_with('#') && !l.starts_with("room_type")).filter_map(|l| l.split('\t').next()).collect();
+        assert_eq!(rows.into_iter().collect::<Vec<_>>(), RoomType::NAMES, "room types of room_object_stats.tsv");
     }
 
     #[test]

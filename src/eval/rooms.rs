@@ -85,7 +85,10 @@ impl DoorStats {
     /// of seed `seed`): what the procedural houses are drawn from, as the room statistics are.
     pub fn from_generator(houses: usize, seed: u64) -> Self {
         let plans: Vec<_> = (0..houses).map(|i| crate::synth::plan_of(seed, i)).collect();
-        DoorStats::from_pairs(plans.iter().flat_map(|p| p.doors.iter().flat_map(|d| [(p.types[d.rooms[0]], p.types[d.rooms[1]]), (p.types[d.rooms[1]], p.types[d.rooms[0]])])))
+        DoorStats::from_pairs(plans.iter().flat_map(|p| {
+            let ty = |r: usize| p.types[r].as_str();
+            p.doors.iter().flat_map(move |d| [(ty(d.rooms[0]), ty(d.rooms[1])), (ty(d.rooms[1]), ty(d.rooms[0]))])
+        }))
     }
 
     /// The distribution of the type behind a door of a room of type `own` (`None`: never seen).
@@ -309,7 +312,7 @@ mod tests {
     #[test]
     fn the_generator_door_statistics_are_distributions_that_pair_bathrooms_with_bedrooms() {
         let stats = DoorStats::from_generator(200, DOOR_STATS_SEED);
-        for own in crate::synth::ROOM_TYPES.iter().filter_map(|t| stats.behind(t)) {
+        for own in crate::vocab::RoomType::ALL.iter().filter_map(|t| stats.behind(t.as_str())) {
             assert!((own.iter().map(|t| t.1).sum::<f32>() - 1.0).abs() < 1e-4);
         }
         let behind_bathroom = stats.behind("bathroom").expect("bathrooms have doors");

@@ -88,9 +88,9 @@ pub struct ModelConfig {
     pub room_head: bool,
 }
 
-/// The room types the [`ModelConfig::room_head`] predicts, in its channel order: the room types
-/// procedural houses are built from ([`crate::synth::plan::MIX_TYPES`]).
-pub const ROOM_TYPES: [&str; 10] = crate::synth::plan::MIX_TYPES;
+/// The room types the [`ModelConfig::room_head`] predicts, in its channel order: the names of
+/// [`crate::vocab::RoomType::ALL`], the room types procedural houses are built from.
+pub const ROOM_TYPES: [&str; 10] = crate::vocab::RoomType::NAMES;
 
 impl Default for ModelConfig {
     fn default() -> Self {

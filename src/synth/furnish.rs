@@ -13,8 +13,9 @@
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use super::plan::Rect;
+use super::floorplan::Rect;
 use crate::scene::Aabb;
+use crate::vocab::RoomType;
 
 /// How an object is mounted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -173,8 +174,8 @@ pub struct RoomSpace<'a> {
     pub height: f32,
     /// Door openings of this room as points on its boundary (x, z) with widths.
     pub doors: &'a [([f32; 2], f32)],
-    /// Room type (`bedroom`, `kitchen`, …): which furniture groups it gets.
-    pub kind: &'a str,
+    /// Room type: which furniture groups it gets.
+    pub kind: RoomType,
 }
 
 struct Footprint {
@@ -429,23 +430,23 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
         // only a wall TV can face the sofa; a TV on a stand goes on its own
         let tvs = pick(used, &["tv_monitor"], 1);
         let tv = tvs.iter().copied().find(|&i| matches!(requests[i].shape.mount, Mount::Wall { .. }));
-        let coffee = if matches!(room.kind, "living_room" | "rec_room") { pick(used, &["table"], 1) } else { Vec::new() };
+        let coffee = if matches!(room.kind, RoomType::LivingRoom | RoomType::RecRoom) { pick(used, &["table"], 1) } else { Vec::new() };
         lounge_group(rng, st, out, requests, sofa, tv, coffee.first().copied());
         release(used, out, &[&[sofa][..], &tvs, &coffee].concat());
     };
     let dining = |used: &mut Vec<bool>, st: &mut Furnishing, out: &mut Vec<Placement>, rng: &mut ChaCha8Rng| {
-        if !matches!(room.kind, "dining_room" | "kitchen" | "living_room" | "rec_room") {
+        if !matches!(room.kind, RoomType::DiningRoom | RoomType::Kitchen | RoomType::LivingRoom | RoomType::RecRoom) {
             return;
         }
         let table = pick(used, &["table"], 1);
         let Some(&t) = table.first() else { return };
-        let chairs = pick(used, &["chair"], if room.kind == "dining_room" { 8 } else { 4 });
+        let chairs = pick(used, &["chair"], if room.kind == RoomType::DiningRoom { 8 } else { 4 });
         if !chairs.is_empty() {
             dining_group(rng, st, out, requests, t, &chairs);
         }
         release(used, out, &[&table[..], &chairs].concat());
     };
-    if room.kind == "dining_room" {
+    if room.kind == RoomType::DiningRoom {
         dining(&mut used, &mut st, &mut out, rng);
         lounge(&mut used, &mut st, &mut out, rng);
     } else {
@@ -457,7 +458,7 @@ pub fn furnish(rng: &mut ChaCha8Rng, room: &RoomSpace, existing: &[Aabb], reques
         desk_group(rng, &mut st, &mut out, requests, desk, chair.first().copied());
         release(&mut used, &out, &[&[desk][..], &chair].concat());
     }
-    if matches!(room.kind, "kitchen" | "bathroom" | "laundry") {
+    if matches!(room.kind, RoomType::Kitchen | RoomType::Bathroom | RoomType::Laundry) {
         let run: Vec<usize> = (0..requests.len()).filter(|&i| !used[i] && requests[i].shape.mount == BACKED).collect();
         for &i in &run {
             used[i] = true;

@@ -2,7 +2,7 @@
 //! [`GENERATOR_VERSION`].
 //!
 //! A house is a single storey of at most 25 m across whose rooms are one HM3DSem scene's room mix
-//! ([`plan::sample_mix`]), laid out in zones with doors by adjacency rules ([`plan`]), with
+//! ([`floorplan::sample_mix`]), laid out in zones with doors by adjacency rules ([`floorplan`]), with
 //! 2.5–3 m walls and furniture in functional groups ([`furnish`]) whose categories and counts per
 //! room type are sampled from HM3DSem v0.2 region statistics (`datasets/vocab/room_object_stats.tsv`,
 //! derived by `scripts/derive_vocab.py`), so co-occurrence is realistic. Each house is written in
@@ -10,9 +10,9 @@
 //! `<id>.semantic.txt` — plus a `<id>.layout.json` sidecar, so the real reader ingests it.
 //! The same seed gives byte-identical files.
 
+pub mod floorplan;
 pub mod furnish;
 pub mod glb_writer;
-pub mod plan;
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -23,10 +23,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::scene::{Aabb, SemanticEntry, SemanticTable};
-use crate::vocab::Vocabulary;
+use crate::vocab::{RoomType, Vocabulary};
 use crate::{Error, Result};
+use floorplan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
 use furnish::{Placement, Request, RoomSpace, shape_for};
-use plan::{DOOR_HEIGHT, Plan, Rect, WALL_THICKNESS, make_plan};
 
 /// Version of the house generator: 1 = BSP floor plans with independently scattered furniture;
 /// 2 = HM3DSem room mixes, zoned plans with adjacency rules, furniture groups. Datasets record
@@ -36,8 +36,8 @@ pub const GENERATOR_VERSION: u32 = 2;
 /// The embedded per-room-type statistics.
 pub const ROOM_STATS_TSV: &str = include_str!("../../datasets/vocab/room_object_stats.tsv");
 
-/// Room types of the generated houses (HM3DSem's region types).
-pub use plan::MIX_TYPES as ROOM_TYPES;
+/// Names of the room types of the generated houses (HM3DSem's region types, [`RoomType::NAMES`]).
+pub const ROOM_TYPES: [&str; 10] = RoomType::NAMES;
 
 /// The six ObjectNav goal categories; every house holds each of them.
 pub const OBJECTNAV_GOALS: [&str; 6] = ["chair", "sofa", "bed", "toilet", "plant", "tv_monitor"];
@@ -117,7 +117,7 @@ pub struct House {
     pub wall_height: f32,
     pub footprint: Rect,
     pub rooms: Vec<RoomInfo>,
-    pub doors: Vec<plan::Door>,
+    pub doors: Vec<floorplan::Door>,
     pub instances: Vec<InstanceInfo>,
 }
 
@@ -153,7 +153,7 @@ pub fn plan_of(seed: u64, index: usize) -> Plan {
 /// The house's random stream after its plan was drawn, and the plan.
 fn planned(seed: u64, index: usize, size: Option<HouseSize>) -> (ChaCha8Rng, Plan) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index as u64));
-    let mix = plan::sample_mix(&mut rng, size.map(|s| s.rooms));
+    let mix = floorplan::sample_mix(&mut rng, size.map(|s| s.rooms));
     let plan = make_plan(&mut rng, &mix);
     (rng, plan)
 }
@@ -263,7 +263,7 @@ pub fn generate_sized(seed: u64, index: usize, vocab: &Vocabulary, size: Option<
         index,
         wall_height,
         footprint: plan.footprint,
-        rooms: plan.rooms.iter().enumerate().map(|(i, r)| RoomInfo { region: i as i32, room_type: types[i].to_string(), rect: *r }).collect(),
+        rooms: plan.rooms.iter().enumerate().map(|(i, r)| RoomInfo { region: i as i32, room_type: types[i].as_str().to_string(), rect: *r }).collect(),
         doors: plan.doors,
         instances,
     }
@@ -292,7 +292,7 @@ fn union(boxes: &[Aabb]) -> Aabb {
 }
 
 /// Chooses (room, category, raw name, mpcat40) for every object to place.
-fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vocabulary) -> Vec<(usize, String, String, String)> {
+fn choose_contents(rng: &mut ChaCha8Rng, types: &[RoomType], plan: &Plan, vocab: &Vocabulary) -> Vec<(usize, String, String, String)> {
     let stats = room_stats();
     let mut out = Vec::new();
     let pick_raw = |rng: &mut ChaCha8Rng, cat: &str| -> Option<(String, String)> {
@@ -312,7 +312,7 @@ fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vo
     };
     for (r, ty) in types.iter().enumerate() {
         let area = plan.rooms[r].area();
-        let Some(list) = stats.get(*ty) else { continue };
+        let Some(list) = stats.get(ty.as_str()) else { continue };
         for st in list {
             if !rng.random_bool(st.p_present.clamp(0.0, 1.0) as f64) {
                 continue;
@@ -334,7 +334,7 @@ fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vo
     }
     // A dining room has its table and at least two chairs (the group the furnisher sets around it).
     for (r, ty) in types.iter().enumerate() {
-        if *ty != "dining_room" {
+        if *ty != RoomType::DiningRoom {
             continue;
         }
         for (cat, need) in [("table", 1), ("chair", 2)] {
@@ -347,13 +347,14 @@ fn choose_contents(rng: &mut ChaCha8Rng, types: &[&str], plan: &Plan, vocab: &Vo
         }
     }
     // Every house holds the six ObjectNav goals, in a room where they belong.
-    let home: [(&str, &[&str]); 6] = [
-        ("bed", &["bedroom"]),
-        ("toilet", &["bathroom"]),
-        ("sofa", &["living_room", "rec_room", "office", "bedroom"]),
-        ("tv_monitor", &["living_room", "rec_room", "bedroom", "office"]),
-        ("chair", &["dining_room", "kitchen", "office", "bedroom"]),
-        ("plant", &["living_room", "rec_room", "office", "hallway", "bedroom"]),
+    use RoomType::{Bathroom, Bedroom, DiningRoom, Hallway, Kitchen, LivingRoom, Office, RecRoom};
+    let home: [(&str, &[RoomType]); 6] = [
+        ("bed", &[Bedroom]),
+        ("toilet", &[Bathroom]),
+        ("sofa", &[LivingRoom, RecRoom, Office, Bedroom]),
+        ("tv_monitor", &[LivingRoom, RecRoom, Bedroom, Office]),
+        ("chair", &[DiningRoom, Kitchen, Office, Bedroom]),
+        ("plant", &[LivingRoom, RecRoom, Office, Hallway, Bedroom]),
     ];
     for (goal, room_types) in home {
         if out.iter().any(|o| o.1 == goal) {
@@ -476,7 +477,7 @@ mod tests {
         for i in 0..6 {
             let h = generate(3, i, v);
             let w = h.footprint.width().max(h.footprint.depth());
-            assert!((4.0..=plan::MAX_EXTENT).contains(&w), "{w}");
+            assert!((4.0..=floorplan::MAX_EXTENT).contains(&w), "{w}");
             assert!((2..=30).contains(&h.rooms.len()));
             assert!((2.5..=3.0).contains(&h.wall_height));
             let cats = h.categories();

@@ -19,10 +19,13 @@
 //! to its corridor. A room the rules leave unreachable gets a door to a reachable neighbour.
 //! Coordinates are built on a 5 cm grid, so shared walls match exactly.
 
+use std::ops::{Range, RangeInclusive};
 use std::sync::OnceLock;
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
+
+use crate::vocab::RoomType;
 
 /// Smallest side of a room other than a corridor, bathroom or laundry (m).
 pub const MIN_ROOM: f32 = 2.4;
@@ -33,11 +36,13 @@ pub const DOOR_HEIGHT: f32 = 2.1;
 /// Largest house extent (m) along either axis.
 pub const MAX_EXTENT: f32 = 25.0;
 
-/// The room types of a mix, in the column order of `hm3dsem_room_mixes.tsv`.
-pub const MIX_TYPES: [&str; 10] = ["bathroom", "bedroom", "dining_room", "garage", "hallway", "kitchen", "laundry", "living_room", "office", "rec_room"];
-
-/// Rooms of each type ([`MIX_TYPES`] order).
+/// Rooms of each type, indexed by [`RoomType::index`] (the column order of
+/// `hm3dsem_room_mixes.tsv`).
 pub type RoomMix = [usize; 10];
+
+/// The types every house has at least one room of (where the ObjectNav bed and toilet belong);
+/// [`make_plan`] never drops the last one.
+const REQUIRED_TYPES: [RoomType; 2] = [RoomType::Bedroom, RoomType::Bathroom];
 
 /// The embedded HM3DSem room mixes.
 pub const ROOM_MIXES_TSV: &str = include_str!("../../datasets/vocab/hm3dsem_room_mixes.tsv");
@@ -58,9 +63,9 @@ fn parse_mixes(text: &str) -> std::result::Result<Vec<(RoomMix, u32)>, String> {
         if f.len() != 11 {
             return Err(format!("line {}: expected 11 fields", i + 1));
         }
-        if i > 0 && f[0] == MIX_TYPES[0] {
-            if f[..10] != MIX_TYPES {
-                return Err(format!("line {}: columns must be {MIX_TYPES:?}", i + 1));
+        if i > 0 && f[0] == RoomType::ALL[0].as_str() {
+            if f[..10] != RoomType::NAMES {
+                return Err(format!("line {}: columns must be {:?}", i + 1, RoomType::NAMES));
             }
             continue;
         }
@@ -77,13 +82,9 @@ fn parse_mixes(text: &str) -> std::result::Result<Vec<(RoomMix, u32)>, String> {
     Ok(out)
 }
 
-fn mix_index(ty: &str) -> usize {
-    MIX_TYPES.iter().position(|t| *t == ty).expect("a mix type")
-}
-
 /// Draws a house's room mix: an HM3DSem scene's, weighted by how many scenes share it, with at
-/// least one bedroom and one bathroom (where the ObjectNav bed and toilet belong). With `rooms`,
-/// the mix whose total is closest to it (ties at random).
+/// least one room of each of the [`REQUIRED_TYPES`]. With `rooms`, the mix whose total is closest
+/// to it (ties at random).
 pub fn sample_mix(rng: &mut ChaCha8Rng, rooms: Option<usize>) -> RoomMix {
     let mixes = room_mixes();
     let mut mix = match rooms {
@@ -110,8 +111,8 @@ pub fn sample_mix(rng: &mut ChaCha8Rng, rooms: Option<usize>) -> RoomMix {
             *close[rng.random_range(0..close.len())]
         }
     };
-    for ty in ["bedroom", "bathroom"] {
-        let k = mix_index(ty);
+    for ty in REQUIRED_TYPES {
+        let k = ty.index();
         mix[k] = mix[k].max(1);
     }
     mix
@@ -184,8 +185,8 @@ pub struct Plan {
     /// Bounding rectangle of the rooms (the house itself may be L- or T-shaped inside it).
     pub footprint: Rect,
     pub rooms: Vec<Rect>,
-    /// Room type of each room ([`MIX_TYPES`]).
-    pub types: Vec<&'static str>,
+    /// Room type of each room.
+    pub types: Vec<RoomType>,
     /// The hub room, where the front door would open (no exterior opening is cut: the agent
     /// never leaves the house).
     pub entrance: usize,
@@ -221,13 +222,13 @@ enum Link {
 #[derive(Default)]
 struct Layout {
     rooms: Vec<IRect>,
-    types: Vec<&'static str>,
+    types: Vec<RoomType>,
     links: Vec<(usize, usize, Link)>,
     hub: usize,
 }
 
 impl Layout {
-    fn add(&mut self, ty: &'static str, r: IRect) -> usize {
+    fn add(&mut self, ty: RoomType, r: IRect) -> usize {
         self.rooms.push(r);
         self.types.push(ty);
         self.rooms.len() - 1
@@ -240,35 +241,45 @@ impl Layout {
 }
 
 /// Typical floor area of a room type (m²): mean and spread.
-fn typical_area(ty: &str) -> (f32, f32) {
+fn typical_area(ty: RoomType) -> (f32, f32) {
     match ty {
-        "bedroom" => (12.5, 3.0),
-        "bathroom" => (5.0, 1.2),
-        "kitchen" => (11.0, 3.0),
-        "living_room" => (22.0, 5.0),
-        "dining_room" => (12.0, 3.0),
-        "office" => (9.0, 2.0),
-        "laundry" => (5.0, 1.2),
-        "rec_room" => (20.0, 5.0),
-        "garage" => (24.0, 5.0),
-        _ => (8.0, 2.0), // hallway used as a hub or foyer
+        RoomType::Bedroom => (12.5, 3.0),
+        RoomType::Bathroom => (5.0, 1.2),
+        RoomType::Kitchen => (11.0, 3.0),
+        RoomType::LivingRoom => (22.0, 5.0),
+        RoomType::DiningRoom => (12.0, 3.0),
+        RoomType::Office => (9.0, 2.0),
+        RoomType::Laundry => (5.0, 1.2),
+        RoomType::RecRoom => (20.0, 5.0),
+        RoomType::Garage => (24.0, 5.0),
+        RoomType::Hallway => (8.0, 2.0), // a hallway used as a hub or foyer
     }
 }
 
-fn area(rng: &mut ChaCha8Rng, ty: &str, scale: f32) -> f32 {
+fn area(rng: &mut ChaCha8Rng, ty: RoomType, scale: f32) -> f32 {
     let (m, s) = typical_area(ty);
     (m + rng.random_range(-s..s)) * scale
 }
 
 /// Smallest side along a row for a room type (m).
-fn min_len(ty: &str) -> f32 {
+fn min_len(ty: RoomType) -> f32 {
     match ty {
-        "bathroom" | "laundry" => 1.8,
-        "bedroom" => 2.9,     // a bed and a lane beside it
-        "dining_room" => 3.2, // a table with chairs on both sides
+        RoomType::Bathroom | RoomType::Laundry => 1.8,
+        RoomType::Bedroom => 2.9,    // a bed and a lane beside it
+        RoomType::DiningRoom => 3.2, // a table with chairs on both sides
         _ => MIN_ROOM,
     }
 }
+
+/// [`make_plan`] shrinks the room areas by [`SCALE_STEP`] while the scale is above this, then
+/// drops rooms instead.
+const MIN_SCALE: f32 = 0.65;
+/// Factor by which each retry of [`make_plan`] shrinks the room areas.
+const SCALE_STEP: f32 = 0.85;
+/// The types [`make_plan`] drops a room of when a house does not fit at [`MIN_SCALE`]: the most
+/// numerous of them (ties: the first in [`RoomType::ALL`]), keeping one of each of the
+/// [`REQUIRED_TYPES`].
+const DROP_TYPES: [RoomType; 7] = [RoomType::Bedroom, RoomType::Bathroom, RoomType::Office, RoomType::Hallway, RoomType::RecRoom, RoomType::LivingRoom, RoomType::Kitchen];
 
 /// Makes a plan for a room mix (see the module doc). Rooms that do not fit within
 /// [`MAX_EXTENT`] even at smaller sizes are left out, the most numerous private type first.
@@ -282,15 +293,14 @@ pub fn make_plan(rng: &mut ChaCha8Rng, mix: &RoomMix) -> Plan {
         if x <= limit && z <= limit {
             break l;
         }
-        if scale > 0.65 {
-            scale *= 0.85;
+        if scale > MIN_SCALE {
+            scale *= SCALE_STEP;
             continue;
         }
-        // drop a room: the most numerous of bedroom, bathroom, office, hallway (keeping one of each)
-        let k = ["bedroom", "bathroom", "office", "hallway", "rec_room", "living_room", "kitchen"]
+        let k = DROP_TYPES
             .iter()
-            .map(|t| mix_index(t))
-            .filter(|&k| mix[k] > 1 || (mix[k] == 1 && !matches!(MIX_TYPES[k], "bedroom" | "bathroom")))
+            .map(|t| t.index())
+            .filter(|&k| mix[k] > 1 || (mix[k] == 1 && !REQUIRED_TYPES.contains(&RoomType::ALL[k])))
             .max_by_key(|&k| (mix[k], std::cmp::Reverse(k)));
         match k {
             Some(k) => mix[k] -= 1,
@@ -302,7 +312,7 @@ pub fn make_plan(rng: &mut ChaCha8Rng, mix: &RoomMix) -> Plan {
 
 /// One row entry of the private wing: a room and its en-suite bathrooms, along the row.
 struct Unit {
-    rooms: Vec<(&'static str, f32)>,
+    rooms: Vec<(RoomType, f32)>,
 }
 
 impl Unit {
@@ -315,10 +325,125 @@ impl Unit {
     }
 }
 
+/// The hub is the first of these types the mix has (a living room where it has none).
+const HUB_TYPES: [RoomType; 4] = [RoomType::LivingRoom, RoomType::RecRoom, RoomType::Hallway, RoomType::Kitchen];
+/// The public column's living rooms, hub side first (after any entry halls); the last dining
+/// room lies beside the first kitchen.
+const COLUMN_TYPES: [RoomType; 4] = [RoomType::LivingRoom, RoomType::RecRoom, RoomType::DiningRoom, RoomType::Kitchen];
+/// Chance that an office, one after the other until one is not, sits in the public column (a
+/// home office off the living area) rather than in the wing.
+const COLUMN_OFFICE_P: f64 = 0.5;
+/// Hallways a wing uses as its corridor (one per corridor piece); further ones are entry halls
+/// in the public column.
+const CORRIDOR_HALLS: usize = 2;
+/// Chance that a bathroom of a home with a corridor is a bedroom's en-suite rather than off the
+/// corridor (without a corridor every bathroom is an en-suite while a bedroom has a free side).
+const EN_SUITE_P: f64 = 0.6;
+/// En-suites a bedroom can have: one on each side of it along its row.
+const MAX_EN_SUITES: usize = 2;
+/// Depth of a wing row (m) across the row, at scale 1 (it scales with √scale).
+const ROW_DEPTH: Range<f32> = 3.0..4.0;
+/// Width of the public column (m), at scale 1 (it scales with √scale).
+const COLUMN_WIDTH: Range<f32> = 3.2..4.4;
+/// Width of the wing's corridor (m), at every scale.
+const CORRIDOR_WIDTH: Range<f32> = 1.2..1.6;
+/// Width of a hallway hub (m): its area over the house's depth, clamped to this.
+const HALL_HUB_WIDTH: RangeInclusive<f32> = 1.6..=2.2;
+/// Width of any other hub (m): its area over the house's depth, clamped to this.
+const ROOM_HUB_WIDTH: RangeInclusive<f32> = 3.2..=7.0;
+/// Smallest depth of the hub (m), which is the house's depth on the hub's line.
+const MIN_HUB_DEPTH: f32 = 4.0;
+/// The public column is stretched to the hub's depth only if that lengthens it at most this
+/// much; a shorter column is aligned with the hub's top or bottom instead.
+const MAX_STRETCH: f32 = 1.3;
+/// Slack (m) in the test that the wing's rooms fit around a hub without a corridor.
+const FIT_SLACK: f32 = 0.01;
+/// Shortest shared wall (m) a door is cut in; a corridor is cut only where each room keeps this
+/// much wall on a corridor piece.
+const DOOR_WALL: f32 = 1.35;
+/// Shortest shared wall (m) an open passage is cut in.
+const OPEN_WALL: f32 = 1.0;
+/// The corridor reaches at least this far (m) past its own width.
+const CORRIDOR_MIN_OVERHANG: f32 = 1.0;
+/// A corridor at least this long (m) is cut in two pieces (homes with two corridor hallways).
+const MIN_CUT_CORRIDOR: f32 = 5.0;
+/// The cut between two corridor pieces lies within these tenths of the corridor's length.
+const CUT_TENTHS: (i32, i32) = (3, 7);
+
+/// What the private wing holds: its corridor hallways and the rooms it gets.
+struct WingRooms {
+    corridors: usize,
+    bedrooms: usize,
+    bathrooms: usize,
+    offices: usize,
+    laundries: usize,
+}
+
+/// The private wing's rooms as units in the order they are laid out, with the row depth (m)
+/// and corridor hallways (0: the rooms open into the hub).
+struct Wing {
+    units: Vec<Unit>,
+    row_depth: f32,
+    corridors: usize,
+}
+
+/// The public column's room lengths along the column, its width and depth, and the hub's area
+/// (m, m²).
+struct PublicSizes {
+    lens: Vec<f32>,
+    width: f32,
+    depth: f32,
+    hub_area: f32,
+}
+
+/// Where the hub lies on the layout grid (grid units): from `x0` to `x1` across, 0 to `depth`
+/// along; the public column lies at x < `x0`, the wing at x ≥ `x1` or above and below the hub.
+struct HubFrame {
+    x0: i32,
+    x1: i32,
+    depth: i32,
+}
+
+/// Lays out the rooms of `mix` at room-area `scale` (see the module doc); every step draws from
+/// `rng` in turn, so their order is the generator's.
 fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
     let mut left = *mix;
-    let mut take = |ty: &str| {
-        let k = mix_index(ty);
+    let hub_ty = take_hub(&mut left);
+    let (column, wing_rooms) = public_column(rng, &left);
+    let mut wing = wing_units(rng, &wing_rooms, scale);
+    let sizes = public_sizes(rng, &column, hub_ty, scale);
+    let wc = rng.random_range(CORRIDOR_WIDTH);
+    let longest_unit = wing.units.iter().map(Unit::len).fold(0.0, f32::max);
+    // Hub-only homes (no hallway): wing rooms along the hub's side and top; too many → a corridor.
+    if wing.corridors == 0 && !wing.units.is_empty() {
+        let d = sizes.depth.max(MIN_HUB_DEPTH).max(sizes.hub_area.sqrt());
+        if !fits_around_hub(&wing.units, d.max(longest_unit), hub_width(hub_ty, sizes.hub_area, d)) {
+            wing.corridors = 1; // a home this size has a hallway
+        }
+    }
+    let corridor = wing.corridors > 0;
+    let rows = if corridor { balance_rows(&wing.units) } else { [Vec::new(), Vec::new()] };
+    let d_row = wing.row_depth;
+    let wing_depth = if corridor { d_row + wc + if rows[1].is_empty() { 0.0 } else { d_row } } else { d_row };
+    let mut d = sizes.depth.max(MIN_HUB_DEPTH).max(if corridor { wing_depth } else { 0.0 });
+    if !corridor {
+        d = d.max(sizes.hub_area.sqrt()).max(longest_unit);
+    }
+    let wb = hub_width(hub_ty, sizes.hub_area, d);
+    let mut l = Layout::default();
+    let frame = place_hub_and_column(rng, &mut l, hub_ty, &column, &sizes, d, wb);
+    if corridor {
+        corridor_wing(rng, &mut l, &wing, &rows, &frame, wc, wing_depth);
+    } else {
+        wing_around_hub(rng, &mut l, &wing, &frame);
+    }
+    l
+}
+
+/// Takes the hub's room out of the mix ([`HUB_TYPES`]) and returns its type.
+fn take_hub(left: &mut RoomMix) -> RoomType {
+    let mut take = |ty: RoomType| {
+        let k = ty.index();
         if left[k] > 0 {
             left[k] -= 1;
             true
@@ -326,62 +451,74 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
             false
         }
     };
-    let hub_ty: &'static str = ["living_room", "rec_room", "hallway", "kitchen"].into_iter().find(|t| take(t)).unwrap_or("living_room");
-    let count = |left: &RoomMix, ty: &str| left[mix_index(ty)];
-    // Public column, hub side first: extra hallways as an entry hall, living rooms, rec rooms,
-    // dining rooms (the last one beside the first kitchen), kitchens, laundry and garage.
-    let mut column: Vec<&'static str> = Vec::new();
-    let hallways = count(&left, "hallway");
-    for _ in 2..hallways {
-        column.push("hallway");
+    HUB_TYPES.into_iter().find(|&t| take(t)).unwrap_or(RoomType::LivingRoom)
+}
+
+/// The public column, hub side first: hallways beyond the [`CORRIDOR_HALLS`] as entry halls,
+/// the [`COLUMN_TYPES`], offices ([`COLUMN_OFFICE_P`]), a laundry where there is a garage, and
+/// the garages; with the rooms left for the private wing.
+fn public_column(rng: &mut ChaCha8Rng, left: &RoomMix) -> (Vec<RoomType>, WingRooms) {
+    let count = |ty: RoomType| left[ty.index()];
+    let mut column: Vec<RoomType> = Vec::new();
+    let hallways = count(RoomType::Hallway);
+    for _ in CORRIDOR_HALLS..hallways {
+        column.push(RoomType::Hallway);
     }
-    for ty in ["living_room", "rec_room", "dining_room", "kitchen"] {
-        column.extend(std::iter::repeat_n(ty, count(&left, ty)));
+    for ty in COLUMN_TYPES {
+        column.extend(std::iter::repeat_n(ty, count(ty)));
     }
     // a home office sits off the living area as often as in the bedroom wing
-    let mut offices = count(&left, "office");
-    while offices > 0 && rng.random_bool(0.5) {
-        column.push("office");
+    let mut offices = count(RoomType::Office);
+    while offices > 0 && rng.random_bool(COLUMN_OFFICE_P) {
+        column.push(RoomType::Office);
         offices -= 1;
     }
-    let garages = count(&left, "garage");
-    let mut laundries = count(&left, "laundry");
+    let garages = count(RoomType::Garage);
+    let mut laundries = count(RoomType::Laundry);
     if garages > 0 && laundries > 0 {
-        column.push("laundry");
+        column.push(RoomType::Laundry);
         laundries -= 1;
     }
-    column.extend(std::iter::repeat_n("garage", garages));
-    // Private wing units.
-    let mut corridor = hallways.min(2);
-    let d_row = rng.random_range(3.0..4.0f32) * scale.sqrt();
-    let row_len = |rng: &mut ChaCha8Rng, ty: &'static str| (ty, (area(rng, ty, scale) / d_row).max(min_len(ty)));
+    column.extend(std::iter::repeat_n(RoomType::Garage, garages));
+    let wing = WingRooms { corridors: hallways.min(CORRIDOR_HALLS), bedrooms: count(RoomType::Bedroom), bathrooms: count(RoomType::Bathroom), offices, laundries };
+    (column, wing)
+}
+
+/// The private wing's units, shuffled: a bedroom with up to [`MAX_EN_SUITES`] en-suite
+/// bathrooms ([`EN_SUITE_P`]) each, then single offices, laundries and bathrooms (off a
+/// corridor: the first bathroom always goes there where the home has one, and a bathroom no
+/// bedroom takes makes one), with lengths along the row from their areas over the row depth.
+fn wing_units(rng: &mut ChaCha8Rng, rooms: &WingRooms, scale: f32) -> Wing {
+    let mut corridor = rooms.corridors;
+    let d_row = rng.random_range(ROW_DEPTH) * scale.sqrt();
+    let row_len = |rng: &mut ChaCha8Rng, ty: RoomType| (ty, (area(rng, ty, scale) / d_row).max(min_len(ty)));
     let mut units: Vec<Unit> = Vec::new();
-    let bedrooms = count(&left, "bedroom");
+    let bedrooms = rooms.bedrooms;
     for _ in 0..bedrooms {
-        let u = vec![row_len(rng, "bedroom")];
+        let u = vec![row_len(rng, RoomType::Bedroom)];
         units.push(Unit { rooms: u });
     }
-    let mut bathrooms = count(&left, "bathroom");
-    let mut singles: Vec<&'static str> = Vec::new();
-    singles.extend(std::iter::repeat_n("office", offices));
-    singles.extend(std::iter::repeat_n("laundry", laundries));
+    let mut bathrooms = rooms.bathrooms;
+    let mut singles: Vec<RoomType> = Vec::new();
+    singles.extend(std::iter::repeat_n(RoomType::Office, rooms.offices));
+    singles.extend(std::iter::repeat_n(RoomType::Laundry, rooms.laundries));
     // Bathrooms: en-suite with a bedroom, or off the corridor (the first one always, where there is one).
     if corridor > 0 && bathrooms > 0 {
-        singles.push("bathroom");
+        singles.push(RoomType::Bathroom);
         bathrooms -= 1;
     }
     // At most two en-suites per bedroom, one on each side of it; more bathrooms need a hallway.
     let mut b = 0;
     while bathrooms > 0 {
         let k = b % bedrooms.max(1);
-        let room_left = k < units.len() && units[k].rooms.len() < 3;
-        if room_left && (corridor == 0 || rng.random_bool(0.6)) {
-            let bath = row_len(rng, "bathroom");
+        let room_left = k < units.len() && units[k].rooms.len() < 1 + MAX_EN_SUITES;
+        if room_left && (corridor == 0 || rng.random_bool(EN_SUITE_P)) {
+            let bath = row_len(rng, RoomType::Bathroom);
             let at = if units[k].rooms.len() == 2 { 0 } else { 1 };
             units[k].rooms.insert(at, bath);
         } else {
             corridor = corridor.max(1);
-            singles.push("bathroom");
+            singles.push(RoomType::Bathroom);
         }
         b += 1;
         bathrooms -= 1;
@@ -393,85 +530,95 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
         let j = rng.random_range(0..=i);
         units.swap(i, j);
     }
-    // Public sizes.
-    let wa = rng.random_range(3.2..4.4f32) * scale.sqrt();
-    let col_len: Vec<f32> = column.iter().map(|ty| (area(rng, ty, scale) / wa).max(min_len(ty))).collect();
-    let d_a: f32 = col_len.iter().sum();
-    let hub_area = area(rng, hub_ty, scale);
-    // Hub-only homes (no hallway): wing rooms along the hub's side and top; too many → a corridor.
-    let wc = rng.random_range(1.2..1.6f32);
-    let hub_mode_fits = |d: f32, wb: f32| {
-        let mut side = 0.0;
-        let mut ends = [0.0f32; 2];
-        'units: for u in &units {
-            if side + u.len() <= d + 0.01 {
-                side += u.len();
-                continue;
-            }
-            for e in &mut ends {
-                if *e + u.len().min(wb) <= wb + 0.01 {
-                    *e += u.len().min(wb);
-                    continue 'units;
-                }
-            }
-            return false;
+    Wing { units, row_depth: d_row, corridors: corridor }
+}
+
+/// The public column's width ([`COLUMN_WIDTH`]) and room lengths (their areas over the width,
+/// at least [`min_len`]), and the hub's area.
+fn public_sizes(rng: &mut ChaCha8Rng, column: &[RoomType], hub: RoomType, scale: f32) -> PublicSizes {
+    let wa = rng.random_range(COLUMN_WIDTH) * scale.sqrt();
+    let lens: Vec<f32> = column.iter().map(|&ty| (area(rng, ty, scale) / wa).max(min_len(ty))).collect();
+    let depth: f32 = lens.iter().sum();
+    let hub_area = area(rng, hub, scale);
+    PublicSizes { lens, width: wa, depth, hub_area }
+}
+
+/// The hub's width (m) at house depth `depth`: its area over the depth, clamped to
+/// [`HALL_HUB_WIDTH`] or [`ROOM_HUB_WIDTH`].
+fn hub_width(hub: RoomType, hub_area: f32, depth: f32) -> f32 {
+    let clamp = if hub == RoomType::Hallway { HALL_HUB_WIDTH } else { ROOM_HUB_WIDTH };
+    (hub_area / depth).clamp(*clamp.start(), *clamp.end())
+}
+
+/// Whether the wing's units fit around a hub `depth` deep and `width` wide without a corridor:
+/// along its free side first, then above and below it.
+fn fits_around_hub(units: &[Unit], depth: f32, width: f32) -> bool {
+    let mut side = 0.0;
+    let mut ends = [0.0f32; 2];
+    'units: for u in units {
+        if side + u.len() <= depth + FIT_SLACK {
+            side += u.len();
+            continue;
         }
-        true
-    };
-    let hub_is_hall = hub_ty == "hallway";
-    let hub_w = |d: f32| if hub_is_hall { (hub_area / d).clamp(1.6, 2.2) } else { (hub_area / d).clamp(3.2, 7.0) };
-    if corridor == 0 && !units.is_empty() {
-        let d = d_a.max(4.0).max(hub_area.sqrt());
-        if !hub_mode_fits(d.max(units.iter().map(Unit::len).fold(0.0, f32::max)), hub_w(d)) {
-            corridor = 1; // a home this size has a hallway
+        for e in &mut ends {
+            if *e + u.len().min(width) <= width + FIT_SLACK {
+                *e += u.len().min(width);
+                continue 'units;
+            }
         }
+        return false;
     }
-    // Wing rows (corridor mode): greedy balance into one or two rows.
+    true
+}
+
+/// The units of each row of a corridor wing: greedily balanced into two rows from three units
+/// on, one row below that.
+fn balance_rows(units: &[Unit]) -> [Vec<usize>; 2] {
     let mut rows: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     let mut lens = [0f32; 2];
-    if corridor > 0 {
-        let two = units.len() >= 3;
-        for (i, u) in units.iter().enumerate() {
-            let r = if two && lens[1] < lens[0] { 1 } else { 0 };
-            rows[r].push(i);
-            lens[r] += u.len();
-        }
+    let two = units.len() >= 3;
+    for (i, u) in units.iter().enumerate() {
+        let r = if two && lens[1] < lens[0] { 1 } else { 0 };
+        rows[r].push(i);
+        lens[r] += u.len();
     }
-    let wing_depth = if corridor > 0 { d_row + wc + if rows[1].is_empty() { 0.0 } else { d_row } } else { d_row };
-    let mut d = d_a.max(4.0).max(if corridor > 0 { wing_depth } else { 0.0 });
-    if corridor == 0 {
-        d = d.max(hub_area.sqrt()).max(units.iter().map(Unit::len).fold(0.0, f32::max));
-    }
-    let wb = hub_w(d);
-    let mut l = Layout::default();
-    let (di, wai, wbi) = (q(d), q(wa), q(wb));
+    rows
+}
+
+/// Adds the hub, `depth` deep and `hub_width` wide, and the public column beside it: stretched
+/// to the hub's depth unless that would bloat it ([`MAX_STRETCH`]), else aligned with the hub's
+/// top or bottom; public rooms open into the hub, service rooms only into their neighbours.
+fn place_hub_and_column(rng: &mut ChaCha8Rng, l: &mut Layout, hub: RoomType, column: &[RoomType], sizes: &PublicSizes, depth: f32, hub_width: f32) -> HubFrame {
+    let (d, d_a) = (depth, sizes.depth);
+    let (di, wai, wbi) = (q(d), q(sizes.width), q(hub_width));
     let xa = if column.is_empty() { 0 } else { wai };
     let xb = xa + wbi;
-    l.hub = l.add(hub_ty, IRect { x0: xa, z0: 0, x1: xb, z1: di });
-    // Public column: stretched to the hub's depth unless that would bloat it, then aligned top or bottom.
+    l.hub = l.add(hub, IRect { x0: xa, z0: 0, x1: xb, z1: di });
     if !column.is_empty() {
-        let stretch = if d / d_a.max(1e-3) <= 1.3 { d / d_a } else { 1.0 };
+        let stretch = if d / d_a.max(1e-3) <= MAX_STRETCH { d / d_a } else { 1.0 };
         let span = if stretch > 1.0 { di } else { q(d_a).min(di) };
         let z_start = if span < di && rng.random_bool(0.5) { di - span } else { 0 };
         let mut z = z_start;
         let mut prev: Option<usize> = None;
+        let col_len = &sizes.lens;
         let total: f32 = col_len.iter().sum();
         let mut acc = 0.0f32;
-        for (k, ty) in column.iter().enumerate() {
+        for (k, &ty) in column.iter().enumerate() {
             acc += col_len[k];
             let z1 = if k + 1 == column.len() { z_start + span } else { z_start + (span as f32 * acc / total).round() as i32 };
             let r = l.add(ty, IRect { x0: 0, z0: z, x1: wai, z1 });
-            // public rooms open into the hub; service rooms only into their neighbours
-            match *ty {
-                "garage" | "laundry" => {}
-                "kitchen" => l.links.push((l.hub, r, Link::Door)),
+            match ty {
+                RoomType::Garage | RoomType::Laundry => {}
+                RoomType::Kitchen => l.links.push((l.hub, r, Link::Door)),
                 _ => l.links.push((l.hub, r, Link::Open)),
             }
             if let Some(p) = prev {
-                let pair = (l.types[p], *ty);
-                let link = match pair {
-                    ("dining_room", "kitchen") => Some(Link::Open),
-                    ("kitchen", "laundry") | ("laundry", "garage") | ("kitchen", "garage") | ("garage", "garage") => Some(Link::Door),
+                let link = match (l.types[p], ty) {
+                    (RoomType::DiningRoom, RoomType::Kitchen) => Some(Link::Open),
+                    (RoomType::Kitchen, RoomType::Laundry)
+                    | (RoomType::Laundry, RoomType::Garage)
+                    | (RoomType::Kitchen, RoomType::Garage)
+                    | (RoomType::Garage, RoomType::Garage) => Some(Link::Door),
                     _ => None,
                 };
                 if let Some(link) = link {
@@ -482,113 +629,125 @@ fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
             z = z1;
         }
     }
-    let dri = q(d_row);
-    if corridor > 0 {
-        let wci = q(wc);
-        let wing = q(wing_depth);
-        let z0 = match rng.random_range(0..3) {
-            0 => 0,
-            1 => di - wing,
-            _ => (di - wing) / 2,
-        }
-        .max(0);
-        let (row_a, cz0, row_b) = (z0, z0 + dri, z0 + dri + wci);
-        let row_i = |row: &Vec<usize>| row.iter().flat_map(|&u| units[u].rooms.iter().map(|r| q(r.1))).sum::<i32>();
-        let lc = row_i(&rows[0]).max(row_i(&rows[1])).max(q(wc + 1.0));
-        // Row rooms' x ranges first: the corridor is cut only where no room would be left with
-        // less than a door's width of wall on either piece.
-        let mut spans: Vec<Vec<(i32, i32)>> = Vec::new();
-        for row in &rows {
-            let mut x = xb;
-            for &u in row {
-                let mut v = Vec::new();
-                for &(_, len) in &units[u].rooms {
-                    v.push((x, x + q(len)));
-                    x += q(len);
-                }
-                spans.push(v);
+    HubFrame { x0: xa, x1: xb, depth: di }
+}
+
+/// Adds a corridor wing beside the hub (top, bottom or centred on its depth): the corridor
+/// (`wc` wide, cut in two hallways where the home has two and a cut keeps every door's wall),
+/// opening into the hub, with the rows on either side whose main rooms open into it.
+fn corridor_wing(rng: &mut ChaCha8Rng, l: &mut Layout, wing: &Wing, rows: &[Vec<usize>; 2], frame: &HubFrame, wc: f32, wing_depth: f32) {
+    let (units, corridor) = (&wing.units, wing.corridors);
+    let (xb, di, dri) = (frame.x1, frame.depth, q(wing.row_depth));
+    let wci = q(wc);
+    let wing_i = q(wing_depth);
+    let z0 = match rng.random_range(0..3) {
+        0 => 0,
+        1 => di - wing_i,
+        _ => (di - wing_i) / 2,
+    }
+    .max(0);
+    let (row_a, cz0, row_b) = (z0, z0 + dri, z0 + dri + wci);
+    let row_i = |row: &Vec<usize>| row.iter().flat_map(|&u| units[u].rooms.iter().map(|r| q(r.1))).sum::<i32>();
+    let lc = row_i(&rows[0]).max(row_i(&rows[1])).max(q(wc + CORRIDOR_MIN_OVERHANG));
+    // Row rooms' x ranges first: the corridor is cut only where no room would be left with
+    // less than a door's width of wall on either piece.
+    let mut spans: Vec<Vec<(i32, i32)>> = Vec::new();
+    for row in rows {
+        let mut x = xb;
+        for &u in row {
+            let mut v = Vec::new();
+            for &(_, len) in &units[u].rooms {
+                v.push((x, x + q(len)));
+                x += q(len);
             }
-        }
-        let door_w = q(1.35);
-        let cut = (corridor == 2 && lc >= q(5.0))
-            .then(|| {
-                spans
-                    .iter()
-                    .flatten()
-                    .map(|s| s.1)
-                    .filter(|&c| c > xb + lc * 3 / 10 && c < xb + lc * 7 / 10)
-                    .filter(|&c| spans.iter().flatten().all(|&(a, b)| !(a < c && c < b) || (c - a).max(b - c) >= door_w))
-                    .min_by_key(|&c| (c - (xb + lc / 2)).abs())
-            })
-            .flatten();
-        let mut halls = Vec::new();
-        match cut {
-            Some(cut) => {
-                halls.push(l.add("hallway", IRect { x0: xb, z0: cz0, x1: cut, z1: cz0 + wci }));
-                halls.push(l.add("hallway", IRect { x0: cut, z0: cz0, x1: xb + lc, z1: cz0 + wci }));
-                l.links.push((halls[0], halls[1], Link::Open));
-            }
-            None => halls.push(l.add("hallway", IRect { x0: xb, z0: cz0, x1: xb + lc, z1: cz0 + wci })),
-        }
-        l.links.push((l.hub, halls[0], Link::Open));
-        let mut span = spans.iter();
-        for (r, row) in rows.iter().enumerate() {
-            let (z_lo, z_hi) = if r == 0 { (row_a, row_a + dri) } else { (row_b, row_b + dri) };
-            for &u in row {
-                let xs = span.next().expect("one span list per unit");
-                let mut ids = Vec::new();
-                for (k, (&(ty, _), &(x0, x1))) in units[u].rooms.iter().zip(xs).enumerate() {
-                    ids.push(l.add(ty, IRect { x0, z0: z_lo, x1, z1: z_hi }));
-                    if k == units[u].main() {
-                        // door to the corridor piece it shares the most wall with
-                        let hall = *halls.iter().max_by_key(|&&h| overlap(l.rooms[h].x0, l.rooms[h].x1, x0, x1)).expect("a corridor");
-                        l.links.push((hall, *ids.last().expect("just added"), Link::Door));
-                    }
-                }
-                link_unit(&mut l, &ids, units[u].main());
-            }
-        }
-    } else {
-        // around the hub: along its free side, then above and below it
-        let z_off = if rng.random_bool(0.5) { 0 } else { di - q(units.iter().map(Unit::len).sum::<f32>()).min(di) };
-        let mut side = 0i32;
-        let mut rest = Vec::new();
-        for u in &units {
-            if side + q(u.len()) > di {
-                rest.push(u);
-                continue;
-            }
-            let mut ids = Vec::new();
-            for &(ty, rl) in &u.rooms {
-                let z = z_off + side;
-                ids.push(l.add(ty, IRect { x0: xb, z0: z, x1: xb + dri, z1: z + q(rl) }));
-                side += q(rl);
-            }
-            l.links.push((l.hub, ids[u.main()], Link::Door));
-            link_unit(&mut l, &ids, u.main());
-        }
-        // rounded lengths may run past the hub: it grows to the wing's end
-        let hub = l.hub;
-        l.rooms[hub].z1 = l.rooms[hub].z1.max(z_off + side);
-        let (hz0, hz1) = (l.rooms[hub].z0, l.rooms[hub].z1);
-        let mut ends = [0i32; 2];
-        for u in rest {
-            let len = q(u.len());
-            // squeezed to the hub's width, each room keeping its minimum
-            let e = if ends[0] + len.min(wbi) <= wbi || ends[0] <= ends[1] { 0 } else { 1 };
-            let mut ids = Vec::new();
-            for &(ty, rl) in &u.rooms {
-                let li = ((q(rl) as f32 * (wbi as f32 / len.max(wbi) as f32)) as i32).max(q(min_len(ty)));
-                let x0 = xa + ends[e];
-                let (z0, z1) = if e == 0 { (hz0 - dri, hz0) } else { (hz1, hz1 + dri) };
-                ids.push(l.add(ty, IRect { x0, z0, x1: x0 + li, z1 }));
-                ends[e] += li;
-            }
-            l.links.push((l.hub, ids[u.main()], Link::Door));
-            link_unit(&mut l, &ids, u.main());
+            spans.push(v);
         }
     }
-    l
+    let door_w = q(DOOR_WALL);
+    let cut = (corridor == CORRIDOR_HALLS && lc >= q(MIN_CUT_CORRIDOR))
+        .then(|| {
+            spans
+                .iter()
+                .flatten()
+                .map(|s| s.1)
+                .filter(|&c| c > xb + lc * CUT_TENTHS.0 / 10 && c < xb + lc * CUT_TENTHS.1 / 10)
+                .filter(|&c| spans.iter().flatten().all(|&(a, b)| !(a < c && c < b) || (c - a).max(b - c) >= door_w))
+                .min_by_key(|&c| (c - (xb + lc / 2)).abs())
+        })
+        .flatten();
+    let mut halls = Vec::new();
+    match cut {
+        Some(cut) => {
+            halls.push(l.add(RoomType::Hallway, IRect { x0: xb, z0: cz0, x1: cut, z1: cz0 + wci }));
+            halls.push(l.add(RoomType::Hallway, IRect { x0: cut, z0: cz0, x1: xb + lc, z1: cz0 + wci }));
+            l.links.push((halls[0], halls[1], Link::Open));
+        }
+        None => halls.push(l.add(RoomType::Hallway, IRect { x0: xb, z0: cz0, x1: xb + lc, z1: cz0 + wci })),
+    }
+    l.links.push((l.hub, halls[0], Link::Open));
+    let mut span = spans.iter();
+    for (r, row) in rows.iter().enumerate() {
+        let (z_lo, z_hi) = if r == 0 { (row_a, row_a + dri) } else { (row_b, row_b + dri) };
+        for &u in row {
+            let xs = span.next().expect("one span list per unit");
+            let mut ids = Vec::new();
+            for (k, (&(ty, _), &(x0, x1))) in units[u].rooms.iter().zip(xs).enumerate() {
+                ids.push(l.add(ty, IRect { x0, z0: z_lo, x1, z1: z_hi }));
+                if k == units[u].main() {
+                    // door to the corridor piece it shares the most wall with
+                    let hall = *halls.iter().max_by_key(|&&h| overlap(l.rooms[h].x0, l.rooms[h].x1, x0, x1)).expect("a corridor");
+                    l.links.push((hall, *ids.last().expect("just added"), Link::Door));
+                }
+            }
+            link_unit(l, &ids, units[u].main());
+        }
+    }
+}
+
+/// Adds a wing without a corridor: its units along the hub's free side (from its top or bottom
+/// end), the rest squeezed to the hub's width above and below it, each main room opening into
+/// the hub.
+fn wing_around_hub(rng: &mut ChaCha8Rng, l: &mut Layout, wing: &Wing, frame: &HubFrame) {
+    let units = &wing.units;
+    let (xa, xb, di, dri) = (frame.x0, frame.x1, frame.depth, q(wing.row_depth));
+    let wbi = xb - xa;
+    let z_off = if rng.random_bool(0.5) { 0 } else { di - q(units.iter().map(Unit::len).sum::<f32>()).min(di) };
+    let mut side = 0i32;
+    let mut rest = Vec::new();
+    for u in units {
+        if side + q(u.len()) > di {
+            rest.push(u);
+            continue;
+        }
+        let mut ids = Vec::new();
+        for &(ty, rl) in &u.rooms {
+            let z = z_off + side;
+            ids.push(l.add(ty, IRect { x0: xb, z0: z, x1: xb + dri, z1: z + q(rl) }));
+            side += q(rl);
+        }
+        l.links.push((l.hub, ids[u.main()], Link::Door));
+        link_unit(l, &ids, u.main());
+    }
+    // rounded lengths may run past the hub: it grows to the wing's end
+    let hub = l.hub;
+    l.rooms[hub].z1 = l.rooms[hub].z1.max(z_off + side);
+    let (hz0, hz1) = (l.rooms[hub].z0, l.rooms[hub].z1);
+    let mut ends = [0i32; 2];
+    for u in rest {
+        let len = q(u.len());
+        // squeezed to the hub's width, each room keeping its minimum
+        let e = if ends[0] + len.min(wbi) <= wbi || ends[0] <= ends[1] { 0 } else { 1 };
+        let mut ids = Vec::new();
+        for &(ty, rl) in &u.rooms {
+            let li = ((q(rl) as f32 * (wbi as f32 / len.max(wbi) as f32)) as i32).max(q(min_len(ty)));
+            let x0 = xa + ends[e];
+            let (z0, z1) = if e == 0 { (hz0 - dri, hz0) } else { (hz1, hz1 + dri) };
+            ids.push(l.add(ty, IRect { x0, z0, x1: x0 + li, z1 }));
+            ends[e] += li;
+        }
+        l.links.push((l.hub, ids[u.main()], Link::Door));
+        link_unit(l, &ids, u.main());
+    }
 }
 
 /// En-suite doors: every room of a unit opens to its main room.
@@ -633,6 +792,11 @@ fn shared_edges(rooms: &[IRect]) -> Vec<Shared> {
     out
 }
 
+/// Width of a door (m), less where its wall is short.
+const DOOR_WIDTH: Range<f32> = 0.85..1.05;
+/// Width of an open passage between public rooms (m), less where its wall is short.
+const OPEN_WIDTH: Range<f32> = 1.4..2.4;
+
 /// Mirrors and rotates the layout at random, builds walls and cuts the doors.
 fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
     let (mx, mz, swap) = (rng.random_bool(0.5), rng.random_bool(0.5), rng.random_bool(0.5));
@@ -670,7 +834,7 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
     }
     // Doors: the rules' links, then whatever keeps every room reachable.
     let seg = |a: usize, b: usize| shared.iter().position(|s| (s.a, s.b) == (a.min(b), a.max(b)));
-    let fits = |k: usize, link: Link| f(shared[k].hi - shared[k].lo) >= if link == Link::Open { 1.0 } else { 1.35 };
+    let fits = |k: usize, link: Link| f(shared[k].hi - shared[k].lo) >= if link == Link::Open { OPEN_WALL } else { DOOR_WALL };
     let mut links: Vec<(usize, usize, Link)> = l.links.iter().copied().filter(|&(a, b, link)| seg(a, b).is_some_and(|k| fits(k, link))).collect();
     let n = l.rooms.len();
     loop {
@@ -678,8 +842,10 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         if reach.iter().all(|&r| r) {
             break;
         }
-        let extra =
-            shared.iter().filter(|s| reach[s.a] != reach[s.b] && f(s.hi - s.lo) >= 1.35).max_by_key(|s| (l.types[s.a] == "hallway" || l.types[s.b] == "hallway", s.hi - s.lo));
+        let extra = shared
+            .iter()
+            .filter(|s| reach[s.a] != reach[s.b] && f(s.hi - s.lo) >= DOOR_WALL)
+            .max_by_key(|s| (l.types[s.a] == RoomType::Hallway || l.types[s.b] == RoomType::Hallway, s.hi - s.lo));
         match extra {
             Some(s) => links.push((s.a, s.b, Link::Door)),
             None => break, // cannot happen: the layout's rooms touch along ≥ 1.8 m (tested)
@@ -691,8 +857,8 @@ fn finish(rng: &mut ChaCha8Rng, mut l: Layout) -> Plan {
         let s = &shared[k];
         let len = f(s.hi - s.lo);
         let (w, margin) = match link {
-            Link::Door | Link::EnSuite => (rng.random_range(0.85..1.05f32).min(len - 0.5), 0.25),
-            Link::Open => (rng.random_range(1.4..2.4f32).min(len - 0.2), 0.1),
+            Link::Door | Link::EnSuite => (rng.random_range(DOOR_WIDTH).min(len - 0.5), 0.25),
+            Link::Open => (rng.random_range(OPEN_WIDTH).min(len - 0.2), 0.1),
         };
         let (lo, hi) = (f(s.lo) + margin + w / 2.0, f(s.hi) - margin - w / 2.0);
         let mut c = if hi > lo { rng.random_range(lo..=hi) } else { 0.5 * (lo + hi) };
@@ -810,28 +976,31 @@ mod tests {
         for (seed, plan) in plans(300) {
             let ty = |r: usize| plan.types[r];
             for (r, t) in plan.types.iter().enumerate() {
-                let others: Vec<&str> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| ty(d.rooms[0] + d.rooms[1] - r)).collect();
-                if *t == "bathroom" {
-                    assert!(!others.is_empty() && others.iter().all(|o| matches!(*o, "hallway" | "bedroom")), "seed {seed}: bathroom {r} opens to {others:?}");
+                let others: Vec<RoomType> = plan.doors.iter().filter(|d| d.rooms.contains(&r)).map(|d| ty(d.rooms[0] + d.rooms[1] - r)).collect();
+                if *t == RoomType::Bathroom {
+                    assert!(!others.is_empty() && others.iter().all(|o| matches!(o, RoomType::Hallway | RoomType::Bedroom)), "seed {seed}: bathroom {r} opens to {others:?}");
                 }
-                if *t == "garage" {
+                if *t == RoomType::Garage {
                     assert!(
-                        others.iter().all(|o| matches!(*o, "laundry" | "kitchen" | "garage" | "hallway" | "living_room" | "rec_room" | "dining_room")),
+                        others.iter().all(|o| matches!(
+                            o,
+                            RoomType::Laundry | RoomType::Kitchen | RoomType::Garage | RoomType::Hallway | RoomType::LivingRoom | RoomType::RecRoom | RoomType::DiningRoom
+                        )),
                         "seed {seed}: {others:?}"
                     );
                 }
             }
-            if plan.types.contains(&"kitchen") && plan.types.contains(&"dining_room") {
+            if plan.types.contains(&RoomType::Kitchen) && plan.types.contains(&RoomType::DiningRoom) {
                 kitchens_with_dining += 1;
                 kitchen_dining_open += plan.doors.iter().any(|d| {
                     let mut t = [ty(d.rooms[0]), ty(d.rooms[1])];
                     t.sort();
-                    t == ["dining_room", "kitchen"]
+                    t == [RoomType::DiningRoom, RoomType::Kitchen]
                 }) as usize;
             }
             let area: f32 = plan.rooms.iter().map(Rect::area).sum();
             non_rect += (area < plan.footprint.area() - 0.5) as usize;
-            assert!(matches!(plan.types[plan.entrance], "living_room" | "rec_room" | "hallway" | "kitchen"));
+            assert!(HUB_TYPES.contains(&plan.types[plan.entrance]));
         }
         assert!(kitchens_with_dining > 10 && kitchen_dining_open == kitchens_with_dining, "{kitchen_dining_open} of {kitchens_with_dining} houses");
         assert!(non_rect >= 60, "only {non_rect} of 300 footprints are L-, T- or otherwise non-rectangular");
@@ -843,8 +1012,8 @@ mod tests {
         let mut bed = 0usize;
         for _ in 0..2000 {
             let m = sample_mix(&mut rng, None);
-            assert!(m[mix_index("bedroom")] >= 1 && m[mix_index("bathroom")] >= 1);
-            bed += m[mix_index("bedroom")];
+            assert!(m[RoomType::Bedroom.index()] >= 1 && m[RoomType::Bathroom.index()] >= 1);
+            bed += m[RoomType::Bedroom.index()];
         }
         let mean = bed as f32 / 2000.0;
         assert!((2.7..3.4).contains(&mean), "bedrooms per house {mean} (HM3DSem 3.03)");
