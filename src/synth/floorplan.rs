@@ -341,7 +341,8 @@ const CORRIDOR_HALLS: usize = 2;
 const EN_SUITE_P: f64 = 0.6;
 /// En-suites a bedroom can have: one on each side of it along its row.
 const MAX_EN_SUITES: usize = 2;
-/// Depth of a wing row (m) across the row, at scale 1 (it scales with √scale).
+/// Depth of a wing row (m), from the corridor (or hub) to the outer wall, at scale 1 (it scales
+/// with √scale); the rooms' lengths along the row are their areas over it.
 const ROW_DEPTH: Range<f32> = 3.0..4.0;
 /// Width of the public column (m), at scale 1 (it scales with √scale).
 const COLUMN_WIDTH: Range<f32> = 3.2..4.4;
@@ -404,36 +405,43 @@ struct HubFrame {
     depth: i32,
 }
 
-/// Lays out the rooms of `mix` at room-area `scale` (see the module doc); every step draws from
-/// `rng` in turn, so their order is the generator's.
+/// Lays out the rooms of `mix` at room-area `scale` (see the module doc), in steps: the hub's
+/// type ([`take_hub`]), the public column's rooms ([`public_column`]), the private wing's units
+/// ([`wing_units`]), the public sizes ([`public_sizes`]), whether the wing needs a corridor
+/// ([`fits_around_hub`]) and its rows ([`balance_rows`]), the house's depth, then the hub and
+/// column ([`place_hub_and_column`]) and the wing, along a corridor ([`corridor_wing`]) or
+/// around the hub ([`wing_around_hub`]). The steps draw from `rng` in this order: changing it,
+/// or a range, changes every house.
 fn layout(rng: &mut ChaCha8Rng, mix: &RoomMix, scale: f32) -> Layout {
     let mut left = *mix;
-    let hub_ty = take_hub(&mut left);
+    let hub = take_hub(&mut left);
     let (column, wing_rooms) = public_column(rng, &left);
     let mut wing = wing_units(rng, &wing_rooms, scale);
-    let sizes = public_sizes(rng, &column, hub_ty, scale);
-    let wc = rng.random_range(CORRIDOR_WIDTH);
+    let sizes = public_sizes(rng, &column, hub, scale);
+    // drawn for every home, with a corridor or not
+    let corridor_width = rng.random_range(CORRIDOR_WIDTH);
     let longest_unit = wing.units.iter().map(Unit::len).fold(0.0, f32::max);
     // Hub-only homes (no hallway): wing rooms along the hub's side and top; too many → a corridor.
     if wing.corridors == 0 && !wing.units.is_empty() {
-        let d = sizes.depth.max(MIN_HUB_DEPTH).max(sizes.hub_area.sqrt());
-        if !fits_around_hub(&wing.units, d.max(longest_unit), hub_width(hub_ty, sizes.hub_area, d)) {
+        let depth = sizes.depth.max(MIN_HUB_DEPTH).max(sizes.hub_area.sqrt());
+        if !fits_around_hub(&wing.units, depth.max(longest_unit), hub_width(hub, sizes.hub_area, depth)) {
             wing.corridors = 1; // a home this size has a hallway
         }
     }
     let corridor = wing.corridors > 0;
     let rows = if corridor { balance_rows(&wing.units) } else { [Vec::new(), Vec::new()] };
+    // The house's depth along the hub: the public column's, the wing's (rows and corridor) or,
+    // around the hub, the hub's own and the longest unit's, at least MIN_HUB_DEPTH.
     let d_row = wing.row_depth;
-    let wing_depth = if corridor { d_row + wc + if rows[1].is_empty() { 0.0 } else { d_row } } else { d_row };
-    let mut d = sizes.depth.max(MIN_HUB_DEPTH).max(if corridor { wing_depth } else { 0.0 });
+    let wing_depth = if corridor { d_row + corridor_width + if rows[1].is_empty() { 0.0 } else { d_row } } else { d_row };
+    let mut depth = sizes.depth.max(MIN_HUB_DEPTH).max(if corridor { wing_depth } else { 0.0 });
     if !corridor {
-        d = d.max(sizes.hub_area.sqrt()).max(longest_unit);
+        depth = depth.max(sizes.hub_area.sqrt()).max(longest_unit);
     }
-    let wb = hub_width(hub_ty, sizes.hub_area, d);
     let mut l = Layout::default();
-    let frame = place_hub_and_column(rng, &mut l, hub_ty, &column, &sizes, d, wb);
+    let frame = place_hub_and_column(rng, &mut l, hub, &column, &sizes, depth, hub_width(hub, sizes.hub_area, depth));
     if corridor {
-        corridor_wing(rng, &mut l, &wing, &rows, &frame, wc, wing_depth);
+        corridor_wing(rng, &mut l, &wing, &rows, &frame, corridor_width, wing_depth);
     } else {
         wing_around_hub(rng, &mut l, &wing, &frame);
     }
@@ -632,13 +640,13 @@ fn place_hub_and_column(rng: &mut ChaCha8Rng, l: &mut Layout, hub: RoomType, col
     HubFrame { x0: xa, x1: xb, depth: di }
 }
 
-/// Adds a corridor wing beside the hub (top, bottom or centred on its depth): the corridor
-/// (`wc` wide, cut in two hallways where the home has two and a cut keeps every door's wall),
-/// opening into the hub, with the rows on either side whose main rooms open into it.
-fn corridor_wing(rng: &mut ChaCha8Rng, l: &mut Layout, wing: &Wing, rows: &[Vec<usize>; 2], frame: &HubFrame, wc: f32, wing_depth: f32) {
+/// Adds a corridor wing beside the hub (at its top, its bottom or centred on its depth): the
+/// corridor, `corridor_width` wide and cut in two hallways where the home has two and a cut
+/// leaves every room a door's wall, opens into the hub; the rows on either side open into it.
+fn corridor_wing(rng: &mut ChaCha8Rng, l: &mut Layout, wing: &Wing, rows: &[Vec<usize>; 2], frame: &HubFrame, corridor_width: f32, wing_depth: f32) {
     let (units, corridor) = (&wing.units, wing.corridors);
     let (xb, di, dri) = (frame.x1, frame.depth, q(wing.row_depth));
-    let wci = q(wc);
+    let wci = q(corridor_width);
     let wing_i = q(wing_depth);
     let z0 = match rng.random_range(0..3) {
         0 => 0,
@@ -648,7 +656,7 @@ fn corridor_wing(rng: &mut ChaCha8Rng, l: &mut Layout, wing: &Wing, rows: &[Vec<
     .max(0);
     let (row_a, cz0, row_b) = (z0, z0 + dri, z0 + dri + wci);
     let row_i = |row: &Vec<usize>| row.iter().flat_map(|&u| units[u].rooms.iter().map(|r| q(r.1))).sum::<i32>();
-    let lc = row_i(&rows[0]).max(row_i(&rows[1])).max(q(wc + CORRIDOR_MIN_OVERHANG));
+    let lc = row_i(&rows[0]).max(row_i(&rows[1])).max(q(corridor_width + CORRIDOR_MIN_OVERHANG));
     // Row rooms' x ranges first: the corridor is cut only where no room would be left with
     // less than a door's width of wall on either piece.
     let mut spans: Vec<Vec<(i32, i32)>> = Vec::new();
