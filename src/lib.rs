@@ -24,12 +24,14 @@
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
 //! | [`io`] | atomic file writes (temporary file + fsync + rename) |
+//! | [`cli`] | what the three binaries share: `--threads`, `--vocab`, value enums, the exit-code table |
 //!
 //! Axis convention (fixed once, used everywhere): every coordinate handed out by this crate is in
 //! the **Habitat world frame**, metres, +Y up. HM3DSem GLBs store Z-up data; the reader converts
 //! mesh coordinates `(x, y, z)` to world `(x, z, -y)` after applying node transforms
 //! (see [`scene::mesh_to_world`]).
 
+pub mod cli;
 pub mod embed;
 pub mod error;
 pub mod eval;

@@ -8,13 +8,14 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 
+use ovexp::cli::{self, Common, Encoder};
 use ovexp::factory::{GenerateConfig, GenerateJob};
 use ovexp::scene::{self, LoadOptions};
 use ovexp::store::Dataset;
 use ovexp::vocab::Vocabulary;
 
 #[derive(Parser)]
-#[command(name = "ovexp-data", version, about = "OVExp dataset factory: scenes → semantic maps")]
+#[command(name = "ovexp-data", version, about = "OVExp dataset factory: scenes → semantic maps", after_help = cli::EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -25,36 +26,32 @@ enum Command {
     /// Explore scenes and write compressed categorical semantic maps (the training data).
     Generate {
         /// Scenes: a scene folder, a .semantic.glb, or a dataset root (default: procedural houses).
-        #[arg(long)]
+        #[arg(long, value_name = "PATH", help_heading = cli::INPUT)]
         scenes: Option<PathBuf>,
-        /// Output dataset folder (rerun the same command to resume).
-        #[arg(long)]
-        out: PathBuf,
         /// Procedural houses to generate when --scenes is not given.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, value_name = "N", default_value_t = 20, help_heading = cli::INPUT)]
         houses: usize,
-        #[arg(long)]
+        /// JSON file with a full generation config (fields as in manifest.json `config`).
+        #[arg(long, value_name = "FILE", help_heading = cli::INPUT)]
+        config: Option<PathBuf>,
+        #[arg(long, value_name = "N", help_heading = cli::SIZE)]
         episodes_per_scene: Option<usize>,
-        #[arg(long)]
-        seed: Option<u64>,
         /// Steps per episode (default 500).
-        #[arg(long)]
+        #[arg(long, value_name = "N", help_heading = cli::SIZE)]
         steps: Option<usize>,
         /// Map side in cells (default 960 = 48 m at 5 cm).
-        #[arg(long)]
+        #[arg(long, value_name = "CELLS", help_heading = cli::SIZE)]
         map_size: Option<usize>,
-        /// JSON file with a full generation config (fields as in manifest.json `config`).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Worker threads (default: all cores). Output does not depend on it.
-        #[arg(long)]
-        threads: Option<usize>,
+        #[arg(long, help_heading = cli::SIZE)]
+        seed: Option<u64>,
         /// Do part K of N (scenes i with i % N == K), e.g. `--shard 3/16` in a job array.
-        #[arg(long, value_parser = parse_part)]
+        #[arg(long, value_name = "K/N", value_parser = parse_part, help_heading = cli::SIZE)]
         shard: Option<(usize, usize)>,
-        /// Vocabulary JSON (default: the embedded hm3dsem-ovexp92).
-        #[arg(long)]
-        vocab: Option<PathBuf>,
+        /// Output dataset folder (rerun the same command to resume).
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
     },
     /// Check every record's checksum and decode it.
     Verify { dir: PathBuf },
@@ -79,7 +76,7 @@ enum Command {
     /// Embed category names with a text encoder into an embedding table (safetensors).
     Embed {
         #[arg(long, value_enum)]
-        encoder: EncoderArg,
+        encoder: Encoder,
         /// Weights folder: model.safetensors + config.json + tokenizer (vocab.txt / tokenizer.json /
         /// bpe_simple_vocab_16e6.txt.gz).
         #[arg(long)]
@@ -106,11 +103,10 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Output dataset root (houses go to <out>/{train,val}/NNNNN-<id>/).
-        #[arg(long)]
+        #[arg(long, value_name = "DIR")]
         out: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        common: Common,
     },
     /// Summarise scenes: objects per category and region, bounds, floor area, unknown colours.
     Inspect {
@@ -125,45 +121,14 @@ enum Command {
         /// Voxel edge in metres.
         #[arg(long, default_value_t = 0.05)]
         voxel_size: f32,
-        /// Vocabulary JSON (default: the embedded hm3dsem-ovexp92).
-        #[arg(long)]
-        vocab: Option<PathBuf>,
+        #[command(flatten)]
+        common: Common,
     },
 }
 
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
-    let cli = Cli::parse();
-    match run(cli) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("ovexp-data: error: {e:#}");
-            ExitCode::from(1)
-        }
-    }
-}
-
-fn load_vocab(path: &Option<PathBuf>) -> anyhow::Result<Vocabulary> {
-    Ok(match path {
-        Some(p) => Vocabulary::load(p)?,
-        None => Vocabulary::embedded().clone(),
-    })
-}
-
-fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
-    if let Some(t) = threads {
-        if t == 0 {
-            bail!("--threads must be at least 1");
-        }
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up the thread pool")?;
-    }
-    Ok(())
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum EncoderArg {
-    Minilm,
-    Clip,
+    cli::exit_code("ovexp-data", run(Cli::parse()))
 }
 
 fn parse_part(s: &str) -> Result<(usize, usize), String> {
@@ -175,11 +140,10 @@ fn parse_part(s: &str) -> Result<(usize, usize), String> {
     Ok((k, n))
 }
 
-fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Generate { scenes, out, houses, episodes_per_scene, seed, steps, map_size, config, threads, shard, vocab } => {
-            set_threads(threads)?;
-            let vocab = load_vocab(&vocab)?;
+        Command::Generate { scenes, houses, config, episodes_per_scene, steps, map_size, seed, shard, out, common } => {
+            let vocab = common.setup()?;
             let mut cfg: GenerateConfig = match &config {
                 Some(p) => serde_json::from_str(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)
                     .with_context(|| format!("{}: not a valid generation config", p.display()))?,
@@ -218,7 +182,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             for (id, e) in &r.failed {
                 eprintln!("generate: scene {id} failed: {e}");
             }
-            Ok(if r.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            if !r.failed.is_empty() {
+                bail!("{} of {} scenes failed (listed above); fix or remove them and rerun the same command to resume", r.failed.len(), s.scenes_ok + s.scenes_failed);
+            }
+            Ok(())
         }
         Command::Embed { encoder, weights, names, vocab, prompt, out } => {
             let list: Vec<String> = match (names, vocab) {
@@ -235,10 +202,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
                 (None, None) => bail!("give --names FILE or --vocab NAME"),
             };
-            let kind = match encoder {
-                EncoderArg::Minilm => ovexp::embed::EncoderKind::MiniLm,
-                EncoderArg::Clip => ovexp::embed::EncoderKind::Clip,
-            };
+            let kind = encoder.into();
             let command: Vec<String> = std::iter::once("ovexp-data".to_string()).chain(std::env::args().skip(1)).collect();
             let t0 = std::time::Instant::now();
             let table = ovexp::embed::build_table(kind, &weights, &list, &prompt, &command.join(" "))?;
@@ -252,7 +216,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 t0.elapsed().as_secs_f64(),
                 out.display()
             );
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
         Command::Verify { dir } => {
             let d = Dataset::open(&dir)?;
@@ -272,7 +236,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     ovexp::store::dataset::CHECKSUMS
                 );
             }
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
         Command::Render { dir, sample, episode, png } => {
             let d = Dataset::open(&dir)?;
@@ -301,19 +265,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 (None, None) => bail!("give --sample I or --episode E"),
             }
             eprintln!("wrote {}", png.display());
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
         Command::Merge { out, parts } => {
             let s = ovexp::factory::merge(&parts, &out)?;
             eprintln!("merge: {} scenes, {} episodes, {} maps → {}", s.scenes_ok + s.scenes_failed, s.episodes, s.maps, out.display());
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
-        Command::Synth { count, seed, out, threads } => {
-            set_threads(threads)?;
-            let vocab = Vocabulary::embedded();
+        Command::Synth { count, seed, out, common } => {
+            let vocab = common.setup()?;
             let t0 = std::time::Instant::now();
             let cfg = ovexp::synth::SynthConfig { count, seed, out: out.clone() };
-            let s = ovexp::synth::run(&cfg, vocab)?;
+            let s = ovexp::synth::run(&cfg, &vocab)?;
             eprintln!(
                 "synth: {} houses, {} instances, {} distinct categories, {:.1} MB in {:.1} s → {}",
                 s.houses,
@@ -323,10 +286,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 t0.elapsed().as_secs_f64(),
                 out.display()
             );
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
-        Command::Inspect { path, png, json, voxel_size, vocab } => {
-            let vocab = load_vocab(&vocab)?;
+        Command::Inspect { path, png, json, voxel_size, common } => {
+            let vocab = common.setup()?;
             let sources = scene::discover(&path)?;
             let opts = LoadOptions { voxel_size };
             let mut failed = 0usize;
@@ -354,10 +317,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
             if failed > 0 {
-                eprintln!("ovexp-data: {failed} of {} scenes failed to load", sources.len());
-                return Ok(ExitCode::from(1));
+                bail!("{failed} of {} scenes failed to load (listed above)", sources.len());
             }
-            Ok(ExitCode::SUCCESS)
+            Ok(())
         }
     }
 }

@@ -1,13 +1,19 @@
-//! `ovexp-eval`: evaluates checkpoints offline and in closed-loop ObjectNav, and inspects
-//! Habitat ObjectNav episode files.
+//! `ovexp-eval`: evaluates checkpoints offline and in closed-loop ObjectNav (`checkpoints`, and
+//! the research diagnostics of a study file: `study`), runs one episode step by step
+//! (`episode`), and inspects Habitat ObjectNav episode files (`episodes-info`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 
+use ovexp::cli::{self, Common, Encoder, Policy};
+use ovexp::eval::study::{self, Study};
+use ovexp::eval::{EvalJob, EvalReport};
+
 #[derive(Parser)]
-#[command(name = "ovexp-eval", version, about = "OVExp evaluation: offline metrics and closed-loop ObjectNav")]
+#[command(name = "ovexp-eval", version, about = "OVExp evaluation: offline metrics and closed-loop ObjectNav", after_help = cli::EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -16,135 +22,122 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Evaluate every checkpoint (epoch-*.safetensors) of the given runs on the held-out scenes:
-    /// offline metrics and closed-loop ObjectNav, beside FBE, random and ground-truth baselines.
+    /// offline metrics and closed-loop ObjectNav, beside FBE, random, the co-occurrence prior
+    /// and the ground truth, with the paper's settings (λ = 5 m, a long-term goal every 10
+    /// steps, 500 steps; research diagnostics: `ovexp-eval study`).
     Checkpoints {
         /// Run folders written by `ovexp-train fit` (or single checkpoint files).
-        #[arg(required = true)]
+        #[arg(required = true, help_heading = cli::INPUT)]
         runs: Vec<PathBuf>,
         /// Dataset whose held-out scenes to use (default: the one the run trained on).
-        #[arg(long)]
+        #[arg(long, value_name = "DIR", help_heading = cli::INPUT)]
         data: Option<PathBuf>,
-        /// Closed-loop episodes per goal split (seen, unseen), spread evenly over the held-out
-        /// scenes; every policy runs the same episodes (paired comparison with FBE).
-        #[arg(long, default_value_t = 100)]
-        episodes: usize,
-        /// Offline (map, goal) cases per goal split.
-        #[arg(long, default_value_t = 500)]
-        offline_cases: usize,
-        /// A quick look (the quick start's): 8 episodes and 100 offline cases per goal split
-        /// unless --episodes / --offline-cases say otherwise. Its intervals are wide.
-        #[arg(long)]
-        quick: bool,
-        /// Score FBE, random, the co-occurrence prior and the ground truth only, not the
-        /// checkpoints (which still name the dataset and the AP window).
-        #[arg(long)]
-        baselines_only: bool,
-        /// Side (m) of the window around the agent whose unexplored cells offline AP ranks,
-        /// the same for every method (default: the largest window the checkpoints read). Chance
-        /// AP0 and ×AP0 depend on it: compare AP only at one window.
-        #[arg(long, value_name = "METRES")]
-        ap_window: Option<f32>,
-        /// Offline cases only where the goal is not on the input map yet (in closed loop the
-        /// detector would already have it); unseen-split goals never are.
-        #[arg(long)]
-        goals_not_in_view: bool,
-        /// Also score the room oracles offline: Eq. 6 on `p(goal | room type)` with every room's
-        /// type known, and with only the rooms already entered known (a diagnostic ceiling;
-        /// procedural houses only).
-        #[arg(long)]
-        room_oracle: bool,
-        /// Score FBE and the checkpoints only, not random, the co-occurrence prior and the
-        /// ground truth (a quicker run; FBE stays, every comparison is paired with it).
-        #[arg(long, conflicts_with = "baselines_only")]
-        skip_baselines: bool,
-        /// Test-time augmentation: each checkpoint query averages its prediction over this many
-        /// views of the map window, mapped back (1: none; 4: the flips; 8: flips and quarter
-        /// turns). Costs as many model passes.
-        #[arg(long, default_value_t = 1, value_name = "VIEWS")]
-        tta: usize,
         /// Scene split to evaluate on. Scenes a checkpoint trained on are refused unless this
         /// is `train` (then the table and eval.json say NOT HELD OUT; with --habitat-episodes too).
-        #[arg(long, default_value = "val")]
+        #[arg(long, default_value = "val", help_heading = cli::INPUT)]
         split: String,
-        /// Output folder (default: the first run folder).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Episode renders (PNG) for the last checkpoint.
-        #[arg(long, default_value_t = 4)]
-        renders: usize,
-        /// Steps per episode.
-        #[arg(long, default_value_t = 500)]
-        max_steps: usize,
-        /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
-        #[arg(long, default_value_t = 5.0, value_name = "METRES")]
-        lambda: f32,
-        /// A new long-term goal every this many steps, for every policy alike (PEANUT's
-        /// `update_goal_freq` and the map factory's explorer: 10).
-        #[arg(long, default_value_t = 10, value_name = "STEPS")]
-        goal_every: usize,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Worker threads (default: all cores); results do not depend on it.
-        #[arg(long)]
-        threads: Option<usize>,
         /// Closed-loop episodes from a Habitat ObjectNav file (`<split>.json.gz`, e.g. HM3D
         /// objectnav v2 val) instead of seeded ones; needs --scenes.
-        #[arg(long, requires = "scenes")]
+        #[arg(long, value_name = "FILE", requires = "scenes", help_heading = cli::INPUT)]
         habitat_episodes: Option<PathBuf>,
         /// HM3DSem scenes folder for --habitat-episodes (scenes matched by id).
-        #[arg(long, requires = "habitat_episodes")]
+        #[arg(long, value_name = "DIR", requires = "habitat_episodes", help_heading = cli::INPUT)]
         scenes: Option<PathBuf>,
-        /// The vocabulary JSON the dataset was generated with (default: the embedded
-        /// hm3dsem-ovexp92); checked against the hash in the dataset's manifest.
-        #[arg(long)]
-        vocab: Option<PathBuf>,
+        /// Closed-loop episodes per goal split (seen, unseen), spread evenly over the held-out
+        /// scenes; every policy runs the same episodes (paired comparison with FBE).
+        /// [default: 100; 8 with --quick]
+        #[arg(long, value_name = "N", help_heading = cli::SIZE)]
+        episodes: Option<usize>,
+        /// Offline (map, goal) cases per goal split. [default: 500; 100 with --quick]
+        #[arg(long, value_name = "N", help_heading = cli::SIZE)]
+        offline_cases: Option<usize>,
+        /// A quick look (the quick start's): 8 episodes and 100 offline cases per goal split
+        /// unless --episodes / --offline-cases say otherwise. Its intervals are wide.
+        #[arg(long, help_heading = cli::SIZE)]
+        quick: bool,
+        /// Seed of the episodes, the offline cases and the intervals.
+        #[arg(long, default_value_t = 0, help_heading = cli::SIZE)]
+        seed: u64,
+        /// Output folder (default: the first run folder).
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
+        out: Option<PathBuf>,
+        /// Episode renders (PNG) for the last checkpoint.
+        #[arg(long, value_name = "N", default_value_t = study::RENDERS, help_heading = cli::OUTPUT)]
+        renders: usize,
+        /// Print the full table (every column of eval.csv) instead of the compact one.
+        #[arg(long, help_heading = cli::OUTPUT)]
+        wide: bool,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Research diagnostics from a study file (TOML; examples in docs/studies/): which methods
+    /// to score (baselines, room oracles, checkpoints) and with which settings (λ, long-term
+    /// goal interval, steps, AP window, goals not in view, test-time augmentation).
+    Study {
+        /// The study file.
+        #[arg(value_name = "STUDY.toml", help_heading = cli::INPUT)]
+        study: PathBuf,
+        /// A quick look: 8 episodes and 100 offline cases per goal split unless the study
+        /// gives `episodes` / `offline_cases`.
+        #[arg(long, help_heading = cli::SIZE)]
+        quick: bool,
+        /// Output folder (default: the study's `out`, else the first run folder).
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
+        out: Option<PathBuf>,
+        /// Print the full table (every column of eval.csv) instead of the compact one.
+        #[arg(long, help_heading = cli::OUTPUT)]
+        wide: bool,
+        #[command(flatten)]
+        common: Common,
     },
     /// Run one closed-loop episode and render it step by step (frame-NNNN.png, episode.png,
     /// trace.jsonl, result.json) for inspection.
     Episode {
         /// The scene: a `*.semantic.glb` or a folder holding one (e.g. datasets/synth/maps/houses/ID).
-        #[arg(long)]
+        #[arg(long, help_heading = cli::INPUT)]
         scene: PathBuf,
         /// Goal category (training or unseen-split name), e.g. chair.
-        #[arg(long)]
+        #[arg(long, help_heading = cli::INPUT)]
         goal: String,
+        /// Start pose `X,Z,HEADING_DEG` (default: a seeded start).
+        #[arg(long, value_parser = parse_start, help_heading = cli::INPUT)]
+        start: Option<(f32, f32, f32)>,
         /// A checkpoint to drive the agent (default: --policy).
-        #[arg(long)]
+        #[arg(long, value_name = "FILE", help_heading = cli::METHOD)]
         checkpoint: Option<PathBuf>,
         /// Baseline policy without a checkpoint (ground_truth: Eq. 6 on the goal's true cells).
-        #[arg(long, default_value = "fbe", value_parser = ["fbe", "random", "cooccurrence", "ground_truth"])]
-        policy: String,
+        #[arg(long, value_enum, default_value_t = Policy::Fbe, help_heading = cli::METHOD)]
+        policy: Policy,
         /// Free-text goal for the checkpoint, embedded with --encoder and --weights.
-        #[arg(long, requires = "weights", conflicts_with = "goal_vector")]
+        #[arg(long, requires = "weights", conflicts_with = "goal_vector", help_heading = cli::METHOD)]
         goal_text: Option<String>,
         /// Text encoder for --goal-text.
-        #[arg(long, default_value = "minilm", value_parser = ["minilm", "clip"])]
-        encoder: String,
+        #[arg(long, value_enum, default_value_t = Encoder::Minilm, help_heading = cli::METHOD)]
+        encoder: Encoder,
         /// Encoder model folder for --goal-text.
-        #[arg(long)]
+        #[arg(long, value_name = "DIR", help_heading = cli::METHOD)]
         weights: Option<PathBuf>,
         /// Goal embedding from a file (JSON array or whitespace/comma separated numbers).
-        #[arg(long)]
+        #[arg(long, value_name = "FILE", help_heading = cli::METHOD)]
         goal_vector: Option<PathBuf>,
-        /// Start pose `X,Z,HEADING_DEG` (default: a seeded start).
-        #[arg(long, value_parser = parse_start)]
-        start: Option<(f32, f32, f32)>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// A frame every this many steps.
-        #[arg(long, default_value_t = 25)]
-        every: usize,
-        #[arg(long, default_value_t = 500)]
-        max_steps: usize,
         /// Eq. 6's distance scale λ (m): long-term goals maximise P·exp(−d/λ) (PEANUT: 5).
-        #[arg(long, default_value_t = 5.0, value_name = "METRES")]
+        #[arg(long, default_value_t = ovexp::plan::LAMBDA, value_name = "METRES", help_heading = cli::METHOD)]
         lambda: f32,
-        /// The vocabulary JSON the scene is labelled with and the checkpoint was trained on
-        /// (default: the embedded HM3DSem vocabulary).
-        #[arg(long)]
-        vocab: Option<PathBuf>,
-        #[arg(long)]
+        /// A new long-term goal every this many steps (PEANUT's `update_goal_freq` and the map
+        /// factory's explorer: 10), as `checkpoints` plans.
+        #[arg(long, default_value_t = 10, value_name = "STEPS", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..), help_heading = cli::METHOD)]
+        goal_every: usize,
+        #[arg(long, default_value_t = 0, help_heading = cli::METHOD)]
+        seed: u64,
+        #[arg(long, value_name = "STEPS", default_value_t = 500, help_heading = cli::SIZE)]
+        max_steps: usize,
+        /// A frame every this many steps.
+        #[arg(long, value_name = "STEPS", default_value_t = 25, help_heading = cli::OUTPUT)]
+        every: usize,
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
         out: PathBuf,
+        #[command(flatten)]
+        common: Common,
     },
     /// Summarise a Habitat ObjectNav episode file (`<split>.json.gz`, with `content/` beside it).
     EpisodesInfo {
@@ -155,186 +148,105 @@ enum Command {
     },
 }
 
-/// The vocabulary at `path`, or the embedded one; a file that does not load is reported
-/// (exit code 1).
-fn load_vocab(path: Option<&std::path::Path>) -> Result<ovexp::vocab::Vocabulary, ExitCode> {
-    match path {
-        None => Ok(ovexp::vocab::Vocabulary::embedded().clone()),
-        Some(p) => ovexp::vocab::Vocabulary::load(p).map_err(|e| {
-            eprintln!("ovexp-eval: error: {e}");
-            ExitCode::from(1)
-        }),
-    }
-}
-
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
-    match Cli::parse().command {
-        Command::Checkpoints {
-            runs,
-            data,
-            mut episodes,
-            mut offline_cases,
-            quick,
-            baselines_only,
-            ap_window,
-            goals_not_in_view,
-            room_oracle,
-            skip_baselines,
-            tta,
-            split,
-            out,
-            renders,
-            max_steps,
-            lambda,
-            goal_every,
-            seed,
-            threads,
-            habitat_episodes,
-            scenes,
-            vocab,
-        } => {
-            if let Some(t) = threads {
-                if t == 0 {
-                    eprintln!("error: --threads must be at least 1");
-                    return ExitCode::from(2);
-                }
-                if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(t).build_global() {
-                    eprintln!("error: setting up the thread pool: {e}");
-                    return ExitCode::FAILURE;
-                }
+    cli::exit_code("ovexp-eval", run(Cli::parse()))
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Checkpoints { runs, data, split, habitat_episodes, scenes, episodes, offline_cases, quick, seed, out, renders, wide, common } => {
+            let vocab = common.setup()?;
+            let (episodes, offline_cases) = study::sizes(episodes, offline_cases, quick);
+            let mut job = EvalJob::checkpoints(runs);
+            if let Some(out) = out {
+                job.out = out;
             }
-            if quick {
-                let given = |flag: &str| std::env::args().any(|a| a == flag || a.starts_with(&format!("{flag}=")));
-                if !given("--episodes") {
-                    episodes = 8;
-                }
-                if !given("--offline-cases") {
-                    offline_cases = 100;
-                }
-            }
-            let out = out.unwrap_or_else(|| if runs[0].is_dir() { runs[0].clone() } else { runs[0].parent().map(PathBuf::from).unwrap_or_default() });
-            if goal_every == 0 {
-                eprintln!("error: --goal-every must be at least 1 (steps between long-term goals; PEANUT: 10)");
-                return ExitCode::from(2);
-            }
-            let mut nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
-            nav.explore.goal_every = goal_every;
-            let job = ovexp::eval::CheckpointsJob {
-                runs,
-                data,
-                episodes,
-                offline_cases,
-                split,
-                baselines_only,
-                ap_window,
-                goals_not_in_view,
-                room_oracle,
-                skip_baselines,
-                tta,
-                out: out.clone(),
-                seed,
-                renders,
-                nav,
-                progress: true,
-                habitat: habitat_episodes.zip(scenes),
-            };
-            let vocab = match load_vocab(vocab.as_deref()) {
-                Ok(v) => v,
-                Err(code) => return code,
-            };
-            match ovexp::eval::run_checkpoints(&job, &vocab) {
-                Ok(report) => {
-                    if report.held_out {
-                        println!("scenes: {} of split {} of {}, held out from every checkpoint's training", report.scenes.len(), report.split, report.dataset);
-                    } else if !report.trained_scenes_evaluated.is_empty() {
-                        println!(
-                            "scenes: {} of split {} of {} — NOT HELD OUT: the checkpoints trained on {} of them",
-                            report.scenes.len(),
-                            report.split,
-                            report.dataset,
-                            report.trained_scenes_evaluated.len()
-                        );
-                    } else {
-                        println!("scenes: {} of split {} of {} — held-out status unchecked (see the warnings)", report.scenes.len(), report.split, report.dataset);
-                    }
-                    print!("{}", ovexp::eval::report::table(&report.rows));
-                    println!(
-                        "AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method",
-                        report.ap_window_m, report.ap_window_cells
-                    );
-                    println!(
-                        "eval: {} checkpoints, {} episodes per policy on {} scenes, {:.2} episodes/s ({} threads) → {}/eval.{{json,csv,png}}",
-                        report.checkpoints.len(),
-                        report.episodes.len(),
-                        report.scenes.len(),
-                        report.episodes_per_second,
-                        report.threads,
-                        out.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("ovexp-eval: error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+            job = EvalJob { data, split, episodes, offline_cases, seed, renders, progress: true, habitat: habitat_episodes.zip(scenes), ..job };
+            let report = ovexp::eval::run_eval(&job, &vocab)?;
+            print_report(&report, &job, wide);
+            Ok(())
         }
-        Command::Episode { scene, goal, checkpoint, policy, goal_text, encoder, weights, goal_vector, start, seed, every, max_steps, lambda, vocab, out } => {
-            use ovexp::eval::watch::{EpisodeJob, GoalEmbedding};
+        Command::Study { study, quick, out, wide, common } => {
+            let vocab = common.setup()?;
+            let job = Study::load(&study)?.job(quick, out);
+            let report = ovexp::eval::run_eval(&job, &vocab).with_context(|| format!("study {}", study.display()))?;
+            print_report(&report, &job, wide);
+            Ok(())
+        }
+        Command::Episode { scene, goal, start, checkpoint, policy, goal_text, encoder, weights, goal_vector, lambda, goal_every, seed, max_steps, every, out, common } => {
+            use ovexp::eval::episode::{EpisodeJob, GoalEmbedding};
+            let vocab = common.setup()?;
             let embedding = match (goal_text, goal_vector) {
-                (Some(text), _) => {
-                    let encoder = if encoder == "clip" { ovexp::embed::EncoderKind::Clip } else { ovexp::embed::EncoderKind::MiniLm };
-                    GoalEmbedding::Text { text, encoder, weights: weights.expect("clap requires --weights") }
-                }
+                (Some(text), _) => GoalEmbedding::Text { text, encoder: encoder.into(), weights: weights.expect("clap requires --weights") },
                 (None, Some(f)) => GoalEmbedding::File(f),
                 (None, None) => GoalEmbedding::Name,
             };
-            let nav = ovexp::eval::nav::NavConfig { max_steps, lambda, ..Default::default() };
-            let job = EpisodeJob { checkpoint, baseline: policy, scene, goal, embedding, start, seed, every, nav, out: out.clone() };
-            let vocab = match load_vocab(vocab.as_deref()) {
-                Ok(v) => v,
-                Err(code) => return code,
-            };
-            match ovexp::eval::watch::run_episode_job(&job, &vocab) {
-                Ok(v) => {
-                    let r = &v["result"];
-                    println!(
-                        "episode: {} goal {} — success {} spl {:.3} steps {} path {:.2} m, distance to goal {:.2} m → {}/{{episode.png,frame-*.png,trace.jsonl,result.json}}",
-                        v["policy"].as_str().unwrap_or(""),
-                        r["goal"].as_str().unwrap_or(""),
-                        r["success"],
-                        r["spl"].as_f64().unwrap_or(0.0),
-                        r["steps"],
-                        r["path_length"].as_f64().unwrap_or(0.0),
-                        r["distance_to_goal"].as_f64().unwrap_or(f64::NAN),
-                        out.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("ovexp-eval: error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+            let settings = study::Settings { lambda, goal_every, max_steps, ..Default::default() };
+            let job = EpisodeJob { checkpoint, baseline: policy.name().into(), scene, goal, embedding, start, seed, every, nav: settings.nav(), out: out.clone() };
+            let v = ovexp::eval::episode::run_episode_job(&job, &vocab)?;
+            let r = &v["result"];
+            println!(
+                "episode: {} goal {} — success {} spl {:.3} steps {} path {:.2} m, distance to goal {:.2} m → {}/{{episode.png,frame-*.png,trace.jsonl,result.json}}",
+                v["policy"].as_str().unwrap_or(""),
+                r["goal"].as_str().unwrap_or(""),
+                r["success"],
+                r["spl"].as_f64().unwrap_or(0.0),
+                r["steps"],
+                r["path_length"].as_f64().unwrap_or(0.0),
+                r["distance_to_goal"].as_f64().unwrap_or(f64::NAN),
+                out.display()
+            );
+            Ok(())
         }
-        Command::EpisodesInfo { file, json } => match ovexp::eval::episodes::EpisodeSet::load(&file) {
-            Ok(set) => {
-                if json {
-                    for e in &set.episodes {
-                        println!("{}", serde_json::to_string(e).expect("episodes serialise"));
-                    }
-                } else {
-                    print!("{}", set.summary());
+        Command::EpisodesInfo { file, json } => {
+            let set = ovexp::eval::episodes::EpisodeSet::load(&file)?;
+            if json {
+                for e in &set.episodes {
+                    println!("{}", serde_json::to_string(e)?);
                 }
-                ExitCode::SUCCESS
+            } else {
+                print!("{}", set.summary());
             }
-            Err(e) => {
-                eprintln!("ovexp-eval: error: {e}");
-                ExitCode::from(1)
-            }
-        },
+            Ok(())
+        }
     }
+}
+
+/// What an evaluation prints on stdout: the scenes and whether they are held out, the table
+/// (compact, or every column with `wide`), the AP window and where the outputs went.
+fn print_report(report: &EvalReport, job: &EvalJob, wide: bool) {
+    if report.held_out {
+        println!("scenes: {} of split {} of {}, held out from every checkpoint's training", report.scenes.len(), report.split, report.dataset);
+    } else if !report.trained_scenes_evaluated.is_empty() {
+        println!(
+            "scenes: {} of split {} of {} — NOT HELD OUT: the checkpoints trained on {} of them",
+            report.scenes.len(),
+            report.split,
+            report.dataset,
+            report.trained_scenes_evaluated.len()
+        );
+    } else {
+        println!("scenes: {} of split {} of {} — held-out status unchecked (see the warnings)", report.scenes.len(), report.split, report.dataset);
+    }
+    if wide {
+        print!("{}", ovexp::eval::report::table(&report.rows));
+    } else {
+        print!("{}", ovexp::eval::report::compact_table(&report.rows));
+    }
+    println!(
+        "AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method",
+        report.ap_window_m, report.ap_window_cells
+    );
+    println!(
+        "eval: {} checkpoints, {} episodes per policy on {} scenes, {:.2} episodes/s ({} threads) → {}/eval.{{json,csv,png}}",
+        report.checkpoints.len(),
+        report.episodes.len(),
+        report.scenes.len(),
+        report.episodes_per_second,
+        report.threads,
+        job.out.display()
+    );
 }
 
 fn parse_start(s: &str) -> Result<(f32, f32, f32), String> {

@@ -1,11 +1,15 @@
-//! `ovexp-eval checkpoints`: every checkpoint of a run scored on the held-out scenes, for seen
-//! and unseen goal categories — offline goal-prediction metrics ([`offline`]) and closed-loop
-//! ObjectNav in our simulator ([`nav`]) — beside the baselines (frontier exploration, random
-//! goals, ground-truth upper bound), with long-term goals chosen by Eq. 6 ([`policy`]).
-//! Outputs: a table, `eval.json`, `eval.csv`, `eval.png` and episode renders ([`report`]).
-//! Habitat ObjectNav episode files are read by [`episodes`] and run on HM3DSem scenes
-//! ([`habitat_scenes`]); `ovexp-eval episode` (one episode step by step) is [`inspect`].
+//! `ovexp-eval checkpoints` and `ovexp-eval study`: methods scored on the held-out scenes, for
+//! seen and unseen goal categories — offline goal-prediction metrics ([`offline`]) and
+//! closed-loop ObjectNav in our simulator ([`nav`]) — every checkpoint of a run beside the
+//! baselines (frontier exploration, random goals, the co-occurrence prior, the ground-truth
+//! upper bound) and the diagnostics a study names ([`study`]: the room oracles, test-time
+//! augmentation, other settings), with long-term goals chosen by Eq. 6 ([`policy`]). One loop
+//! over the study's [`study::Method`]s scores them ([`run_eval`]). Outputs: a table,
+//! `eval.json`, `eval.csv`, `eval.png` and episode renders ([`report`]). Habitat ObjectNav
+//! episode files are read by [`episodes`] and run on HM3DSem scenes ([`habitat_scenes`]);
+//! `ovexp-eval episode` (one episode step by step) is [`episode`].
 
+pub mod episode;
 pub mod episodes;
 pub mod nav;
 pub mod offline;
@@ -14,7 +18,7 @@ pub mod prior;
 pub mod report;
 pub mod rooms;
 pub use crate::metrics::stats;
-pub mod watch;
+pub mod study;
 
 use std::path::{Path, PathBuf};
 
@@ -28,44 +32,69 @@ use crate::{Error, Result};
 use nav::{GoalClass, NavConfig, NavEpisode, NavResult, NavSummary, NavWorld};
 use policy::{GoalPolicy, Predictor};
 use report::Row;
+use study::{Method, MethodName, Settings};
 
-/// `ovexp-eval checkpoints` options.
+/// An evaluation (`ovexp-eval checkpoints`, `ovexp-eval study`): what to score, on what, how.
 #[derive(Debug, Clone)]
-pub struct CheckpointsJob {
-    /// Run folders (`ovexp-train fit --out`) or checkpoint files.
+pub struct EvalJob {
+    /// Run folders (`ovexp-train fit --out`) or checkpoint files; they name the dataset and the
+    /// AP window even when `methods` scores no checkpoint.
     pub runs: Vec<PathBuf>,
     /// Dataset whose held-out scenes are used (default: the one the first run trained on).
     pub data: Option<PathBuf>,
-    /// Episodes per held-out scene and goal split.
+    /// Closed-loop episodes per goal split, spread evenly over the held-out scenes.
     pub episodes: usize,
     /// Offline cases per goal split.
     pub offline_cases: usize,
     /// Scene split to evaluate on (`val`).
     pub split: String,
-    /// Score the baselines only (the checkpoints still name the dataset and the AP window).
-    pub baselines_only: bool,
-    /// Side (m) of the window around the agent whose unexplored cells offline AP ranks, the
-    /// same for every method; default: the largest window any of the checkpoints reads.
-    pub ap_window: Option<f32>,
-    /// Offline cases only where the goal is not yet on the input map ([`offline::cases`]).
-    pub goals_not_in_view: bool,
-    /// Score the room oracles offline too ([`rooms`]; procedural houses only).
-    pub room_oracle: bool,
-    /// Score FBE and the checkpoints only: not random, the prior and the ground truth (FBE
-    /// stays, every comparison is paired with it).
-    pub skip_baselines: bool,
-    /// Test-time augmentation of the checkpoints: views averaged per query
-    /// ([`policy::TTA_VIEWS`]: 1, 4 or 8; [`Predictor::views`]).
-    pub tta: usize,
+    /// The methods scored after FBE, in table order ([`study::DEFAULT_METHODS`] for
+    /// `ovexp-eval checkpoints`). FBE always comes first: every comparison is paired with it.
+    pub methods: Vec<MethodName>,
+    /// The settings every method runs with (the paper's by default).
+    pub settings: Settings,
     pub out: PathBuf,
     pub seed: u64,
     /// Episode renders to write for the last checkpoint.
     pub renders: usize,
-    pub nav: NavConfig,
+    /// A progress bar (episodes of every method) and a line as each method is done.
     pub progress: bool,
     /// Closed-loop episodes from a Habitat ObjectNav file (`<split>.json.gz`) on the HM3DSem
     /// scenes under the folder, instead of seeded episodes on the dataset's held-out scenes.
     pub habitat: Option<(PathBuf, PathBuf)>,
+}
+
+impl EvalJob {
+    /// `ovexp-eval checkpoints`: the default methods with the paper's settings, on the runs'
+    /// own dataset, [`study::EPISODES`] episodes and [`study::OFFLINE_CASES`] cases per goal
+    /// split, written into the first run folder.
+    pub fn checkpoints(runs: Vec<PathBuf>) -> EvalJob {
+        let out = default_out(&runs);
+        EvalJob {
+            runs,
+            data: None,
+            episodes: study::EPISODES,
+            offline_cases: study::OFFLINE_CASES,
+            split: "val".into(),
+            methods: study::DEFAULT_METHODS.to_vec(),
+            settings: Settings::default(),
+            out,
+            seed: 0,
+            renders: study::RENDERS,
+            progress: false,
+            habitat: None,
+        }
+    }
+}
+
+/// Where an evaluation of `runs` writes by default: the first run folder (or the folder of the
+/// first checkpoint file).
+pub fn default_out(runs: &[PathBuf]) -> PathBuf {
+    match runs.first() {
+        Some(r) if r.is_dir() => r.clone(),
+        Some(r) => r.parent().map(PathBuf::from).unwrap_or_default(),
+        None => PathBuf::new(),
+    }
 }
 
 /// Habitat ObjectNav episodes converted to ours: scenes from `scenes` matched by id, each
@@ -221,15 +250,15 @@ type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<Vec<f32>> + Sync
 
 /// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
 /// every checkpoint's vocabulary checked against the dataset's before any episode runs.
-fn open_checkpoints(job: &CheckpointsJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, Vec<policy::CheckpointInfo>)> {
+fn open_checkpoints(job: &EvalJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, Vec<policy::CheckpointInfo>)> {
     let mut checkpoints = Vec::new();
     for r in &job.runs {
         checkpoints.extend(find_checkpoints(r)?);
     }
     if checkpoints.is_empty() {
-        return Err(Error::Config("no run folders given: ovexp-eval checkpoints RUN_DIR ...".into()));
+        return Err(Error::Config("no run folders given: ovexp-eval checkpoints RUN_DIR ... (or runs = [...] in a study)".into()));
     }
-    let first = Predictor::load(&checkpoints[0])?.with_views(job.tta);
+    let first = Predictor::load(&checkpoints[0])?.with_views(job.settings.tta);
     let data = match (&job.data, &first.data_dir) {
         (Some(d), _) | (None, Some(d)) => d.clone(),
         (None, None) => return Err(Error::format(checkpoints[0].with_file_name("config.json"), "no train.data.dir; pass --data")),
@@ -364,7 +393,7 @@ fn ap_window((cell, size): (f32, usize), metres: Option<f32>, largest: usize) ->
     let cells = match metres {
         None => largest,
         Some(m) if m.is_finite() && m >= cell => (m / cell).round() as usize,
-        Some(m) => return Err(Error::Config(format!("--ap-window {m} m: give a side in metres of at least one map cell ({cell} m), e.g. 24"))),
+        Some(m) => return Err(Error::Config(format!("settings.ap_window = {m} m: give a side in metres of at least one map cell ({cell} m), e.g. 4.8"))),
     };
     Ok(cells.min(size))
 }
@@ -372,9 +401,10 @@ fn ap_window((cell, size): (f32, usize), metres: Option<f32>, largest: usize) ->
 /// The held-out scenes (the dataset's `job.split`, or the Habitat episode file's scenes) with
 /// the episode set when Habitat episodes are used; a scene that fails is reported and skipped
 /// (its reason in the third value).
-/// With `job.room_oracle`, also the room layouts of the procedural houses among them ([`rooms`]).
+/// With `rooms` (a room oracle is scored), also the room layouts of the procedural houses among
+/// them ([`rooms`]).
 #[allow(clippy::type_complexity)]
-fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>, RoomLayouts)> {
+fn held_out_scenes(job: &EvalJob, ds: &Dataset, vocab: &Vocabulary, rooms: bool) -> Result<(Vec<(String, scene::Scene)>, Option<episodes::EpisodeSet>, Vec<String>, RoomLayouts)> {
     let mut room_layouts = RoomLayouts::new();
     let (mut scenes, mut skipped, habitat) = match &job.habitat {
         Some((file, dir)) => {
@@ -387,7 +417,7 @@ fn held_out_scenes(job: &CheckpointsJob, ds: &Dataset, vocab: &Vocabulary) -> Re
         // sources are recorded relative to the dataset folder when they lie inside it
         let loaded = ds.load_scene(s, vocab).and_then(|(src, sc)| {
             let layout = match src.glb.parent() {
-                Some(dir) if job.room_oracle => rooms::read_room_layout(dir)?,
+                Some(dir) if rooms => rooms::read_room_layout(dir)?,
                 _ => None,
             };
             Ok((sc, layout))
@@ -422,9 +452,11 @@ type RoomLayouts = std::collections::HashMap<String, scene::RoomLayout>;
 
 /// The navigation worlds (one per scene and floor) and the closed-loop episodes on them: the
 /// Habitat episodes converted (those that cannot be are added to `skipped`), or `job.episodes`
-/// seeded episodes per goal split spread evenly over the scenes.
+/// seeded episodes per goal split spread evenly over the scenes, with the closed-loop settings `nav`.
+#[allow(clippy::too_many_arguments)]
 fn closed_loop_episodes<'s>(
-    job: &CheckpointsJob,
+    job: &EvalJob,
+    nav: &NavConfig,
     scenes: &'s [(String, scene::Scene)],
     habitat: Option<&episodes::EpisodeSet>,
     splits: &[(String, Vec<(GoalClass, String)>)],
@@ -435,14 +467,14 @@ fn closed_loop_episodes<'s>(
     let mut worlds: Vec<NavWorld> = Vec::new();
     let mut episodes = Vec::new();
     let Some(set) = habitat else {
-        worlds = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, &job.nav)).collect();
+        worlds = scenes.iter().map(|(id, sc)| NavWorld::new(id, sc, categories, nav)).collect();
         let per_world = job.episodes.div_ceil(worlds.len().max(1));
         for (name, classes) in splits {
             let goals: Vec<(GoalClass, String, String)> = classes.iter().map(|(k, n)| (*k, n.clone(), name.clone())).collect();
             let mut taken = 0;
             for (wi, w) in worlds.iter_mut().enumerate() {
-                for e in w.episodes(&goals, per_world.min(job.episodes - taken), job.seed ^ name.len() as u64, &job.nav) {
-                    w.distance_to_success(e.goal, &job.nav);
+                for e in w.episodes(&goals, per_world.min(job.episodes - taken), job.seed ^ name.len() as u64, nav) {
+                    w.distance_to_success(e.goal, nav);
                     episodes.push((wi, e));
                     taken += 1;
                 }
@@ -459,11 +491,11 @@ fn closed_loop_episodes<'s>(
             Some(wi) => wi,
             None => {
                 keys.push((si, floor));
-                worlds.push(NavWorld::on_floor(&e.scene, sc, categories, &job.nav, sc.floors.get(floor).copied()));
+                worlds.push(NavWorld::on_floor(&e.scene, sc, categories, nav, sc.floors.get(floor).copied()));
                 worlds.len() - 1
             }
         };
-        match convert_episode(&mut worlds[wi], e, i as u32, vocab, &job.nav) {
+        match convert_episode(&mut worlds[wi], e, i as u32, vocab, nav) {
             Ok(ep) => episodes.push((wi, ep)),
             Err(why) => skipped.push(format!("{} episode {}: {why}", e.scene, e.episode_id)),
         }
@@ -476,25 +508,26 @@ fn closed_loop_episodes<'s>(
 }
 
 /// Runs the evaluation and writes its outputs into `job.out`: FBE first (every other method is
-/// compared with it on the same episodes and cases), the baselines, then each checkpoint.
-pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalReport> {
-    job.nav.validate()?;
-    if !policy::TTA_VIEWS.contains(&job.tta) {
-        return Err(Error::Config(format!("--tta {}: give 1 (none), 4 (the flips) or 8 (flips and quarter turns)", job.tta)));
-    }
+/// compared with it on the same episodes and cases), then each of `job.methods` in order.
+pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
+    job.settings.validate().map_err(Error::Config)?;
+    let eval_nav = job.settings.nav();
+    eval_nav.validate()?;
     let (checkpoints, first, ds, infos) = open_checkpoints(job)?;
+    let methods = Method::list(&job.methods, checkpoints.len());
+    let rooms_needed = methods.iter().any(|m| m.needs_rooms());
     let generation = generation_config(&ds)?;
     let manifest = ds.root.join("manifest.json");
     let mut warnings = check_geometry(&checkpoints, &infos, &generation, &manifest)?;
     // the agent builds its map the way the dataset's maps were made
-    let job = &CheckpointsJob { nav: nav_for_dataset(&job.nav, &generation), ..job.clone() };
-    job.nav.validate()?;
+    let nav = &nav_for_dataset(&eval_nav, &generation);
+    nav.validate()?;
     let geometry = (generation.map.cell, generation.map.size);
     let largest = infos.iter().map(|i| i.window).max().unwrap_or(0);
-    let window = ap_window(geometry, job.ap_window, largest)?;
+    let window = ap_window(geometry, job.settings.ap_window, largest)?;
     ds.require_vocabulary(vocab)?;
     let splits = goal_splits(&ds, vocab)?;
-    let (scenes, habitat, mut skipped, mut room_layouts) = held_out_scenes(job, &ds, vocab)?;
+    let (scenes, habitat, mut skipped, mut room_layouts) = held_out_scenes(job, &ds, vocab, rooms_needed)?;
     let evaluated: Vec<String> = scenes.iter().map(|s| s.0.clone()).collect();
     let what = if job.habitat.is_some() { "the Habitat episode file's scenes".to_string() } else { format!("split {:?} of {}", job.split, manifest.display()) };
     let on_purpose = job.split == "train";
@@ -514,118 +547,59 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     }
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let mut houses = std::collections::HashMap::new();
-    for (id, sc) in scenes.iter().filter(|_| job.room_oracle) {
+    for (id, sc) in scenes.iter().filter(|_| rooms_needed) {
         let Some(layout) = room_layouts.remove(id) else {
             return Err(Error::Config(format!(
-                "--room-oracle: scene {id} has no <id>.layout.json (room types); the room oracles need procedural houses (ovexp-data synth / generate)"
+                "methods room_oracle_*: scene {id} has no <id>.layout.json (room types); the room oracles need procedural houses (ovexp-data synth / generate): leave them out of the study's methods for other scenes"
             )));
         };
         houses.insert(id.clone(), rooms::House::new(sc, layout));
     }
-    let door_stats = if job.room_oracle { rooms::DoorStats::from_generator(rooms::DOOR_STATS_HOUSES, rooms::DOOR_STATS_SEED) } else { Default::default() };
+    let door_stats = if rooms_needed { rooms::DoorStats::from_generator(rooms::DOOR_STATS_HOUSES, rooms::DOOR_STATS_SEED) } else { Default::default() };
     let categories = ds.manifest.vocab.categories.len();
-    let (worlds, episodes) = closed_loop_episodes(job, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
-    let truth = offline::Truth::new(&scenes, &job.nav);
-    let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.goals_not_in_view)?;
+    let (worlds, episodes) = closed_loop_episodes(job, nav, &scenes, habitat.as_ref(), &splits, categories, vocab, &mut skipped)?;
+    let truth = offline::Truth::new(&scenes, nav);
+    let cases = offline::cases(&ds, &job.split, &splits, &truth, job.offline_cases, job.seed, job.settings.goals_not_in_view)?;
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, &ds.manifest.vocab.categories, Default::default());
+    let bar = crate::io::StageBar::new(job.progress, "eval", (episodes.len() * methods.len()) as u64, "episodes");
     let t0 = std::time::Instant::now();
-    let mut n_episodes = 0usize;
-    let run_nav = |policy: &GoalPolicy, goal_of: GoalOf, keep: usize| -> Result<Vec<NavResult>> {
-        episodes
-            .par_iter()
-            .enumerate()
-            .map(|(i, (wi, e))| {
-                let w = &worlds[*wi];
-                nav::run_episode(w, e, policy, &goal_of(w, e)?, &job.nav, job.seed, i < keep)
-            })
-            .collect()
+    let context = MethodContext {
+        job,
+        nav,
+        checkpoints: &checkpoints,
+        first: &first,
+        ds: &ds,
+        cases: &cases,
+        truth: &truth,
+        window,
+        worlds: &worlds,
+        episodes: &episodes,
+        prior: &prior,
+        door_stats: &door_stats,
+        houses: &houses,
+        bar: &bar,
     };
-    let mut rows = Vec::new();
-    let mut results: Vec<NavResult> = Vec::new();
-    let fbe_nav = run_nav(&GoalPolicy::Frontier, &|_, _| Ok(Vec::new()), 0)?;
-    let score_offline = |method: offline::Method| offline::evaluate(&ds, &cases, &truth, &method, job.seed, window, job.nav.lambda);
-    let fbe_off = score_offline(offline::Method::Policy(GoalPolicy::Frontier))?;
-    let summarise = |rows: &mut Vec<Row>, method: &str, epoch: Option<usize>, res: &[NavResult], off: &[offline::CaseScore]| {
-        let is_fbe = method == "fbe";
-        let off = offline::summarise(off, (!is_fbe).then_some(fbe_off.as_slice()));
-        for (name, _) in &splits {
-            let mine = || res.iter().filter(|r| &r.split == name);
-            let mut nav = NavSummary::of(mine());
-            if !is_fbe {
-                nav = nav.paired_with(mine(), &fbe_nav);
-            }
-            rows.push(Row {
-                method: method.to_string(),
-                epoch,
-                split: name.clone(),
-                nav: (nav.episodes > 0).then_some(nav),
-                offline: off.iter().find(|o| &o.0 == name).map(|o| o.1.clone()),
-            });
-        }
-    };
-    n_episodes += fbe_nav.len();
-    summarise(&mut rows, "fbe", None, &fbe_nav, &fbe_off);
-    let prior_goal = |_: &NavWorld, e: &NavEpisode| prior.goal_weights(&e.goal_name);
-    let baselines: [(&str, GoalPolicy, GoalOf); 2] = [("random", GoalPolicy::Random, &|_, _| Ok(Vec::new())), ("cooccurrence", GoalPolicy::Prior(&prior), &prior_goal)];
-    for (method, policy, goal_of) in baselines.into_iter().filter(|_| !job.skip_baselines) {
-        let res = run_nav(&policy, goal_of, 0)?;
-        n_episodes += res.len();
-        let off = score_offline(offline::Method::Policy(policy))?;
-        summarise(&mut rows, method, None, &res, &off);
-        results.extend(res);
-        if job.progress {
-            eprintln!("eval: {method} done ({:.1} s)", t0.elapsed().as_secs_f64());
-        }
-    }
-    // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
-    if !job.skip_baselines {
-        let oracle_nav = run_nav(&GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
-        n_episodes += oracle_nav.len();
-        summarise(&mut rows, "ground_truth", None, &oracle_nav, &score_offline(offline::Method::GroundTruth)?);
-        results.extend(oracle_nav);
-    }
-    if job.room_oracle {
-        for knowledge in rooms::RoomKnowledge::EVERY {
-            let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(&prior, &door_stats, &e.goal_name, &houses[&w.id], knowledge);
-            let res = run_nav(&GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
-            n_episodes += res.len();
-            let off = score_offline(offline::Method::Rooms { prior: &prior, doors: &door_stats, houses: &houses, knowledge })?;
-            summarise(&mut rows, knowledge.method_name(), None, &res, &off);
-            results.extend(res);
-        }
-    }
-    results.splice(0..0, fbe_nav.iter().cloned());
-    let mut renders = Vec::new();
-    for (ci, path) in checkpoints.iter().enumerate().filter(|_| !job.baselines_only) {
-        let p = if ci == 0 { None } else { Some(Predictor::load(path)?.with_views(job.tta)) };
-        let p = p.as_ref().unwrap_or(&first);
-        let last = ci + 1 == checkpoints.len();
-        let policy = GoalPolicy::Model(p);
-        let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
-        let mut res = run_nav(&policy, &goal_of, if last { job.renders } else { 0 })?;
-        n_episodes += res.len();
-        let off = score_offline(offline::Method::Policy(GoalPolicy::Model(p)))?;
-        let name = method_name(&checkpoints, ci);
-        // each episode names its row, so checkpoints of several runs that share a stem stay apart
-        for r in &mut res {
-            r.policy = name.clone();
-        }
-        summarise(&mut rows, &name, p.epoch, &res, &off);
-        if last {
+    let mut scored = Scored::default();
+    let last_checkpoint = Method::Checkpoint(checkpoints.len() - 1);
+    let outcome = methods.iter().try_for_each(|&method| {
+        let (name, epoch, res, off) = context.score(method)?;
+        if method == last_checkpoint {
             // results come in episode order
             for (r, (wi, e)) in res.iter().zip(&episodes).filter(|(r, _)| r.map.is_some()) {
-                let w = &worlds[*wi];
-                let goal_cells = w.goal_points(e.goal);
+                let goal_cells = worlds[*wi].goal_points(e.goal);
                 let file = job.out.join(format!("episode-{}-{:03}-{}.png", r.scene, r.episode, r.split));
                 report::render_episode(r, &goal_cells, &file)?;
-                renders.push(file);
             }
         }
-        results.extend(res);
+        scored.add(method, name.clone(), epoch, res, off, &splits);
         if job.progress {
-            eprintln!("eval: {name} done ({:.1} s)", t0.elapsed().as_secs_f64());
+            bar.println(&format!("eval: {name} done ({:.1} s)", t0.elapsed().as_secs_f64()));
         }
-    }
+        Ok::<(), Error>(())
+    });
+    bar.finish();
+    outcome?;
+    let Scored { rows, results, n_episodes, .. } = scored;
     let secs = t0.elapsed().as_secs_f64();
     let report = EvalReport {
         checkpoints: checkpoints.iter().map(|p| p.display().to_string()).collect(),
@@ -640,8 +614,8 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
         episodes: episodes.iter().map(|e| e.1.clone()).collect(),
         rows,
         results,
-        nav_config: job.nav.clone(),
-        tta_views: job.tta,
+        nav_config: nav.clone(),
+        tta_views: job.settings.tta,
         ap_window_cells: window,
         ap_window_m: window as f32 * geometry.0,
         episodes_per_second: n_episodes as f64 / secs.max(1e-9),
@@ -651,6 +625,133 @@ pub fn run_checkpoints(job: &CheckpointsJob, vocab: &Vocabulary) -> Result<EvalR
     crate::io::write_atomic(&job.out.join("eval.csv"), report::csv(&report.rows).as_bytes())?;
     report::plot(&report.rows, &job.out.join("eval.png"))?;
     Ok(report)
+}
+
+/// Everything a method is scored against: the episodes on their worlds, the offline cases, and
+/// what the policies read (the checkpoints, the prior, the houses' rooms).
+struct MethodContext<'a> {
+    job: &'a EvalJob,
+    nav: &'a NavConfig,
+    checkpoints: &'a [PathBuf],
+    /// The first checkpoint, loaded when the job was opened.
+    first: &'a Predictor,
+    ds: &'a Dataset,
+    cases: &'a [offline::OfflineCase],
+    truth: &'a offline::Truth<'a>,
+    window: usize,
+    worlds: &'a [NavWorld<'a>],
+    episodes: &'a [(usize, NavEpisode)],
+    prior: &'a prior::CooccurrencePrior,
+    door_stats: &'a rooms::DoorStats,
+    houses: &'a std::collections::HashMap<String, rooms::House>,
+    bar: &'a crate::io::StageBar,
+}
+
+/// A method's scores: its row name, epoch, closed-loop results (in episode order) and offline
+/// case scores.
+type MethodScores = (String, Option<usize>, Vec<NavResult>, Vec<offline::CaseScore>);
+
+impl MethodContext<'_> {
+    /// Runs `method` on every episode (the first `keep` recorded for rendering), in parallel.
+    fn run_nav(&self, name: &str, policy: &GoalPolicy, goal_of: GoalOf, keep: usize) -> Result<Vec<NavResult>> {
+        self.episodes
+            .par_iter()
+            .enumerate()
+            .map(|(i, (wi, e))| {
+                let w = &self.worlds[*wi];
+                let r = nav::run_episode(w, e, policy, &goal_of(w, e)?, self.nav, self.job.seed, i < keep);
+                self.bar.inc(1, || name.to_string());
+                r
+            })
+            .collect()
+    }
+
+    fn score_offline(&self, method: offline::Method) -> Result<Vec<offline::CaseScore>> {
+        offline::evaluate(self.ds, self.cases, self.truth, &method, self.job.seed, self.window, self.nav.lambda)
+    }
+
+    /// Scores `method` in closed loop, then offline.
+    fn score(&self, method: Method) -> Result<MethodScores> {
+        let none = |_: &NavWorld, _: &NavEpisode| Ok(Vec::new());
+        match method {
+            Method::Fbe | Method::Random => {
+                let policy = || if method == Method::Fbe { GoalPolicy::Frontier } else { GoalPolicy::Random };
+                let name = policy().name();
+                let res = self.run_nav(&name, &policy(), &none, 0)?;
+                Ok((name, None, res, self.score_offline(offline::Method::Policy(policy()))?))
+            }
+            Method::Cooccurrence => {
+                let goal_of = |_: &NavWorld, e: &NavEpisode| self.prior.goal_weights(&e.goal_name);
+                let res = self.run_nav("cooccurrence", &GoalPolicy::Prior(self.prior), &goal_of, 0)?;
+                Ok(("cooccurrence".into(), None, res, self.score_offline(offline::Method::Policy(GoalPolicy::Prior(self.prior)))?))
+            }
+            // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
+            Method::GroundTruth => {
+                let res = self.run_nav("ground_truth", &GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
+                Ok(("ground_truth".into(), None, res, self.score_offline(offline::Method::GroundTruth)?))
+            }
+            Method::RoomOracle(knowledge) => {
+                let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(self.prior, self.door_stats, &e.goal_name, &self.houses[&w.id], knowledge);
+                let name = knowledge.method_name();
+                let res = self.run_nav(name, &GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
+                let off = self.score_offline(offline::Method::Rooms { prior: self.prior, doors: self.door_stats, houses: self.houses, knowledge })?;
+                Ok((name.into(), None, res, off))
+            }
+            Method::Checkpoint(ci) => {
+                let loaded = if ci == 0 { None } else { Some(Predictor::load(&self.checkpoints[ci])?.with_views(self.job.settings.tta)) };
+                let p = loaded.as_ref().unwrap_or(self.first);
+                let last = ci + 1 == self.checkpoints.len();
+                let name = method_name(self.checkpoints, ci);
+                let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
+                let mut res = self.run_nav(&name, &GoalPolicy::Model(p), &goal_of, if last { self.job.renders } else { 0 })?;
+                let off = self.score_offline(offline::Method::Policy(GoalPolicy::Model(p)))?;
+                // each episode names its row, so checkpoints of several runs that share a stem stay apart
+                for r in &mut res {
+                    r.policy = name.clone();
+                }
+                Ok((name, p.epoch, res, off))
+            }
+        }
+    }
+}
+
+/// The rows and episode results of the methods scored so far, FBE's kept to pair the others with.
+#[derive(Default)]
+struct Scored {
+    rows: Vec<Row>,
+    results: Vec<NavResult>,
+    n_episodes: usize,
+    /// FBE's closed-loop results and offline scores.
+    fbe: Option<(Vec<NavResult>, Vec<offline::CaseScore>)>,
+}
+
+impl Scored {
+    /// Adds a method's rows (one per goal split; paired with FBE unless it is FBE) and results.
+    fn add(&mut self, method: Method, name: String, epoch: Option<usize>, res: Vec<NavResult>, scores: Vec<offline::CaseScore>, splits: &[(String, Vec<(GoalClass, String)>)]) {
+        self.n_episodes += res.len();
+        let fbe = self.fbe.as_ref().filter(|_| method != Method::Fbe);
+        let off = offline::summarise(&scores, fbe.map(|f| f.1.as_slice()));
+        for (split, _) in splits {
+            let mine = || res.iter().filter(|r| &r.split == split);
+            let mut nav = NavSummary::of(mine());
+            if let Some((fbe_nav, _)) = fbe {
+                nav = nav.paired_with(mine(), fbe_nav);
+            }
+            self.rows.push(Row {
+                method: name.clone(),
+                epoch,
+                split: split.clone(),
+                nav: (nav.episodes > 0).then_some(nav),
+                offline: off.iter().find(|o| &o.0 == split).map(|o| o.1.clone()),
+            });
+        }
+        if method == Method::Fbe {
+            self.results.extend(res.iter().cloned());
+            self.fbe = Some((res, scores));
+        } else {
+            self.results.extend(res);
+        }
+    }
 }
 
 #[cfg(test)]

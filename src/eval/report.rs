@@ -1,5 +1,6 @@
-//! Evaluation outputs: the text table, `eval.csv`, the PNG plot of metrics against epoch and PNG
-//! renders of episodes (map, trajectory, predicted probability heat map, goal).
+//! Evaluation outputs: the text tables (the compact one printed by default, [`table`] with every
+//! column for `--wide`), `eval.csv`, the PNG plot of metrics against epoch and PNG renders of
+//! episodes (map, trajectory, predicted probability heat map, goal).
 
 use std::path::Path;
 
@@ -34,7 +35,73 @@ fn fmt_diff(v: Option<Interval>) -> String {
     v.map_or("–".into(), |v| format!("{:+.3} [{:+.3}, {:+.3}]", v.mean, v.lo, v.hi))
 }
 
-/// The table printed by `ovexp-eval checkpoints`: every metric with its 95 % bootstrap interval;
+/// Columns the compact table ([`compact_table`]) never exceeds.
+pub const COMPACT_WIDTH: usize = 120;
+
+/// Cells laid out in columns two spaces apart, the first `left` left-aligned, the others right.
+fn layout(lines: &[Vec<String>], left: usize) -> String {
+    let widths: Vec<usize> = (0..lines[0].len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
+    let mut s = String::new();
+    for l in lines {
+        let cells: Vec<String> = l.iter().zip(&widths).enumerate().map(|(i, (v, &w))| if i < left { format!("{v:<w$}") } else { format!("{v:>w$}") }).collect();
+        s += cells.join("  ").trim_end();
+        s.push('\n');
+    }
+    s
+}
+
+/// `name` in at most `width` characters: its end behind `…` when longer (run names differ at
+/// the front, epochs at the end).
+fn shorten(name: &str, width: usize) -> String {
+    let n = name.chars().count();
+    if n <= width {
+        return name.to_string();
+    }
+    let tail: String = name.chars().skip(n - width.saturating_sub(1)).collect();
+    format!("…{tail}")
+}
+
+/// The table `ovexp-eval checkpoints` and `study` print: per method and goal split, the
+/// closed-loop Success, SPL with its 95 % interval and SPL over FBE's (paired, with its
+/// interval), and offline the hit rate and AP over chance; every line fits [`COMPACT_WIDTH`]
+/// columns (long method names are shortened at the front). [`table`] has every column.
+pub fn compact_table(rows: &[Row]) -> String {
+    let head = ["method", "epoch", "split", "eps", "Success", "SPL [95 % CI]", "SPL/fbe [95 % CI]", "hit", "×AP0"];
+    let mut lines = vec![head.map(String::from).to_vec()];
+    let mut zero_denominators = false;
+    for r in rows {
+        let n = r.nav.as_ref();
+        let o = r.offline.as_ref();
+        let ratio = n.and_then(|n| n.vs_fbe.as_ref()).map(|d| &d.spl_ratio);
+        zero_denominators |= ratio.is_some_and(|q| q.interval.is_some() && q.zero_denominator_resamples > 0);
+        lines.push(vec![
+            r.method.clone(),
+            r.epoch.map_or("–".into(), |e| e.to_string()),
+            r.split.clone(),
+            n.map_or(0, |n| n.episodes).to_string(),
+            fmt(n.map(|n| n.success)),
+            fmt_ci(n.map(|n| n.spl_ci)),
+            ratio.and_then(|q| q.interval.map(|v| format!("{:.2} [{:.2}, {:.2}]{}", v.mean, v.lo, v.hi, if q.zero_denominator_resamples > 0 { "*" } else { "" }))).unwrap_or("–".into()),
+            fmt(o.map(|o| o.hit_rate)),
+            o.and_then(|o| o.ap_over_chance.as_ref()?.interval).map_or("–".into(), |v| format!("{:.1}", v.mean)),
+        ]);
+    }
+    // the method column gives up what the others leave of the width
+    let others: usize = (1..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0) + 2).sum();
+    let method_width = COMPACT_WIDTH.saturating_sub(others).max(8);
+    for l in lines.iter_mut().skip(1) {
+        l[0] = shorten(&l[0], method_width);
+    }
+    let mut s = layout(&lines, 3);
+    s += "Success, SPL: mean [95 % cluster bootstrap over scenes, episodes]; SPL/fbe: paired with fbe on the same episodes\n";
+    s += "hit: offline hit rate; ×AP0: offline AP over chance; –: undefined; every column: --wide, eval.csv, eval.json\n";
+    if zero_denominators {
+        s += "*: some resamples had fbe's SPL 0 and were left out of the interval (eval.json counts them)\n";
+    }
+    s
+}
+
+/// The full table (`ovexp-eval checkpoints --wide`): every metric with its 95 % bootstrap interval;
 /// `ΔSPL` and `Δhit` are the paired differences to FBE on the same episodes / cases, `×AP0`
 /// the AP over the chance AP.
 pub fn table(rows: &[Row]) -> String {
@@ -60,13 +127,7 @@ pub fn table(rows: &[Row]) -> String {
             o.and_then(|o| o.ap_over_chance.as_ref()).map_or("–".into(), |v| v.show(1)),
         ]);
     }
-    let widths: Vec<usize> = (0..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
-    let mut s = String::new();
-    for l in &lines {
-        let cells: Vec<String> = l.iter().zip(&widths).enumerate().map(|(i, (v, &w))| if i < 2 { format!("{v:<w$}") } else { format!("{v:>w$}") }).collect();
-        s += cells.join("  ").trim_end();
-        s.push('\n');
-    }
+    let mut s = layout(&lines, 2);
     s += "intervals: 95 % cluster bootstrap (scenes, then episodes within them, then offline cases within those); Δ: paired difference to fbe on the same episodes / cases; –: undefined (eval.json says why)\n";
     s += "hit, not in view: over the cases (how many) whose goal is not on the input map yet, the only ones where the long-term goal matters in closed loop\n";
     s
@@ -292,5 +353,109 @@ mod tests {
         assert!(red(0, 960, 370, 440) > 50, "the legend's SPL swatch is below the panels");
         let dark = (0..960).flat_map(|x| (370..440).map(move |y| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 80)).count();
         assert!(dark > 200, "the legend has text ({dark} dark pixels)");
+    }
+
+    /// `report::table` as it was before the compact table (commit a15d103), verbatim: `--wide`
+    /// must print exactly this.
+    fn old_table(rows: &[Row]) -> String {
+        let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "SPL/fbe", "cases", "hit", "Δhit vs fbe", "hit, not in view", "AP", "AP0", "×AP0"];
+        let mut lines = vec![head.map(String::from).to_vec()];
+        for r in rows {
+            let n = r.nav.as_ref();
+            let o = r.offline.as_ref();
+            lines.push(vec![
+                r.method.clone(),
+                r.split.clone(),
+                n.map_or(0, |n| n.episodes).to_string(),
+                fmt_ci(n.map(|n| n.success_ci)),
+                fmt_ci(n.map(|n| n.spl_ci)),
+                fmt_diff(n.and_then(|n| n.vs_fbe.as_ref()).map(|d| d.spl_diff)),
+                n.and_then(|n| n.vs_fbe.as_ref()).map_or("–".into(), |d| d.spl_ratio.show(2)),
+                o.map_or(0, |o| o.cases).to_string(),
+                fmt_ci(o.map(|o| o.hit_rate_ci)),
+                fmt_diff(o.and_then(|o| o.hit_rate_vs_fbe)),
+                o.and_then(|o| o.hit_rate_not_in_view.map(|h| format!("{} ({})", h.show(), o.cases_not_in_view))).unwrap_or("–".into()),
+                fmt_ci(o.and_then(|o| o.average_precision_ci)),
+                fmt(o.and_then(|o| o.chance_ap)),
+                o.and_then(|o| o.ap_over_chance.as_ref()).map_or("–".into(), |v| v.show(1)),
+            ]);
+        }
+        let widths: Vec<usize> = (0..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
+        let mut s = String::new();
+        for l in &lines {
+            let cells: Vec<String> = l.iter().zip(&widths).enumerate().map(|(i, (v, &w))| if i < 2 { format!("{v:<w$}") } else { format!("{v:>w$}") }).collect();
+            s += cells.join("  ").trim_end();
+            s.push('\n');
+        }
+        s += "intervals: 95 % cluster bootstrap (scenes, then episodes within them, then offline cases within those); Δ: paired difference to fbe on the same episodes / cases; –: undefined (eval.json says why)\n";
+        s += "hit, not in view: over the cases (how many) whose goal is not on the input map yet, the only ones where the long-term goal matters in closed loop\n";
+        s
+    }
+
+    /// Rows with every kind of cell: paired and unpaired, undefined and zero-denominator ratios,
+    /// offline scores with and without AP, a not-in-view subset, a checkpoint epoch.
+    fn full_rows(method_name_len: usize) -> Vec<Row> {
+        use super::super::nav::PairedNav;
+        use crate::metrics::stats::Ratio;
+        let ci = |m: f64| Interval { mean: m, lo: m - 0.05, hi: m + 0.04 };
+        let ratio = |m: Option<f64>, zero: usize| Ratio { interval: m.map(ci), undefined: m.is_none().then(|| "fbe SPL 0".into()), zero_denominator_resamples: zero, resamples: 2000 };
+        let offline = |ap: Option<f64>, niv: usize| OfflineSummary {
+            cases: 500,
+            bce: ap.map(|_| 0.2),
+            average_precision: ap,
+            chance_ap: ap.map(|a| a / 3.0),
+            hit_rate: 0.31,
+            hit_rate_ci: ci(0.31),
+            average_precision_ci: ap.map(ci),
+            chance_ap_ci: ap.map(|a| ci(a / 3.0)),
+            ap_over_chance: ap.map(|_| ratio(Some(3.0), 0)),
+            bce_ci: None,
+            hit_rate_vs_fbe: ap.map(|_| ci(0.02)),
+            cases_not_in_view: niv,
+            hit_rate_not_in_view: (niv > 0).then(|| ci(0.2)),
+        };
+        let mut rows = Vec::new();
+        for split in ["seen", "unseen"] {
+            rows.push(Row { method: "fbe".into(), epoch: None, split: split.into(), nav: Some(nav(0.412, 0.8)), offline: Some(offline(None, 120)) });
+            for (i, (name, r)) in [("random", ratio(Some(0.5), 0)), ("room_oracle_entered", ratio(None, 0)), ("cooccurrence", ratio(Some(1.25), 17))].into_iter().enumerate() {
+                let mut n = nav(0.3 + 0.01 * i as f64, 0.6);
+                n.vs_fbe = Some(PairedNav { episodes: 100, success_diff: ci(-0.1), spl_diff: ci(-0.05), spl_ratio: r });
+                rows.push(Row { method: name.into(), epoch: None, split: split.into(), nav: Some(n), offline: Some(offline(Some(0.12), if split == "seen" { 0 } else { 500 })) });
+            }
+            let long = format!("{}/epoch-012", "r".repeat(method_name_len));
+            let mut n = nav(0.456, 0.9);
+            n.vs_fbe = Some(PairedNav { episodes: 100, success_diff: ci(0.1), spl_diff: ci(0.04), spl_ratio: ratio(Some(112.25), 0) });
+            rows.push(Row { method: long, epoch: Some(12), split: split.into(), nav: Some(n), offline: Some(offline(Some(0.34), 7)) });
+            rows.push(Row { method: "ground_truth".into(), epoch: None, split: split.into(), nav: None, offline: None });
+        }
+        rows
+    }
+
+    #[test]
+    fn the_wide_table_is_the_table_printed_before() {
+        for len in [3, 40] {
+            let rows = full_rows(len);
+            assert_eq!(table(&rows), old_table(&rows));
+        }
+        assert_eq!(table(&[]), old_table(&[]));
+    }
+
+    #[test]
+    fn the_compact_table_fits_120_columns_and_keeps_every_row() {
+        for len in [3, 30, 200] {
+            let rows = full_rows(len);
+            let t = compact_table(&rows);
+            for line in t.lines() {
+                assert!(line.chars().count() <= COMPACT_WIDTH, "{} columns:\n{line}", line.chars().count());
+            }
+            assert_eq!(t.lines().filter(|l| l.contains("unseen")).count(), rows.len() / 2, "{t}");
+            assert!(t.lines().next().unwrap().starts_with("method"), "{t}");
+            assert!(t.contains("0.412 [0.362, 0.462]") && t.contains("112.25 [112.20, 112.29]") && t.contains("1.25 [1.20, 1.29]*"), "{t}");
+            assert!(t.contains("epoch-012") && t.contains("room_oracle_entered"), "{t}");
+            assert!(t.contains("*: some resamples"), "{t}");
+        }
+        let short = compact_table(&full_rows(3));
+        assert!(short.contains("rrr/epoch-012"), "a name that fits is kept whole:\n{short}");
+        assert!(compact_table(&full_rows(200)).contains("…rrr"), "a long name loses its front");
     }
 }

@@ -1,0 +1,190 @@
+//! What the three binaries (`ovexp-data`, `ovexp-train`, `ovexp-eval`) share on the command
+//! line: the options every stage takes ([`Common`]: `--threads`, `--vocab`), the value enums
+//! ([`Policy`], [`Encoder`], [`Device`]), the help headings, and the one exit-code table
+//! ([`EXIT_CODES`]) with the function that maps a run's outcome onto it ([`exit_code`]).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::vocab::Vocabulary;
+use crate::{Error, Result};
+
+/// The exit codes of every binary, shown after each binary's `--help`.
+pub const EXIT_CODES: &str = "\
+Exit codes (the same for ovexp-data, ovexp-train and ovexp-eval):
+  0  success
+  1  the run failed: a bad input file, a bad config value, missing weights, I/O; the message
+     names the file or value at fault and says how to fix it
+  2  usage: the command line itself is wrong (an unknown flag, a bad value such as
+     --threads 0), caught before anything runs";
+
+/// Exit code 1: the run failed ([`EXIT_CODES`]).
+pub const EXIT_FAILED: u8 = 1;
+/// Exit code 2: the command line is wrong ([`EXIT_CODES`]; clap exits with it by itself).
+pub const EXIT_USAGE: u8 = 2;
+
+/// Help heading of the options that say what to run on (runs, data, scenes, episodes).
+pub const INPUT: &str = "Input";
+/// Help heading of the options that say how much to run (episodes, cases, steps).
+pub const SIZE: &str = "Size";
+/// Help heading of the options that say where outputs go and what is printed.
+pub const OUTPUT: &str = "Output";
+/// Help heading of the options that decide a method's behaviour (policy, λ, seed).
+pub const METHOD: &str = "Method";
+/// Help heading of [`Common`]'s options.
+pub const COMMON: &str = "Common";
+
+/// The options every stage takes, flattened into each subcommand that uses them.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Common {
+    /// Worker threads, at least 1 (default: all cores). Results do not depend on it.
+    #[arg(long, value_name = "T", value_parser = parse_threads, help_heading = COMMON)]
+    pub threads: Option<usize>,
+    /// Vocabulary JSON (default: the embedded hm3dsem-ovexp92). A dataset records its
+    /// vocabulary's hash: give the one it was generated with.
+    #[arg(long, value_name = "FILE", help_heading = COMMON)]
+    pub vocab: Option<PathBuf>,
+}
+
+impl Common {
+    /// Sets up the global thread pool (with `--threads`) and loads the vocabulary.
+    pub fn setup(&self) -> Result<Vocabulary> {
+        self.set_threads()?;
+        self.load_vocab()
+    }
+
+    /// Sizes rayon's global pool to `--threads` (nothing without it: all cores).
+    pub fn set_threads(&self) -> Result<()> {
+        if let Some(t) = self.threads {
+            rayon::ThreadPoolBuilder::new().num_threads(t).build_global().map_err(|e| Error::Runtime(format!("setting up a pool of {t} threads: {e}")))?;
+        }
+        Ok(())
+    }
+
+    /// The vocabulary of `--vocab`, or the embedded one.
+    pub fn load_vocab(&self) -> Result<Vocabulary> {
+        match &self.vocab {
+            Some(p) => Vocabulary::load(p),
+            None => Ok(Vocabulary::embedded().clone()),
+        }
+    }
+}
+
+/// `--threads`: a whole number of at least 1.
+pub fn parse_threads(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("--threads must be at least 1 (leave it out to use all cores)".into()),
+        Ok(t) => Ok(t),
+        Err(_) => Err(format!("{s:?} is not a whole number of threads")),
+    }
+}
+
+/// A goal policy that needs no checkpoint (`--policy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Policy {
+    /// Frontier-based exploration: the nearest frontier.
+    Fbe,
+    /// A random reachable unexplored cell.
+    Random,
+    /// The co-occurrence prior of objects and room types.
+    Cooccurrence,
+    /// Eq. 6 on the goal's true cells (an upper bound).
+    #[value(name = "ground_truth")]
+    GroundTruth,
+}
+
+impl Policy {
+    /// The policy's name in eval tables and `result.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Fbe => "fbe",
+            Policy::Random => "random",
+            Policy::Cooccurrence => "cooccurrence",
+            Policy::GroundTruth => "ground_truth",
+        }
+    }
+}
+
+/// A text encoder (`--encoder`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Encoder {
+    /// all-MiniLM-L6-v2 (384-d).
+    Minilm,
+    /// CLIP ViT-B/32 text tower (512-d).
+    Clip,
+}
+
+impl From<Encoder> for crate::embed::EncoderKind {
+    fn from(e: Encoder) -> Self {
+        match e {
+            Encoder::Minilm => crate::embed::EncoderKind::MiniLm,
+            Encoder::Clip => crate::embed::EncoderKind::Clip,
+        }
+    }
+}
+
+/// A burn backend for training (`--device`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Device {
+    /// burn's pure-Rust CPU backend.
+    #[value(alias = "cpu")]
+    Flex,
+    /// burn-ndarray (CPU).
+    Ndarray,
+    /// The GPU through wgpu (a build with `--features wgpu`).
+    #[value(alias = "gpu")]
+    Wgpu,
+}
+
+impl Device {
+    /// The backend's name as [`crate::train::pick_device`] reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Flex => "flex",
+            Device::Ndarray => "ndarray",
+            Device::Wgpu => "wgpu",
+        }
+    }
+}
+
+/// The exit code of a run ([`EXIT_CODES`]): 0, or 1 with the error (and its causes) printed as
+/// `BIN: error: …`. Usage errors never get here: clap exits with 2 while parsing.
+pub fn exit_code(bin: &str, outcome: anyhow::Result<()>) -> ExitCode {
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{bin}: error: {e:#}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threads_must_be_a_whole_number_of_at_least_one() {
+        assert_eq!(parse_threads("3"), Ok(3));
+        assert!(parse_threads("0").unwrap_err().contains("at least 1"));
+        assert!(parse_threads("-1").is_err() && parse_threads("two").is_err());
+    }
+
+    #[test]
+    fn the_value_enums_name_what_the_library_reads() {
+        use clap::ValueEnum;
+        let names = |v: &[Policy]| v.iter().map(|p| p.to_possible_value().unwrap().get_name().to_string()).collect::<Vec<_>>();
+        assert_eq!(names(Policy::value_variants()), ["fbe", "random", "cooccurrence", "ground_truth"]);
+        assert!(Policy::value_variants().iter().all(|p| p.to_possible_value().unwrap().get_name() == p.name()));
+        assert!(Device::value_variants().iter().all(|d| crate::train::pick_device(d.name()).is_ok() || *d == Device::Wgpu));
+        assert_eq!(Device::from_str("cpu", false), Ok(Device::Flex));
+    }
+
+    #[test]
+    fn the_exit_code_table_lists_each_code_once() {
+        for code in ["0  success", "1  the run failed", "2  usage"] {
+            assert_eq!(EXIT_CODES.matches(code).count(), 1, "{code}");
+        }
+        assert_eq!((EXIT_FAILED, EXIT_USAGE), (1, 2));
+    }
+}
