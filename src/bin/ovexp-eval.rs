@@ -234,10 +234,7 @@ fn print_report(report: &EvalReport, job: &EvalJob, wide: bool) {
     } else {
         print!("{}", ovexp::eval::report::compact_table(&report.rows));
     }
-    println!(
-        "AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method",
-        report.ap_window_m, report.ap_window_cells
-    );
+    println!("AP, AP0 (chance): over the unexplored cells of a {:.1} m window around the agent ({} cells), the same for every method", report.ap_window_m, report.ap_window_cells);
     println!(
         "eval: {} checkpoints, {} episodes per policy on {} scenes, {:.2} episodes/s ({} threads) → {}/eval.{{json,csv,png}}",
         report.checkpoints.len(),

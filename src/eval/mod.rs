@@ -167,10 +167,10 @@ pub struct EvalReport {
     pub rows: Vec<Row>,
     pub results: Vec<NavResult>,
     pub nav_config: NavConfig,
-    /// Views each checkpoint query averaged (`--tta`; 1 = none).
+    /// Views each checkpoint query averaged (a study's `settings.tta`; 1 = none).
     pub tta_views: usize,
     /// Side of the window (map cells, and metres) whose unexplored cells offline AP ranks,
-    /// around the agent, the same for every method (`--ap-window`).
+    /// around the agent, the same for every method (a study's `settings.ap_window`).
     pub ap_window_cells: usize,
     pub ap_window_m: f32,
     pub episodes_per_second: f64,

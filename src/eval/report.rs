@@ -63,10 +63,10 @@ fn shorten(name: &str, width: usize) -> String {
 
 /// The table `ovexp-eval checkpoints` and `study` print: per method and goal split, the
 /// closed-loop Success, SPL with its 95 % interval and SPL over FBE's (paired, with its
-/// interval), and offline the hit rate and AP over chance; every line fits [`COMPACT_WIDTH`]
+/// interval), and offline the hit rate with its interval and AP over chance; every line fits [`COMPACT_WIDTH`]
 /// columns (long method names are shortened at the front). [`table`] has every column.
 pub fn compact_table(rows: &[Row]) -> String {
-    let head = ["method", "epoch", "split", "eps", "Success", "SPL [95 % CI]", "SPL/fbe [95 % CI]", "hit", "×AP0"];
+    let head = ["method", "epoch", "split", "eps", "Success", "SPL [95 % CI]", "SPL/fbe [95 % CI]", "hit [95 % CI]", "×AP0"];
     let mut lines = vec![head.map(String::from).to_vec()];
     let mut zero_denominators = false;
     for r in rows {
@@ -81,8 +81,10 @@ pub fn compact_table(rows: &[Row]) -> String {
             n.map_or(0, |n| n.episodes).to_string(),
             fmt(n.map(|n| n.success)),
             fmt_ci(n.map(|n| n.spl_ci)),
-            ratio.and_then(|q| q.interval.map(|v| format!("{:.2} [{:.2}, {:.2}]{}", v.mean, v.lo, v.hi, if q.zero_denominator_resamples > 0 { "*" } else { "" }))).unwrap_or("–".into()),
-            fmt(o.map(|o| o.hit_rate)),
+            ratio
+                .and_then(|q| q.interval.map(|v| format!("{:.2} [{:.2}, {:.2}]{}", v.mean, v.lo, v.hi, if q.zero_denominator_resamples > 0 { "*" } else { "" })))
+                .unwrap_or("–".into()),
+            fmt_ci(o.map(|o| o.hit_rate_ci)),
             o.and_then(|o| o.ap_over_chance.as_ref()?.interval).map_or("–".into(), |v| format!("{:.1}", v.mean)),
         ]);
     }
@@ -398,7 +400,8 @@ mod tests {
         use super::super::nav::PairedNav;
         use crate::metrics::stats::Ratio;
         let ci = |m: f64| Interval { mean: m, lo: m - 0.05, hi: m + 0.04 };
-        let ratio = |m: Option<f64>, zero: usize| Ratio { interval: m.map(ci), undefined: m.is_none().then(|| "fbe SPL 0".into()), zero_denominator_resamples: zero, resamples: 2000 };
+        let ratio =
+            |m: Option<f64>, zero: usize| Ratio { interval: m.map(ci), undefined: m.is_none().then(|| "fbe SPL 0".into()), zero_denominator_resamples: zero, resamples: 2000 };
         let offline = |ap: Option<f64>, niv: usize| OfflineSummary {
             cases: 500,
             bce: ap.map(|_| 0.2),
@@ -451,7 +454,7 @@ mod tests {
             assert_eq!(t.lines().filter(|l| l.contains("unseen")).count(), rows.len() / 2, "{t}");
             assert!(t.lines().next().unwrap().starts_with("method"), "{t}");
             assert!(t.contains("0.412 [0.362, 0.462]") && t.contains("112.25 [112.20, 112.29]") && t.contains("1.25 [1.20, 1.29]*"), "{t}");
-            assert!(t.contains("epoch-012") && t.contains("room_oracle_entered"), "{t}");
+            assert!(t.contains("epoch-012") && t.contains("room_oracle_entered") && t.contains("0.310 [0.260, 0.350]"), "{t}");
             assert!(t.contains("*: some resamples"), "{t}");
         }
         let short = compact_table(&full_rows(3));

@@ -340,7 +340,10 @@ mod tests {
         assert_eq!(m, [Method::Fbe, Method::Random, Method::RoomOracle(RoomKnowledge::All), Method::Checkpoint(0), Method::Checkpoint(1), Method::GroundTruth]);
         assert_eq!(Method::list(&[], 3), [Method::Fbe]);
         assert!(m.iter().filter(|m| m.needs_rooms()).count() == 1);
-        let all = parse("runs = [\"r\"]\nmethods = [\"random\", \"cooccurrence\", \"ground_truth\", \"room_oracle_all\", \"room_oracle_entered\", \"room_oracle_doors\", \"checkpoints\"]").unwrap();
+        let all = parse(
+            "runs = [\"r\"]\nmethods = [\"random\", \"cooccurrence\", \"ground_truth\", \"room_oracle_all\", \"room_oracle_entered\", \"room_oracle_doors\", \"checkpoints\"]",
+        )
+        .unwrap();
         let names: Vec<&str> = Method::list(&all.methods, 0)
             .into_iter()
             .filter_map(|m| match m {

@@ -1,6 +1,7 @@
-//! `ovexp-eval checkpoints` and `ovexp-eval episode` end to end on a tiny generated dataset and
-//! a briefly trained checkpoint: outputs are written, results are deterministic, goal inputs
-//! (name, vector file) work, and bad goals are clear errors with exit code 1.
+//! `ovexp-eval checkpoints`, `ovexp-eval study` and `ovexp-eval episode` end to end on a tiny
+//! generated dataset and a briefly trained checkpoint: outputs are written, results are
+//! deterministic, a study with the default methods is the `checkpoints` command, goal inputs
+//! (name, vector file) work, and bad goals and bad study files are clear errors with exit code 1.
 
 use std::path::Path;
 use std::process::Command;
@@ -35,6 +36,25 @@ fn eval(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_ovexp-eval")).args(args).output().unwrap()
 }
 
+/// A study file at `path` scoring `runs`, with the top-level `keys` and the `[settings]` lines
+/// `settings` (TOML).
+fn write_study(path: &Path, runs: &[&Path], keys: &str, settings: &str) -> std::path::PathBuf {
+    let runs: Vec<String> = runs.iter().map(|r| format!("{:?}", r.to_str().unwrap())).collect();
+    std::fs::write(path, format!("runs = [{}]\n{keys}\n[settings]\n{settings}\n", runs.join(", "))).unwrap();
+    path.to_path_buf()
+}
+
+/// `ovexp-eval study` of a study file written beside `out` (see [`write_study`]), into `out`.
+fn study(runs: &[&Path], keys: &str, settings: &str, out: &Path) -> std::process::Output {
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let file = write_study(&out.with_extension("toml"), runs, keys, settings);
+    eval(&["study", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+}
+
+fn report(out: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap()
+}
+
 /// A checkpoint trained with `model.input_stride = 2` reads a window twice its crop and
 /// predicts one probability per 2 × 2 block of map cells; the evaluation scores it as any other.
 #[test]
@@ -61,99 +81,70 @@ fn a_strided_checkpoint_predicts_over_twice_its_crop_in_blocks() {
             }
         }
     }
-    let out = dir.path().join("eval");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "40", "--out", out.to_str().unwrap()]);
+    let small = "episodes = 1\noffline_cases = 3\nrenders = 0";
+    let o = study(&[&run], small, "max_steps = 40", &dir.path().join("eval"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     // test-time augmentation: the mean of the views stays a probability over the same window,
-    // differs from the plain prediction, and is recorded; --skip-baselines keeps FBE only
+    // differs from the plain prediction, and is recorded; methods = ["checkpoints"] keeps FBE
+    // and the checkpoints only
     let chair = p.goal_embedding("chair").unwrap();
     let tta = p.with_views(8).probabilities(map, center, &chair);
     assert!(tta.iter().zip(&prob).all(|(a, b)| (*a > 0.0) == (*b > 0.0) && (0.0..=1.0).contains(a)));
     assert!(tta.iter().zip(&prob).any(|(a, b)| (a - b).abs() > 1e-6), "eight views gave the plain prediction");
     let out = dir.path().join("eval-tta");
-    let o = eval(&[
-        "checkpoints",
-        run.to_str().unwrap(),
-        "--episodes",
-        "1",
-        "--offline-cases",
-        "3",
-        "--renders",
-        "0",
-        "--max-steps",
-        "40",
-        "--tta",
-        "4",
-        "--skip-baselines",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = study(&[&run], &format!("{small}\nmethods = [\"checkpoints\"]"), "max_steps = 40\ntta = 4", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let rep = report(&out);
     assert_eq!(rep["tta_views"], 4);
     let mut methods: Vec<&str> = rep["rows"].as_array().unwrap().iter().map(|r| r["method"].as_str().unwrap()).collect();
     methods.dedup();
     assert_eq!(methods, ["fbe", "epoch-000"]);
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--skip-baselines", "--baselines-only", "--out", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2), "the two flags contradict each other");
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--tta", "3", "--out", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--tta 3"), "{}", String::from_utf8_lossy(&o.stderr));
-    // --goal-every sets how often every policy re-plans; 0 is refused
+    // a bad setting: exit 1 before anything runs, naming the file and the key
+    let bad = dir.path().join("bad");
+    let o = study(&[&run], small, "tta = 3", &bad);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("bad.toml") && err.contains("settings.tta = 3"), "{err}");
+    assert!(!bad.join("eval.json").exists());
+    // goal_every sets how often every policy re-plans; 0 is refused
     let every = dir.path().join("eval-every");
-    let o = eval(&[
-        "checkpoints",
-        run.to_str().unwrap(),
-        "--episodes",
-        "1",
-        "--offline-cases",
-        "0",
-        "--renders",
-        "0",
-        "--max-steps",
-        "40",
-        "--skip-baselines",
-        "--goal-every",
-        "3",
-        "--out",
-        every.to_str().unwrap(),
-    ]);
+    let o = study(&[&run], "episodes = 1\noffline_cases = 0\nrenders = 0\nmethods = [\"checkpoints\"]", "max_steps = 40\ngoal_every = 3", &every);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(every.join("eval.json")).unwrap()).unwrap();
-    assert_eq!(rep["nav_config"]["explore"]["goal_every"], 3);
-    let o = eval(&["checkpoints", run.to_str().unwrap(), "--goal-every", "0", "--out", every.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--goal-every"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(report(&every)["nav_config"]["explore"]["goal_every"], 3);
+    let o = study(&[&run], small, "goal_every = 0", &every);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("settings.goal_every"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// Checkpoints that read windows of different sizes are scored offline in one window, the
-/// largest (listed second here, so not the first checkpoint's), unless `--ap-window` names one;
+/// largest (listed second here, so not the first checkpoint's), unless the study's `settings.ap_window` names one;
 /// eval.json and the printed table say which. A window under one cell is refused.
 #[test]
 fn offline_ap_uses_the_largest_checkpoint_window_or_the_one_asked_for() {
     let dir = tempfile::tempdir().unwrap();
     let (data, narrow) = tiny_run_with(&dir.path().join("narrow"), 1);
     let (_, wide) = tiny_run_with(&dir.path().join("wide"), 2);
-    let window_of = |extra: &[&str]| {
-        let out = dir.path().join(format!("eval{}", extra.len()));
-        let mut args = vec!["checkpoints", narrow.to_str().unwrap(), wide.to_str().unwrap(), "--data", data.to_str().unwrap()];
-        args.extend(["--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "20", "--out", out.to_str().unwrap()]);
-        args.extend(extra);
-        let o = eval(&args);
+    let keys = format!("data = {:?}\nepisodes = 1\noffline_cases = 3\nrenders = 0", data.to_str().unwrap());
+    let window_of = |settings: &str| {
+        let out = dir.path().join(format!("eval{}", settings.len()));
+        let o = study(&[&narrow, &wide], &keys, &format!("max_steps = 20\n{settings}"), &out);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+        let report = report(&out);
         let m = report["ap_window_m"].as_f64().unwrap();
         assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("{m:.1} m window")), "the table names the window");
         (report["ap_window_cells"].as_u64().unwrap(), m)
     };
-    let (cells, m) = window_of(&[]);
+    let (cells, m) = window_of("");
     assert_eq!(cells, 192, "the strided checkpoint's window, though it is listed second");
     assert!((m - 9.6).abs() < 1e-4, "{m}");
-    assert_eq!(window_of(&["--ap-window", "4.8"]).0, 96);
-    let o = eval(&["checkpoints", narrow.to_str().unwrap(), "--ap-window", "0", "--episodes", "1", "--out", dir.path().join("bad").to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--ap-window 0 m"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(window_of("ap_window = 4.8").0, 96);
+    for (window, says) in [("0.0", "settings.ap_window = 0"), ("0.01", "settings.ap_window = 0.01 m")] {
+        let o = study(&[&narrow], "episodes = 1", &format!("ap_window = {window}"), &dir.path().join("bad"));
+        assert_eq!(o.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says) && err.contains("bad.toml"), "{err}");
+    }
 }
 
 #[test]
@@ -187,23 +178,9 @@ fn episodes_of_checkpoints_that_share_a_stem_name_their_run() {
         std::fs::copy(run.join(f), twin.join(f)).unwrap();
     }
     let out = dir.path().join("eval");
-    let o = eval(&[
-        "checkpoints",
-        run.to_str().unwrap(),
-        twin.to_str().unwrap(),
-        "--episodes",
-        "1",
-        "--offline-cases",
-        "3",
-        "--renders",
-        "0",
-        "--max-steps",
-        "40",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = study(&[&run, &twin], "episodes = 1\noffline_cases = 3\nrenders = 0\nmethods = [\"checkpoints\"]", "max_steps = 40", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let report = report(&out);
     let run_name = format!("{}/epoch-000", run.file_name().unwrap().to_str().unwrap());
     for name in [run_name.as_str(), "twin/epoch-000"] {
         let eps = report["results"].as_array().unwrap().iter().filter(|r| r["policy"] == name).count();
@@ -219,13 +196,16 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let (data, run) = tiny_run(dir.path());
     let out = dir.path().join("eval");
     let (o, r) = (out.to_str().unwrap(), run.to_str().unwrap());
-    let args = ["checkpoints", r, "--episodes", "1", "--offline-cases", "3", "--max-steps", "60", "--renders", "1", "--out", o];
+    let args = ["checkpoints", r, "--episodes", "1", "--offline-cases", "3", "--renders", "1", "--out", o];
     let first = eval(&args);
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
     let table = String::from_utf8_lossy(&first.stdout);
-    for m in ["fbe", "random", "ground_truth", "epoch-000", "seen", "unseen"] {
+    for m in ["fbe", "random", "cooccurrence", "ground_truth", "epoch-000", "seen", "unseen", "SPL/fbe"] {
         assert!(table.contains(m), "{m} missing from\n{table}");
     }
+    assert!(table.lines().all(|l| l.chars().count() <= 120 || l.starts_with("scenes:") || l.starts_with("eval:")), "the table fits 120 columns:\n{table}");
+    let stderr = String::from_utf8_lossy(&first.stderr);
+    assert!(stderr.contains("eval: epoch-000 done") && stderr.contains("eval: ground_truth done"), "a line per method:\n{stderr}");
     for f in ["eval.json", "eval.csv", "eval.png"] {
         assert!(out.join(f).exists(), "{f}");
     }
@@ -250,10 +230,25 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert!(oracle_rows.iter().all(|r| r["nav"]["episodes"].as_u64().unwrap_or(0) > 0 && r["offline"]["cases"].as_u64().unwrap_or(0) > 0), "{oracle_rows:?}");
     assert!(std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with("episode-")), "an episode render");
     // same seed, other thread count: the same results
-    let again = eval(&[&args[..], &["--threads", "1"]].concat());
+    // and --wide prints the full table
+    let again = eval(&[&args[..], &["--threads", "1", "--wide"]].concat());
     assert!(again.status.success());
     let report2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!(report["results"], report2["results"]);
+    let rows: Vec<ovexp::eval::report::Row> = serde_json::from_value(report2["rows"].clone()).unwrap();
+    let wide = String::from_utf8_lossy(&again.stdout);
+    assert!(wide.contains(&ovexp::eval::report::table(&rows)) && wide.contains("ΔSPL vs fbe"), "{wide}");
+    assert!(table.contains(&ovexp::eval::report::compact_table(&rows)), "{table}");
+    // a study of the same runs with the default methods is the checkpoints command
+    let same = dir.path().join("eval-study");
+    let o = study(&[&run], "episodes = 1\noffline_cases = 3\nrenders = 1", "", &same);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(same.join("eval.csv")).unwrap(), std::fs::read(out.join("eval.csv")).unwrap());
+    let (mut a, mut b) = (report.clone(), self::report(&same));
+    for r in [&mut a, &mut b] {
+        r["episodes_per_second"] = 0.into();
+    }
+    assert_eq!(a, b, "the same eval.json but for the speed");
     // offline metrics come from the evaluated split: the training scenes with --split train
     let train_out = dir.path().join("eval-train");
     let t = eval(&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "3", "--renders", "0", "--out", train_out.to_str().unwrap()]);
@@ -269,16 +264,14 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
         // beyond it in a big house): then AP is 0 too.
         assert!(chance > 0.0 || ap == 0.0, "{row}");
     }
-    // --goals-not-in-view keeps only cases whose goal is not on the input map yet: never more
-    // seen-goal cases than without it; --baselines-only scores no checkpoint
-    let seen_cases = |extra: &[&str]| {
-        let o = dir.path().join(format!("eval-niv-{}", extra.len()));
-        let a =
-            [&["checkpoints", r, "--split", "train", "--episodes", "0", "--offline-cases", "50", "--renders", "0", "--baselines-only", "--out", o.to_str().unwrap()][..], extra]
-                .concat();
-        let t = eval(&a);
+    // goals_not_in_view keeps only cases whose goal is not on the input map yet: never more
+    // seen-goal cases than without it; methods without "checkpoints" score no checkpoint
+    let seen_cases = |not_in_view: bool| {
+        let o = dir.path().join(format!("eval-niv-{not_in_view}"));
+        let keys = "split = \"train\"\nepisodes = 0\noffline_cases = 50\nrenders = 0\nmethods = [\"random\", \"cooccurrence\", \"ground_truth\"]";
+        let t = study(&[&run], keys, &format!("goals_not_in_view = {not_in_view}"), &o);
         assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
-        let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("eval.json")).unwrap()).unwrap();
+        let rep = self::report(&o);
         let rows = rep["rows"].as_array().unwrap();
         assert!(rows.iter().all(|r| r["method"] != "epoch-000"), "baselines only");
         let prior = rows.iter().find(|r| r["method"] == "cooccurrence" && r["split"] == "seen").expect("co-occurrence row");
@@ -286,7 +279,7 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
         assert!(ci["lo"].as_f64().unwrap() <= ci["mean"].as_f64().unwrap() && ci["mean"].as_f64().unwrap() <= ci["hi"].as_f64().unwrap(), "{prior}");
         prior["offline"]["cases"].as_u64().unwrap()
     };
-    assert!(seen_cases(&["--goals-not-in-view"]) <= seen_cases(&[]));
+    assert!(seen_cases(true) <= seen_cases(false));
 
     // one episode, step by step, with a checkpoint and a goal vector from a file
     let scene = std::fs::read_dir(data.join("houses/val")).unwrap().next().unwrap().unwrap().path();
@@ -335,6 +328,18 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     let trace = std::fs::read_to_string(ep.join("trace.jsonl")).unwrap();
     let result: serde_json::Value = serde_json::from_slice(&std::fs::read(ep.join("result.json")).unwrap()).unwrap();
     assert_eq!(trace.lines().count() as u64, result["result"]["steps"].as_u64().unwrap());
+    // --goal-every: how often the agent picks a new long-term goal (default 10, as checkpoints)
+    let walk_with = |extra: &[&str]| {
+        let out = dir.path().join(format!("episode-every-{}", extra.concat()));
+        let o = eval(&[&["episode", "--scene", s, "--goal", &goal, "--max-steps", "40", "--every", "100", "--out", out.to_str().unwrap()][..], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("trace.jsonl")).unwrap()
+    };
+    let every10 = walk_with(&[]);
+    assert_eq!(walk_with(&["--goal-every", "10"]), every10, "10 is the default");
+    if every10.lines().count() > 12 {
+        assert_ne!(walk_with(&["--goal-every", "1"]), every10, "a new goal every step walks elsewhere");
+    }
 
     // bad goals: exit 1 with a message naming the problem
     std::fs::write(&vector, "[0.1, 0.2, 0.3]").unwrap();
@@ -361,19 +366,19 @@ fn checkpoints_and_episode_commands_write_their_outputs() {
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
-/// `--room-oracle` adds the three room oracles, offline on the same cases as FBE and in closed loop on
+/// The room-oracle methods of a study add the three room oracles, offline on the same cases as FBE and in closed loop on
 /// the same episodes; knowing every room's type never ranks the goal's cells worse than chance;
 /// a held-out scene without a layout (no room types) is a clear error before anything runs.
 #[test]
 fn room_oracles_score_on_the_same_cases_and_need_house_layouts() {
     let dir = tempfile::tempdir().unwrap();
     let (data, run) = tiny_run(dir.path());
-    let (r, out) = (run.to_str().unwrap(), dir.path().join("eval-rooms"));
-    let args =
-        ["checkpoints", r, "--split", "train", "--episodes", "2", "--offline-cases", "40", "--renders", "0", "--baselines-only", "--room-oracle", "--out", out.to_str().unwrap()];
-    let o = eval(&args);
+    let out = dir.path().join("eval-rooms");
+    let keys = "split = \"train\"\nepisodes = 2\noffline_cases = 40\nrenders = 0\n\
+                methods = [\"random\", \"cooccurrence\", \"ground_truth\", \"room_oracle_all\", \"room_oracle_entered\", \"room_oracle_doors\"]";
+    let o = study(&[&run], keys, "", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let rep = report(&out);
     let rows = rep["rows"].as_array().unwrap();
     let row = |m: &str, split: &str| rows.iter().find(|r| r["method"] == m && r["split"] == split).unwrap_or_else(|| panic!("no {m} {split} row"));
     for split in ["seen", "unseen"] {
@@ -392,10 +397,10 @@ fn room_oracles_score_on_the_same_cases_and_need_house_layouts() {
     // a house without its layout: refused, naming the scene and what is missing
     let layout = walk(&data.join("houses/train")).into_iter().find(|p| p.to_string_lossy().ends_with(".layout.json")).expect("a training house layout");
     std::fs::remove_file(&layout).unwrap();
-    let bad = eval(&args);
+    let bad = study(&[&run], keys, "", &out);
     let err = String::from_utf8_lossy(&bad.stderr);
     assert_eq!(bad.status.code(), Some(1), "{err}");
-    assert!(err.contains("layout.json") && err.contains("--room-oracle"), "{err}");
+    assert!(err.contains("layout.json") && err.contains("room_oracle") && err.contains("eval-rooms.toml"), "{err}");
 }
 
 fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
@@ -435,13 +440,11 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let out = dir.path().join("eval");
     let houses = data.join("houses");
     // the closed-loop run of an episode file on the dataset's houses
-    let habitat = |file: &Path, extra: &[&str]| {
-        let mut args = vec!["checkpoints", run.to_str().unwrap(), "--habitat-episodes", file.to_str().unwrap(), "--scenes", houses.to_str().unwrap()];
-        args.extend(["--max-steps", "40", "--offline-cases", "2", "--renders", "0", "--out", out.to_str().unwrap()]);
-        args.extend(extra);
-        eval(&args)
+    let habitat = |file: &Path, extra: &str| {
+        let keys = format!("habitat_episodes = {:?}\nscenes = {:?}\noffline_cases = 2\nrenders = 0\n{extra}", file.to_str().unwrap(), houses.to_str().unwrap());
+        study(&[&run], &keys, "max_steps = 40", &out)
     };
-    let o = habitat(&path, &[]);
+    let o = habitat(&path, "");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     let eps = report["episodes"].as_array().unwrap();
@@ -473,11 +476,11 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     gz.write_all(file.to_string().as_bytes()).unwrap();
     std::fs::write(&tpath, gz.finish().unwrap()).unwrap();
-    let o = habitat(&tpath, &[]);
+    let o = habitat(&tpath, "");
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains(&tsrc.id) && err.contains("Habitat") && err.contains("not held out"), "{err}");
-    let o = habitat(&tpath, &["--split", "train"]);
+    let o = habitat(&tpath, "split = \"train\"");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!((report["split"].as_str(), report["held_out"].as_bool()), (Some("habitat"), Some(false)));
@@ -492,23 +495,11 @@ fn habitat_objectnav_episodes_run_on_matching_scenes_and_bad_ones_are_reported()
 fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
     let dir = tempfile::tempdir().unwrap();
     let (data, run) = tiny_run(dir.path());
-    let args = |extra: &[&str], out: &Path| {
-        let mut v: Vec<String> =
-            ["checkpoints", run.to_str().unwrap(), "--episodes", "1", "--offline-cases", "3", "--renders", "0", "--max-steps", "30", "--out", out.to_str().unwrap()]
-                .iter()
-                .map(|s| s.to_string())
-                .collect();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
-    };
-    let run_eval = |extra: &[&str], out: &Path| {
-        let a = args(extra, out);
-        eval(&a.iter().map(String::as_str).collect::<Vec<_>>())
-    };
-    let report = |out: &Path| serde_json::from_slice::<serde_json::Value>(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let run_eval = |extra: &str, out: &Path| study(&[&run], &format!("episodes = 1\noffline_cases = 3\nrenders = 0\n{extra}"), "max_steps = 30", out);
+    let data_key = |d: &Path| format!("data = {:?}", d.to_str().unwrap());
     // the default split (val) is held out
     let out = dir.path().join("eval-val");
-    let o = run_eval(&[], &out);
+    let o = run_eval("", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = report(&out);
     assert_eq!((r["split"].as_str(), r["held_out"].as_bool()), (Some("val"), Some(true)));
@@ -516,7 +507,7 @@ fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
     assert!(r["intervals"]["episodes"].as_str().unwrap().contains("scenes"), "{}", r["intervals"]);
     // --split train: scored on purpose and labelled
     let out = dir.path().join("eval-train");
-    let o = run_eval(&["--split", "train"], &out);
+    let o = run_eval("split = \"train\"", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("NOT HELD OUT"), "{}", String::from_utf8_lossy(&o.stdout));
     let r = report(&out);
@@ -540,7 +531,7 @@ fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
     }
     std::fs::write(moved.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
     std::os::unix::fs::symlink(data.join("shards"), moved.join("shards")).unwrap();
-    let o = run_eval(&["--data", moved.to_str().unwrap()], &dir.path().join("eval-moved"));
+    let o = run_eval(&data_key(&moved), &dir.path().join("eval-moved"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains(&victim) && err.contains("not held out") && err.contains("--split train"), "{err}");
@@ -551,7 +542,7 @@ fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
     (c.steps, c.inputs_until, c.episodes_per_scene, c.map.size, c.min_explored_cells) = (60, 50, 1, 480, 200);
     ovexp::factory::generate(&ovexp::factory::GenerateJob { config: c, scenes: None, houses: 5, out: big.clone(), part: None, progress: false }, Vocabulary::embedded()).unwrap();
     let out = dir.path().join("eval-480");
-    let o = run_eval(&["--data", big.to_str().unwrap()], &out);
+    let o = run_eval(&data_key(&big), &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(report(&out)["nav_config"]["map"]["size"], 480);
 
@@ -561,14 +552,14 @@ fn evaluation_refuses_trained_scenes_and_runs_with_the_datasets_map_settings() {
     let mut meta: serde_json::Value = serde_json::from_str(&original).unwrap();
     meta["data_generation"]["map"]["cell"] = 0.1.into();
     std::fs::write(&cfg_path, serde_json::to_vec(&meta).unwrap()).unwrap();
-    let o = run_eval(&[], &dir.path().join("eval-cell"));
+    let o = run_eval("", &dir.path().join("eval-cell"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("0.1 m cells") && err.contains("0.05 m cells") && err.contains("config.json"), "{err}");
     let mut meta: serde_json::Value = serde_json::from_str(&original).unwrap();
     meta["model"]["input_stride"] = 3.into(); // window 96 × 3 = 288 cells > 240
     std::fs::write(&cfg_path, serde_json::to_vec(&meta).unwrap()).unwrap();
-    let o = run_eval(&[], &dir.path().join("eval-window"));
+    let o = run_eval("", &dir.path().join("eval-window"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("288") && err.contains("240") && !err.contains("panicked"), "{err}");
