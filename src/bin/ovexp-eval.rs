@@ -21,10 +21,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Evaluate every checkpoint (epoch-*.safetensors) of the given runs on the held-out scenes:
-    /// offline metrics and closed-loop ObjectNav, beside FBE, random, the co-occurrence prior
-    /// and the ground truth, with the paper's settings (λ = 5 m, a long-term goal every 10
-    /// steps, 500 steps; research diagnostics: `ovexp-eval study`).
+    /// Evaluate every checkpoint of the given runs on the held-out scenes, beside the baselines.
+    ///
+    /// Every checkpoint (epoch-*.safetensors) is scored offline and in closed-loop ObjectNav,
+    /// beside FBE, random goals, the co-occurrence prior and the ground truth, with the paper's
+    /// settings (λ = 5 m, a long-term goal every 10 steps, 500 steps; AP window: the largest
+    /// the checkpoints read). Research diagnostics: `ovexp-eval study`.
     Checkpoints {
         /// Run folders written by `ovexp-train fit` (or single checkpoint files).
         #[arg(required = true, help_heading = cli::INPUT)]
@@ -70,9 +72,12 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
-    /// Research diagnostics from a study file (TOML; examples in docs/studies/): which methods
-    /// to score (baselines, room oracles, checkpoints) and with which settings (λ, long-term
-    /// goal interval, steps, AP window, goals not in view, test-time augmentation).
+    /// Research diagnostics described by a study file (TOML; examples in docs/studies/).
+    ///
+    /// The study names the runs, data and sizes as `checkpoints` takes them, which methods to
+    /// score in table order (`methods`: random, cooccurrence, ground_truth, room_oracle_all,
+    /// room_oracle_entered, room_oracle_doors, checkpoints; FBE always first) and `[settings]`
+    /// (lambda, goal_every, max_steps, ap_window, goals_not_in_view, tta).
     Study {
         /// The study file.
         #[arg(value_name = "STUDY.toml", help_heading = cli::INPUT)]

@@ -454,9 +454,12 @@ mod tests {
             assert_eq!(t.lines().filter(|l| l.contains("unseen")).count(), rows.len() / 2, "{t}");
             assert!(t.lines().next().unwrap().starts_with("method"), "{t}");
             assert!(t.contains("0.412 [0.362, 0.462]") && t.contains("112.25 [112.20, 112.29]") && t.contains("1.25 [1.20, 1.29]*"), "{t}");
-            assert!(t.contains("epoch-012") && t.contains("room_oracle_entered") && t.contains("0.310 [0.260, 0.350]"), "{t}");
+            assert!(t.contains("epoch-012") && t.contains("oracle_entered") && t.contains("0.310 [0.260, 0.350]"), "{t}");
             assert!(t.contains("*: some resamples"), "{t}");
         }
+        // with ratios of everyday size every method name fits whole
+        let everyday: Vec<Row> = full_rows(3).into_iter().filter(|r| r.epoch.is_none()).collect();
+        assert!(compact_table(&everyday).contains("room_oracle_entered  "), "{}", compact_table(&everyday));
         let short = compact_table(&full_rows(3));
         assert!(short.contains("rrr/epoch-012"), "a name that fits is kept whole:\n{short}");
         assert!(compact_table(&full_rows(200)).contains("…rrr"), "a long name loses its front");
