@@ -307,3 +307,42 @@ fn draw_panels(
     }
     c.save_png(path)
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::mapping::{CategoricalMap, MapFrame};
+    use crate::sim::Pose;
+    use crate::store::EpisodeMaps;
+
+    fn png_width(path: &std::path::Path) -> u32 {
+        image::image_dimensions(path).expect("a PNG").0
+    }
+
+    #[test]
+    fn an_episode_strip_is_cropped_to_the_house_however_far_a_snapshot_explored() {
+        let frame = MapFrame { center_x: 0.0, center_z: 0.0, size: 240, cell: 0.05 };
+        // the house: a 40 × 40-cell block in the middle; a snapshot also explored a strip far
+        // to its left (depth rays through a doorway)
+        let mut truth = CategoricalMap::new(frame, 3);
+        let mut snapshot = CategoricalMap::new(frame, 3);
+        for r in 100..140 {
+            for c in 100..140 {
+                truth.explored[r * 240 + c] = 1;
+                snapshot.explored[r * 240 + c] = 1;
+            }
+            for c in 5..20 {
+                snapshot.explored[r * 240 + c] = 1;
+            }
+        }
+        let maps = EpisodeMaps { frame, categories: 3, steps: vec![25], snapshots: vec![snapshot.clone()], ground_truth: truth.clone(), trajectory: vec![Pose { x: 0.0, z: 0.0, heading: 0.0 }] };
+        let names = vec!["a".to_string(), "b".to_string(), "c".to_string()];
+        let dir = tempfile::tempdir().unwrap();
+        let (episode, union) = (dir.path().join("episode.png"), dir.path().join("union.png"));
+        super::render_episode(&maps, &names, "episode", &episode).unwrap();
+        super::render_maps(&[(&snapshot, "step 25", 0), (&truth, "ground truth", 0)], &maps.trajectory, &names, "union", &union).unwrap();
+        // same two panels; the union box is 135 + 20 cells wide, the house's 40 + 20
+        assert!(png_width(&episode) < png_width(&union), "{} vs {}", png_width(&episode), png_width(&union));
+        let (_, _, c0, c1) = super::content_box(&[&maps.ground_truth]);
+        assert_eq!((c0, c1), (90, 149));
+    }
+}

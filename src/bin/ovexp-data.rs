@@ -256,11 +256,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 (None, Some(i)) => {
                     let maps = d.read_episode(i)?;
                     let e = &d.manifest.episodes[i];
-                    let labels: Vec<String> = maps.steps.iter().map(|s| format!("step {s}")).chain(["ground truth".to_string()]).collect();
-                    let mut panels: Vec<(&ovexp::mapping::CategoricalMap, &str, usize)> =
-                        maps.snapshots.iter().zip(&labels).zip(&maps.steps).map(|((m, l), s)| (m, l.as_str(), *s as usize)).collect();
-                    panels.push((&maps.ground_truth, labels.last().expect("label"), 0));
-                    ovexp::inspect::render_maps(&panels, &maps.trajectory, names, &format!("{} episode {}", e.scene, e.episode), &png)?;
+                    ovexp::inspect::render_episode(&maps, names, &format!("{} episode {}", e.scene, e.episode), &png)?;
                 }
                 (None, None) => bail!("give --sample I or --episode E"),
             }
