@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use ovexp::eval::nav::{GoalClass, NavConfig, NavWorld, run_episode};
-use ovexp::eval::policy::GoalPolicy;
+use ovexp::eval::policy::{GoalInput, GoalPolicy};
 use ovexp::scene::{self, LoadOptions, SceneSource};
 use ovexp::vocab::Vocabulary;
 use rayon::prelude::*;
@@ -46,7 +46,7 @@ fn main() {
             let (mut eps, mut steps) = (Vec::new(), Vec::new());
             for _ in 0..if quick { 1 } else { 3 } {
                 let t0 = Instant::now();
-                let n: usize = pool.install(|| episodes.par_iter().map(|e| run_episode(&world, e, &policy, &[], &cfg, 0, false).unwrap().steps).sum());
+                let n: usize = pool.install(|| episodes.par_iter().map(|e| run_episode(&world, e, &policy, &GoalInput::None, &cfg, 0, false).unwrap().steps).sum());
                 let s = t0.elapsed().as_secs_f64();
                 eps.push(episodes.len() as f64 / s);
                 steps.push(n as f64 / s);

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 
 use super::nav::{GoalClass, NavConfig, NavEpisode, NavResult, NavWorld, Recording, run_episode_with};
-use super::policy::{GoalPolicy, Predictor};
+use super::policy::{GoalInput, GoalPolicy, Predictor};
 use super::prior::CooccurrencePrior;
 use super::report;
 use crate::embed::EncoderKind;
@@ -114,15 +114,19 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         }
     };
     let goal = match (&predictor, &job.embedding) {
-        (None, _) => prior.as_ref().map(|p| p.goal_weights(&job.goal)).transpose()?.unwrap_or_default(),
-        (Some(p), GoalEmbedding::Name) => p.goal_embedding(&job.goal)?,
+        (None, _) => match &policy {
+            // the oracle's goal input is where the goal truly is (below, once the world is built)
+            GoalPolicy::Oracle => GoalInput::None,
+            policy => policy.goal_input(&job.goal)?,
+        },
+        (Some(p), GoalEmbedding::Name) => GoalInput::Embedding(p.goal_embedding(&job.goal)?),
         (Some(_), GoalEmbedding::Text { text, encoder, weights }) => {
             let table = crate::embed::build_table(*encoder, weights, std::slice::from_ref(text), "{}", "ovexp-eval episode --goal-text")?;
-            table.get(text)?.to_vec()
+            GoalInput::Embedding(table.get(text)?.to_vec())
         }
-        (Some(_), GoalEmbedding::File(path)) => read_vector(path)?,
+        (Some(_), GoalEmbedding::File(path)) => GoalInput::Embedding(read_vector(path)?),
     };
-    if let Some(p) = &predictor {
+    if let (Some(p), GoalInput::Embedding(goal)) = (&predictor, &goal) {
         if goal.len() != p.config.embed_dim {
             return Err(Error::Config(format!("the goal embedding is {}-d but {} takes {}-d goals", goal.len(), p.path.display(), p.config.embed_dim)));
         }
@@ -185,7 +189,7 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
     let goal_points = world.goal_points(class);
     // the oracle's goal input is where the goal truly is
-    let goal = if matches!(policy, GoalPolicy::Oracle) { world.oracle_goal(class) } else { goal };
+    let goal = if matches!(policy, GoalPolicy::Oracle) { GoalInput::TrueCells(world.oracle_goal(class)) } else { goal };
     let mut frame_error = None;
     let every = job.every.max(1);
     let mut on_frame = |r: &NavResult| {

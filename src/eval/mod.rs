@@ -30,7 +30,7 @@ use crate::store::Dataset;
 use crate::vocab::Vocabulary;
 use crate::{Error, Result};
 use nav::{GoalClass, NavConfig, NavEpisode, NavResult, NavSummary, NavWorld};
-use policy::{GoalPolicy, Predictor};
+use policy::{GoalInput, GoalPolicy, Predictor};
 use report::Row;
 use study::{Method, MethodName, Settings};
 
@@ -246,7 +246,7 @@ pub fn goal_splits(ds: &Dataset, vocab: &Vocabulary) -> Result<Vec<(String, Vec<
 
 /// A policy's goal input for an episode in its world (an embedding or the prior's weights for the
 /// goal's name, the oracle's goal positions, or nothing).
-type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<Vec<f32>> + Sync);
+type GoalOf<'a> = &'a (dyn Fn(&NavWorld, &NavEpisode) -> Result<GoalInput> + Sync);
 
 /// The checkpoints of `job.runs` (the first loaded) and the dataset they are evaluated on,
 /// every checkpoint's vocabulary checked against the dataset's before any episode runs.
@@ -672,7 +672,7 @@ impl MethodContext<'_> {
 
     /// Scores `method` in closed loop, then offline.
     fn score(&self, method: Method) -> Result<MethodScores> {
-        let none = |_: &NavWorld, _: &NavEpisode| Ok(Vec::new());
+        let none = |_: &NavWorld, _: &NavEpisode| Ok(GoalInput::None);
         match method {
             Method::Fbe | Method::Random => {
                 let policy = || if method == Method::Fbe { GoalPolicy::Frontier } else { GoalPolicy::Random };
@@ -681,17 +681,17 @@ impl MethodContext<'_> {
                 Ok((name, None, res, self.score_offline(offline::Method::Policy(policy()))?))
             }
             Method::Cooccurrence => {
-                let goal_of = |_: &NavWorld, e: &NavEpisode| self.prior.goal_weights(&e.goal_name);
+                let goal_of = |_: &NavWorld, e: &NavEpisode| GoalPolicy::Prior(self.prior).goal_input(&e.goal_name);
                 let res = self.run_nav("cooccurrence", &GoalPolicy::Prior(self.prior), &goal_of, 0)?;
                 Ok(("cooccurrence".into(), None, res, self.score_offline(offline::Method::Policy(GoalPolicy::Prior(self.prior)))?))
             }
             // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
             Method::GroundTruth => {
-                let res = self.run_nav("ground_truth", &GoalPolicy::Oracle, &|w, e| Ok(w.oracle_goal(e.goal)), 0)?;
+                let res = self.run_nav("ground_truth", &GoalPolicy::Oracle, &|w, e| Ok(GoalInput::TrueCells(w.oracle_goal(e.goal))), 0)?;
                 Ok(("ground_truth".into(), None, res, self.score_offline(offline::Method::GroundTruth)?))
             }
             Method::RoomOracle(knowledge) => {
-                let goal_of = |w: &NavWorld, e: &NavEpisode| rooms::goal_input(self.prior, self.door_stats, &e.goal_name, &self.houses[&w.id], knowledge);
+                let goal_of = |w: &NavWorld, e: &NavEpisode| Ok(GoalInput::Rooms(rooms::goal_input(self.prior, self.door_stats, &e.goal_name, &self.houses[&w.id], knowledge)?));
                 let name = knowledge.method_name();
                 let res = self.run_nav(name, &GoalPolicy::Rooms(knowledge), &goal_of, 0)?;
                 let off = self.score_offline(offline::Method::Rooms { prior: self.prior, doors: self.door_stats, houses: self.houses, knowledge })?;
@@ -702,7 +702,7 @@ impl MethodContext<'_> {
                 let p = loaded.as_ref().unwrap_or(self.first);
                 let last = ci + 1 == self.checkpoints.len();
                 let name = method_name(self.checkpoints, ci);
-                let goal_of = |_: &NavWorld, e: &NavEpisode| p.goal_embedding(&e.goal_name);
+                let goal_of = |_: &NavWorld, e: &NavEpisode| GoalPolicy::Model(p).goal_input(&e.goal_name);
                 let mut res = self.run_nav(&name, &GoalPolicy::Model(p), &goal_of, if last { self.job.renders } else { 0 })?;
                 let off = self.score_offline(offline::Method::Policy(GoalPolicy::Model(p)))?;
                 // each episode names its row, so checkpoints of several runs that share a stem stay apart

@@ -15,7 +15,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::policy::{GoalPolicy, long_term_goal};
+use super::policy::{GoalInput, GoalPolicy, long_term_goal};
 use super::stats::{self, Design, Interval, Ratio};
 use crate::mapping::{CategoricalMap, FrameCounts, MapConfig, MapFrame};
 use crate::plan::{ExploreConfig, Explorer, Step};
@@ -320,7 +320,7 @@ pub struct NavResult {
 ///
 /// # Errors
 /// When the policy's prediction cannot be ranked (NaN; [`long_term_goal`]).
-pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, keep: bool) -> crate::Result<NavResult> {
+pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &GoalInput, cfg: &NavConfig, seed: u64, keep: bool) -> crate::Result<NavResult> {
     run_episode_with(world, ep, policy, goal, cfg, seed, Recording { keep, every: 0, on_frame: &mut |_| {} })
 }
 
@@ -343,7 +343,7 @@ pub fn episode_explorer_seed(seed: u64, ep: &NavEpisode) -> u64 {
 /// [`run_episode`], calling `rec.on_frame` with the episode so far (map, trajectory, actions,
 /// probabilities, goals: as with `keep`) every `rec.every` steps — what `ovexp-eval episode`
 /// renders step by step.
-pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &[f32], cfg: &NavConfig, seed: u64, rec: Recording) -> crate::Result<NavResult> {
+pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &GoalInput, cfg: &NavConfig, seed: u64, rec: Recording) -> crate::Result<NavResult> {
     let computed;
     let dist: &[f32] = match world.to_success.get(&ep.goal) {
         Some(d) => d,
@@ -442,7 +442,7 @@ impl<'w> EpisodeRun<'w> {
     /// The next action (`None` when the agent left its map): once the goal is detected, walk
     /// to a place near it and stop there; otherwise explore with `policy`'s long-term goals.
     /// An error when the policy's prediction cannot be ranked ([`long_term_goal`]).
-    fn decide(&mut self, policy: &GoalPolicy, goal: &[f32], keep: bool) -> crate::Result<Option<(Action, Step)>> {
+    fn decide(&mut self, policy: &GoalPolicy, goal: &GoalInput, keep: bool) -> crate::Result<Option<(Action, Step)>> {
         let Some(mut plan) = self.explorer.begin(&self.map, self.pose) else {
             return Ok(None);
         };

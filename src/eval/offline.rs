@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::nav::{GoalClass, NavConfig, goal_cells};
-use super::policy::{GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
+use super::policy::{GoalInput, GoalPolicy, coarse_probabilities, crop_window, long_term_goal};
 use super::prior::CooccurrencePrior;
 use super::rooms::{DoorStats, House, RoomKnowledge, goal_input};
 use super::stats::{self, Design, Interval, Ratio};
@@ -293,15 +293,11 @@ pub fn evaluate(ds: &Dataset, cases: &[OfflineCase], truth: &Truth, method: &Met
                 let Some(house) = houses.get(scene) else {
                     return Err(crate::Error::Config(format!("the room oracle has no room types for scene {scene}: it needs procedural houses (their <id>.layout.json)")));
                 };
-                let goal = goal_input(prior, doors, &case.goal_name, house, *knowledge)?;
+                let goal = GoalInput::Rooms(goal_input(prior, doors, &case.goal_name, house, *knowledge)?);
                 long_term_goal(&GoalPolicy::Rooms(*knowledge), input, &grid, agent, &goal, lambda, &mut rng)?
             }
             Method::Policy(policy) => {
-                let goal = match policy {
-                    GoalPolicy::Model(p) => p.goal_embedding(&case.goal_name)?,
-                    GoalPolicy::Prior(p) => p.goal_weights(&case.goal_name)?,
-                    _ => Vec::new(),
-                };
+                let goal = policy.goal_input(&case.goal_name)?;
                 long_term_goal(policy, input, &grid, agent, &goal, lambda, &mut rng)?
             }
         };

@@ -245,6 +245,35 @@ pub enum GoalPolicy<'a> {
     Rooms(RoomKnowledge),
 }
 
+/// What a policy is told about an episode's goal. Which variant a policy reads is fixed by the
+/// policy ([`GoalPolicy::probabilities`] refuses a mismatch), so a goal embedding can never be
+/// read as category weights or as cell positions.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalInput {
+    /// Nothing: frontier exploration and random goals do not look at the goal.
+    None,
+    /// A checkpoint's goal embedding ([`Predictor::goal_embedding`]; text, a file or free text).
+    Embedding(Vec<f32>),
+    /// The co-occurrence prior's weight of every category ([`CooccurrencePrior::goal_weights`]).
+    CategoryWeights(Vec<f32>),
+    /// The ground-truth oracle's world positions of the goal's true cells, `[x0, z0, x1, z1, …]`.
+    TrueCells(Vec<f32>),
+    /// A room oracle's input ([`super::rooms::goal_input`]).
+    Rooms(Vec<f32>),
+}
+
+impl GoalInput {
+    fn kind(&self) -> &'static str {
+        match self {
+            GoalInput::None => "no goal input",
+            GoalInput::Embedding(_) => "a goal embedding",
+            GoalInput::CategoryWeights(_) => "category weights",
+            GoalInput::TrueCells(_) => "the goal's true cells",
+            GoalInput::Rooms(_) => "a room oracle's input",
+        }
+    }
+}
+
 /// The probability the [`GoalPolicy::Oracle`] gives cells without the goal.
 pub const ORACLE_FLOOR: f32 = 1e-4;
 
@@ -260,16 +289,34 @@ impl GoalPolicy<'_> {
         }
     }
 
+    /// The goal input this policy needs for goal `name`, where it needs no more than the name
+    /// (a checkpoint: its embedding; the prior: its weights; FBE and random: none). The oracles'
+    /// inputs come from the scene: [`GoalInput::TrueCells`], [`GoalInput::Rooms`].
+    pub fn goal_input(&self, name: &str) -> Result<GoalInput> {
+        Ok(match self {
+            GoalPolicy::Model(p) => GoalInput::Embedding(p.goal_embedding(name)?),
+            GoalPolicy::Prior(p) => GoalInput::CategoryWeights(p.goal_weights(name)?),
+            GoalPolicy::Frontier | GoalPolicy::Random => GoalInput::None,
+            GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
+                return Err(Error::Runtime(format!("policy {} takes its goal input from the scene, not from the goal name {name:?}", self.name())));
+            }
+        })
+    }
+
     /// Goal probabilities over the whole map for the policies that predict them (a checkpoint
-    /// sees the crop around map cell `center`; the prior's `goal` is its goal weights).
-    pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Option<Vec<f32>> {
-        match self {
-            GoalPolicy::Model(p) => Some(p.probabilities(map, center, goal)),
-            GoalPolicy::Prior(prior) => Some(prior.probabilities(map, goal, CELLS)),
-            GoalPolicy::Oracle => Some(oracle_probabilities(map, goal)),
-            GoalPolicy::Rooms(k) => Some(super::rooms::probabilities(map, goal, *k)),
-            GoalPolicy::Frontier | GoalPolicy::Random => None,
-        }
+    /// sees the crop around map cell `center`), `None` for FBE and random goals.
+    ///
+    /// # Errors
+    /// [`Error::Runtime`] when `goal` is not the input this policy reads.
+    pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &GoalInput) -> Result<Option<Vec<f32>>> {
+        Ok(match (self, goal) {
+            (GoalPolicy::Model(p), GoalInput::Embedding(e)) => Some(p.probabilities(map, center, e)),
+            (GoalPolicy::Prior(prior), GoalInput::CategoryWeights(w)) => Some(prior.probabilities(map, w, CELLS)),
+            (GoalPolicy::Oracle, GoalInput::TrueCells(points)) => Some(oracle_probabilities(map, points)),
+            (GoalPolicy::Rooms(k), GoalInput::Rooms(input)) => Some(super::rooms::probabilities(map, input, *k)),
+            (GoalPolicy::Frontier | GoalPolicy::Random, GoalInput::None) => None,
+            (policy, input) => return Err(Error::Runtime(format!("policy {} was given {}, which it does not read", policy.name(), input.kind()))),
+        })
     }
 }
 
@@ -309,14 +356,15 @@ pub fn long_term_goal(
     map: &CategoricalMap,
     grid: &PlanGrid,
     agent: usize,
-    goal: &[f32],
+    goal: &GoalInput,
     lambda: f32,
     rng: &mut ChaCha8Rng,
 ) -> Result<(Option<usize>, Option<Vec<f32>>)> {
     let side = grid.side;
+    let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal)?;
     Ok(match policy {
         GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
-            let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal).expect("a predicting policy");
+            let prob = prob.expect("a predicting policy has probabilities");
             if let Some(i) = prob.iter().position(|p| p.is_nan()) {
                 let what = match policy {
                     GoalPolicy::Model(p) => format!("checkpoint {}", p.path.display()),
@@ -349,6 +397,19 @@ mod tests {
     /// cells it was read from: each window cell gets exactly one value per view (none outside),
     /// and a random obstacle pattern comes back the same as through the plain view — at 5 cm
     /// (every cell read) and at 10 cm (2 × 2 blocks, averaged by the bilinear read).
+    #[test]
+    fn a_policy_refuses_a_goal_input_it_does_not_read() {
+        let map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: 48, cell: 0.05 }, 4);
+        let err = GoalPolicy::Oracle.probabilities(&map, 0, &GoalInput::Embedding(vec![0.0; 8])).unwrap_err().to_string();
+        assert!(err.contains("ground_truth") && err.contains("goal embedding"), "{err}");
+        assert!(GoalPolicy::Frontier.probabilities(&map, 0, &GoalInput::TrueCells(vec![0.0, 0.0])).is_err());
+        assert_eq!(GoalPolicy::Frontier.probabilities(&map, 0, &GoalInput::None).unwrap(), None);
+        let oracle = GoalPolicy::Oracle.probabilities(&map, 0, &GoalInput::TrueCells(vec![0.01, 0.01])).unwrap().expect("the oracle predicts");
+        assert_eq!(oracle.iter().filter(|&&p| p == 1.0).count(), 1);
+        assert_eq!(GoalPolicy::Random.goal_input("chair").unwrap(), GoalInput::None);
+        assert!(GoalPolicy::Oracle.goal_input("chair").is_err(), "the oracle's input comes from the scene");
+    }
+
     #[test]
     fn every_view_scatters_back_onto_the_cells_it_read() {
         let size = 64;

@@ -218,7 +218,7 @@ mod tests {
     /// more often than on a flat prediction (FBE) or a random unexplored cell.
     #[test]
     fn the_prior_beats_fbe_and_random_when_the_goal_sits_next_to_its_cue() {
-        use crate::eval::policy::{GoalPolicy, long_term_goal};
+        use crate::eval::policy::{GoalInput, GoalPolicy, long_term_goal};
         use crate::plan::PlanGrid;
         use rand::{RngExt, SeedableRng};
         let p = prior();
@@ -256,7 +256,7 @@ mod tests {
             let agent = grid.of((m / 2) * m + m / 2, m);
             grid.free(agent);
             for (i, policy) in [GoalPolicy::Prior(&p), GoalPolicy::Frontier, GoalPolicy::Random].iter().enumerate() {
-                let goal = if i == 0 { w.clone() } else { Vec::new() };
+                let goal = if i == 0 { GoalInput::CategoryWeights(w.clone()) } else { GoalInput::None };
                 let (g, _) = long_term_goal(policy, &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng).unwrap();
                 let g = grid.center(g.expect("a frontier is reachable"), m);
                 let d2 = ((g / m) as f32 - (toilet / m) as f32).powi(2) + ((g % m) as f32 - (toilet % m) as f32).powi(2);
@@ -272,7 +272,7 @@ mod tests {
     /// coarse map would drop the NaN silently, and a NaN first candidate used to win for good.
     #[test]
     fn a_nan_prediction_is_an_error_naming_the_policy() {
-        use crate::eval::policy::{GoalPolicy, long_term_goal};
+        use crate::eval::policy::{GoalInput, GoalPolicy, long_term_goal};
         use crate::plan::PlanGrid;
         use rand::SeedableRng;
         let mut p = prior();
@@ -286,7 +286,7 @@ mod tests {
         let agent = grid.of(48 * m + 48, m);
         grid.free(agent);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let goal = p.goal_weights("toilet").unwrap();
+        let goal = GoalInput::CategoryWeights(p.goal_weights("toilet").unwrap());
         let err = long_term_goal(&GoalPolicy::Prior(&p), &map, &grid, agent, &goal, crate::plan::LAMBDA, &mut rng).unwrap_err().to_string();
         assert!(err.contains("cooccurrence") && err.contains("NaN"), "{err}");
         // the same map without the NaN gives a goal

@@ -2,7 +2,7 @@
 //! baseline walk the same path from the same start, and it covers procedural houses.
 
 use ovexp::eval::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode};
-use ovexp::eval::policy::GoalPolicy;
+use ovexp::eval::policy::{GoalInput, GoalPolicy};
 use ovexp::factory::{EpisodeWorld, GenerateConfig, run_episode as factory_episode};
 use ovexp::scene::{self, LoadOptions, Scene, SceneSource};
 use ovexp::sim::NavGrid;
@@ -45,7 +45,7 @@ fn the_factory_explorer_and_the_fbe_baseline_take_the_same_path_while_no_goal_is
             shortest: 1.0,
         };
         let seed = out.entry.seed ^ ovexp::io::hash64(format!("{id}/{episode}").as_bytes());
-        let fbe = run_episode(&w, &ep, &GoalPolicy::Frontier, &[], &ncfg, seed, true).unwrap();
+        let fbe = run_episode(&w, &ep, &GoalPolicy::Frontier, &GoalInput::None, &ncfg, seed, true).unwrap();
         assert_eq!(fbe.trajectory.len(), factory_path.len());
         let moved = fbe.trajectory.windows(2).filter(|p| p[0] != p[1]).count();
         assert!(moved > 20, "the agent explores ({moved} moves)");

@@ -3,7 +3,7 @@
 //! results independent of the thread count.
 
 use ovexp::eval::nav::{GoalClass, NavConfig, NavEpisode, NavWorld, run_episode, spl};
-use ovexp::eval::policy::GoalPolicy;
+use ovexp::eval::policy::{GoalInput, GoalPolicy};
 use ovexp::scene::{self, LoadOptions, SceneSource};
 use ovexp::sim::Pose;
 use ovexp::vocab::Vocabulary;
@@ -32,7 +32,7 @@ fn frontier_agent_finds_chairs_and_stops_within_success_distance() {
     let mut w = NavWorld::new("h0", &sc, vocab.len(), &cfg);
     let eps = chair_episodes(&mut w, 6, &cfg);
     assert_eq!(eps.len(), 6);
-    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, false).unwrap()).collect();
+    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &GoalInput::None, &cfg, 0, false).unwrap()).collect();
     for (e, r) in eps.iter().zip(&results) {
         eprintln!(
             "shortest {:.2} → success {} stop {} steps {} path {:.2} dtg {:.2} spl {:.2}",
@@ -74,7 +74,7 @@ fn goal_in_view_from_the_start_is_reached_in_a_few_steps() {
     }
     let (pose, shortest) = start.expect("a start with a chair in view");
     let e = NavEpisode { scene: "h0".into(), id: 0, start: pose, goal: chair, goal_name: "chair".into(), split: "seen".into(), shortest };
-    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false).unwrap();
+    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &GoalInput::None, &cfg, 0, false).unwrap();
     assert!(r.success, "{r:?}");
     assert!(r.steps <= 15, "took {} steps for a chair ~2 m ahead", r.steps);
 }
@@ -108,7 +108,7 @@ fn absent_and_unreachable_goals_give_no_episodes_and_failed_runs_not_panics() {
         split: "seen".into(),
         shortest: f32::INFINITY,
     };
-    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false).unwrap();
+    let r = run_episode(&w, &e, &GoalPolicy::Frontier, &GoalInput::None, &cfg, 0, false).unwrap();
     assert!(!r.success && r.spl == 0.0 && r.steps <= 60);
     serde_json::to_string(&r).expect("an unreachable episode still serialises");
 }
@@ -122,7 +122,7 @@ fn episode_results_do_not_depend_on_the_thread_count() {
     let eps = chair_episodes(&mut w, 4, &cfg);
     let run = |threads: usize| -> Vec<String> {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| eps.par_iter().map(|e| serde_json::to_string(&run_episode(&w, e, &GoalPolicy::Random, &[], &cfg, 3, false).unwrap()).unwrap()).collect())
+        pool.install(|| eps.par_iter().map(|e| serde_json::to_string(&run_episode(&w, e, &GoalPolicy::Random, &GoalInput::None, &cfg, 3, false).unwrap()).unwrap()).collect())
     };
     assert_eq!(run(1), run(3));
 }
@@ -145,7 +145,7 @@ fn unseen_goals_are_found_with_the_detector_though_no_map_channel_labels_them() 
     // FBE finds about a third of unseen goals within 500 steps on held-out houses: 8 episodes.
     let eps = w.episodes(&unseen, 8, 2, &cfg);
     assert_eq!(eps.len(), 8);
-    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &[], &cfg, 0, true).unwrap()).collect();
+    let results: Vec<_> = eps.iter().map(|e| run_episode(&w, e, &GoalPolicy::Frontier, &GoalInput::None, &cfg, 0, true).unwrap()).collect();
     for r in &results {
         let m = r.map.as_ref().unwrap();
         assert!(m.semantic.keys().all(|&(_, k)| (k as usize) < vocab.len()), "maps hold training categories only");
@@ -170,8 +170,8 @@ fn ground_truth_oracle_finds_hidden_goals_on_shorter_paths_than_frontier_explora
         let goals: Vec<(GoalClass, String, String)> =
             ["bed", "toilet"].iter().map(|g| (GoalClass::Category(vocab.category_index(g).unwrap()), g.to_string(), "seen".to_string())).collect();
         for e in w.episodes(&goals, 4, 2, &cfg) {
-            let o = run_episode(&w, &e, &GoalPolicy::Oracle, &w.oracle_goal(e.goal), &cfg, 0, false).unwrap();
-            let f = run_episode(&w, &e, &GoalPolicy::Frontier, &[], &cfg, 0, false).unwrap();
+            let o = run_episode(&w, &e, &GoalPolicy::Oracle, &GoalInput::TrueCells(w.oracle_goal(e.goal)), &cfg, 0, false).unwrap();
+            let f = run_episode(&w, &e, &GoalPolicy::Frontier, &GoalInput::None, &cfg, 0, false).unwrap();
             eprintln!("house {index} {} shortest {:.1}: oracle spl {:.2} ({} steps), fbe spl {:.2} ({} steps)", e.goal_name, e.shortest, o.spl, o.steps, f.spl, f.steps);
             (oracle_spl, fbe_spl, n) = (oracle_spl + o.spl, fbe_spl + f.spl, n + 1);
         }
