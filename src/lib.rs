@@ -4,7 +4,9 @@
 //! Object-Oriented Navigation"): a goal predictor that reads a top-down semantic map and a goal
 //! embedding and predicts where the goal object probably is.
 //!
-//! The crate is organised as one module per pipeline stage, each with a small public API:
+//! The crate is organised as one module per pipeline stage, each with a small public API. A stage
+//! uses only the stages before it (scene → sim → mapping → plan → store → embed → model → train →
+//! eval, the shared utilities below them all; `tests/it/layering.rs` checks it):
 //!
 //! | module | owns |
 //! |---|---|
@@ -20,10 +22,10 @@
 //! | [`model`] | the goal predictor in burn (PyTorch names), safetensors checkpoints |
 //! | [`train`] | `ovexp-train fit`: samples, augmentation, BCE + AdamW + cosine schedule |
 //! | [`metrics`] | average precision and the seeded cluster-bootstrap intervals, shared by train and eval |
-//! | [`eval`] | `ovexp-eval`: offline goal ranking and closed-loop ObjectNav against FBE, with intervals |
+//! | [`eval`] | `ovexp-eval`: offline goal ranking and closed-loop ObjectNav against FBE, with intervals; studies of methods and settings |
 //! | [`inspect`] | scene summaries and top-down renders (`ovexp-data inspect`) |
 //! | [`render`] | small raster helpers shared by every PNG the toolkit writes |
-//! | [`io`] | atomic file writes (temporary file + fsync + rename) |
+//! | [`io`] | atomic file writes (temporary file + fsync + rename), seeds, progress bars |
 //! | [`cli`] | what the three binaries share: `--threads`, `--vocab`, value enums, the exit-code table |
 //!
 //! Axis convention (fixed once, used everywhere): every coordinate handed out by this crate is in

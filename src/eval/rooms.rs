@@ -15,8 +15,9 @@
 //!   mean over its entered neighbours); every other cell gets `Entered`'s fallback. Against
 //!   `Entered` it measures what reasoning one door beyond the frontier can give.
 //!
-//! Scored offline like any method (`ovexp-eval checkpoints --room-oracle`), they say whether a
-//! predictor that inferred the rooms could reach a hit rate, before a model is trained for it.
+//! Scored offline like any method (`ovexp-eval study` with the `room_oracle_*` methods, e.g.
+//! `docs/studies/room-oracle.toml`), they say whether a predictor that inferred the rooms could
+//! reach a hit rate, before a model is trained for it.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 
