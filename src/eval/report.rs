@@ -357,43 +357,6 @@ mod tests {
         assert!(dark > 200, "the legend has text ({dark} dark pixels)");
     }
 
-    /// `report::table` as it was before the compact table (commit a15d103), verbatim: `--wide`
-    /// must print exactly this.
-    fn old_table(rows: &[Row]) -> String {
-        let head = ["method", "split", "eps", "Success", "SPL", "ΔSPL vs fbe", "SPL/fbe", "cases", "hit", "Δhit vs fbe", "hit, not in view", "AP", "AP0", "×AP0"];
-        let mut lines = vec![head.map(String::from).to_vec()];
-        for r in rows {
-            let n = r.nav.as_ref();
-            let o = r.offline.as_ref();
-            lines.push(vec![
-                r.method.clone(),
-                r.split.clone(),
-                n.map_or(0, |n| n.episodes).to_string(),
-                fmt_ci(n.map(|n| n.success_ci)),
-                fmt_ci(n.map(|n| n.spl_ci)),
-                fmt_diff(n.and_then(|n| n.vs_fbe.as_ref()).map(|d| d.spl_diff)),
-                n.and_then(|n| n.vs_fbe.as_ref()).map_or("–".into(), |d| d.spl_ratio.show(2)),
-                o.map_or(0, |o| o.cases).to_string(),
-                fmt_ci(o.map(|o| o.hit_rate_ci)),
-                fmt_diff(o.and_then(|o| o.hit_rate_vs_fbe)),
-                o.and_then(|o| o.hit_rate_not_in_view.map(|h| format!("{} ({})", h.show(), o.cases_not_in_view))).unwrap_or("–".into()),
-                fmt_ci(o.and_then(|o| o.average_precision_ci)),
-                fmt(o.and_then(|o| o.chance_ap)),
-                o.and_then(|o| o.ap_over_chance.as_ref()).map_or("–".into(), |v| v.show(1)),
-            ]);
-        }
-        let widths: Vec<usize> = (0..head.len()).map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0)).collect();
-        let mut s = String::new();
-        for l in &lines {
-            let cells: Vec<String> = l.iter().zip(&widths).enumerate().map(|(i, (v, &w))| if i < 2 { format!("{v:<w$}") } else { format!("{v:>w$}") }).collect();
-            s += cells.join("  ").trim_end();
-            s.push('\n');
-        }
-        s += "intervals: 95 % cluster bootstrap (scenes, then episodes within them, then offline cases within those); Δ: paired difference to fbe on the same episodes / cases; –: undefined (eval.json says why)\n";
-        s += "hit, not in view: over the cases (how many) whose goal is not on the input map yet, the only ones where the long-term goal matters in closed loop\n";
-        s
-    }
-
     /// Rows with every kind of cell: paired and unpaired, undefined and zero-denominator ratios,
     /// offline scores with and without AP, a not-in-view subset, a checkpoint epoch.
     fn full_rows(method_name_len: usize) -> Vec<Row> {
@@ -436,11 +399,15 @@ mod tests {
 
     #[test]
     fn the_wide_table_is_the_table_printed_before() {
-        for len in [3, 40] {
-            let rows = full_rows(len);
-            assert_eq!(table(&rows), old_table(&rows));
+        // tests/fixtures/wide-table.txt is what the table printed before the compact table
+        // (commit a15d103) for these rows; `--wide` must print exactly that
+        // (OVEXP_BLESS=1 rewrites it: only for a deliberate change of the wide table)
+        let got = format!("{}\n{}\n{}", table(&full_rows(3)), table(&full_rows(40)), table(&[]));
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/wide-table.txt");
+        if std::env::var_os("OVEXP_BLESS").is_some() {
+            std::fs::write(path, &got).unwrap();
         }
-        assert_eq!(table(&[]), old_table(&[]));
+        assert_eq!(got, std::fs::read_to_string(path).unwrap());
     }
 
     #[test]
