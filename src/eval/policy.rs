@@ -393,10 +393,6 @@ mod tests {
     use crate::mapping::MapFrame;
     use rand::SeedableRng;
 
-    /// Every test-time view of a window, read through its warp and scattered back, lands on the
-    /// cells it was read from: each window cell gets exactly one value per view (none outside),
-    /// and a random obstacle pattern comes back the same as through the plain view — at 5 cm
-    /// (every cell read) and at 10 cm (2 × 2 blocks, averaged by the bilinear read).
     #[test]
     fn a_policy_refuses_a_goal_input_it_does_not_read() {
         let map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: 48, cell: 0.05 }, 4);
@@ -410,6 +406,10 @@ mod tests {
         assert!(GoalPolicy::Oracle.goal_input("chair").is_err(), "the oracle's input comes from the scene");
     }
 
+    /// Every test-time view of a window, read through its warp and scattered back, lands on the
+    /// cells it was read from: each window cell gets exactly one value per view (none outside),
+    /// and a random obstacle pattern comes back the same as through the plain view — at 5 cm
+    /// (every cell read) and at 10 cm (2 × 2 blocks, averaged by the bilinear read).
     #[test]
     fn every_view_scatters_back_onto_the_cells_it_read() {
         let size = 64;

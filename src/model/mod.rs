@@ -70,7 +70,7 @@ pub struct ModelConfig {
     /// Goal-affinity channels R ([`GoalAffinity`]; ours, not the paper's): 0 (the default) is
     /// the paper's model, where the goal meets the map only through FiLM after the 16×16 patch
     /// embedding has pooled each patch. That path did not learn which visible cells are the goal
-    /// within a CPU budget (README "Does it learn?"); R > 0 scores every cell against the goal
+    /// within a CPU budget (docs/results/2026-12-16-version-1-goal-conditioning.md); R > 0 scores every cell against the goal
     /// before pooling and adds the patch-embedded scores to FiLM's output.
     pub affinity_channels: usize,
     /// Rank q of each affinity channel's learned bilinear form.

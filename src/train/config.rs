@@ -96,7 +96,7 @@ pub struct DataConfig {
     pub target_radius: f64,
     /// Target value (0 = off, ours) given to the unexplored floor of the rooms that hold the
     /// goal's target cells, which keep their own values where higher: the target becomes the
-    /// goal's room, what pays in closed loop (README, "Room oracles"). The rooms come from the
+    /// goal's room, what pays in closed loop (docs/results/2026-12-17-room-oracles.md). The rooms come from the
     /// scenes' floor regions ([`crate::scene::RegionGrid`]), loaded when training starts.
     pub target_room: f64,
     pub augment: AugmentConfig,

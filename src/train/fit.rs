@@ -196,7 +196,7 @@ impl Learner {
         let lr = learning_rate(&cfg.optim, step, inputs.total);
         let (lv, grads) = loss_and_grads(inputs, &current, b, (x, y, g), self.kernel.as_mut(), step, lr)?;
         if !lv.is_finite() {
-            return Err(Error::Config(format!(
+            return Err(Error::Runtime(format!(
                 "loss became {lv} at step {step}; stopping. The last good checkpoint is {} (lower optim.lr or set optim.grad_clip)",
                 inputs.job.out.join("last.safetensors").display()
             )));
@@ -407,7 +407,7 @@ impl<'j> FitRun<'j> {
             // before this epoch's checkpoints and metrics are written.
             producer.join().map_err(|panic| {
                 let why = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_else(|| "unknown panic".into());
-                Error::Config(format!("the data loader thread panicked in epoch {epoch} ({why}); no checkpoint was written for this epoch — report it with the dataset and config"))
+                Error::Runtime(format!("the data loader thread panicked in epoch {epoch} ({why}); no checkpoint was written for this epoch — report it with the dataset and config"))
             })?;
             Ok(())
         })?;
@@ -507,7 +507,7 @@ fn loss_and_grads(
         _ => {
             let (l, r) = model.forward_sparse_heads(x, &b.sparse, g, inputs.class_tensor.clone());
             let (loss, reported) = objective(l, r, y, b.room_targets(cfg.model.crop, cfg.model.up_strides[1], &inputs.device), pos_weight, cfg.optim.room_loss);
-            let lv = reported.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64;
+            let lv = reported.into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading a tensor back: {e:?}")))?[0] as f64;
             (lv, GradientsParams::from_grads(loss.backward(), model))
         }
     })

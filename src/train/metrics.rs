@@ -158,7 +158,7 @@ pub(super) fn evaluate(
             _ => m.forward_sparse_heads(x, &b.sparse, g, table_t.clone()),
         };
         if let (Some(r), false) = (rooms, b.rooms.is_empty()) {
-            let best: Vec<i64> = r.argmax(1).into_data().convert::<i64>().try_to_vec::<i64>().map_err(|e| Error::Config(format!("{e:?}")))?;
+            let best: Vec<i64> = r.argmax(1).into_data().convert::<i64>().try_to_vec::<i64>().map_err(|e| Error::Runtime(format!("reading a tensor back: {e:?}")))?;
             let k = cfg.model.up_strides[1];
             let (labels, seen) = (block_centres(&b.rooms, b.n, c, k), block_centres(&explored, b.n, c, k));
             for (i, (&l, &p)) in labels.iter().zip(&best).enumerate() {
@@ -169,11 +169,11 @@ pub(super) fn evaluate(
                 }
             }
         }
-        let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?;
+        let lv: Vec<f32> = logits.clone().into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading a tensor back: {e:?}")))?;
         let (a, ch, k) = batch_ap(&lv, &target, &explored, b.n, cfg.data.target.is_visible());
         (ap, chance, scored) = (ap + a, chance + ch, scored + k);
         let l = bce_with_logits(logits, y, cfg.optim.pos_weight);
-        total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Config(format!("{e:?}")))?[0] as f64 * b.n as f64;
+        total += l.into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading a tensor back: {e:?}")))?[0] as f64 * b.n as f64;
         n += b.n;
     }
     let mean = |v: f64| (scored > 0).then(|| v / scored as f64);
