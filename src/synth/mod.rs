@@ -453,6 +453,34 @@ pub fn run(cfg: &SynthConfig, vocab: &Vocabulary) -> Result<SynthSummary> {
 
 #[cfg(test)]
 mod tests {
+    /// The bytes of every file of a small house set, hashed: a refactor of the generator (the
+    /// floor plan's steps, the room types) must leave every house as it was. A deliberate change
+    /// of the houses bumps [`GENERATOR_VERSION`] and this hash together.
+    #[test]
+    fn a_house_set_is_byte_for_byte_what_the_generator_made_before() {
+        let dir = tempfile::tempdir().unwrap();
+        run(&SynthConfig { count: 6, seed: 3, out: dir.path().to_path_buf() }, Vocabulary::embedded()).unwrap();
+        let mut files = Vec::new();
+        let mut stack = vec![dir.path().to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    files.push(p);
+                }
+            }
+        }
+        files.sort();
+        let mut all = Vec::new();
+        for f in &files {
+            all.extend_from_slice(f.strip_prefix(dir.path()).unwrap().to_string_lossy().as_bytes());
+            all.extend_from_slice(&std::fs::read(f).unwrap());
+        }
+        assert_eq!((files.len(), format!("{:016x}", crate::io::hash64(&all))), (18, "55794f9e4fb6c197".to_string()), "generator version {GENERATOR_VERSION}");
+    }
+
     use super::*;
 
     #[test]
