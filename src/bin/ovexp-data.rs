@@ -59,51 +59,55 @@ enum Command {
     Render {
         dir: PathBuf,
         /// Global sample index (input snapshots in manifest order).
-        #[arg(long, conflicts_with = "episode")]
+        #[arg(long, value_name = "I", conflicts_with = "episode", help_heading = cli::INPUT)]
         sample: Option<usize>,
-        /// Episode index: all its snapshots side by side, plus the ground truth.
-        #[arg(long)]
+        /// Episode index: all its snapshots side by side, plus the ground truth, cropped to the house.
+        #[arg(long, value_name = "E", help_heading = cli::INPUT)]
         episode: Option<usize>,
-        #[arg(long)]
+        /// The PNG to write.
+        #[arg(long, value_name = "FILE", help_heading = cli::OUTPUT)]
         png: PathBuf,
     },
     /// Join part folders made with --shard K/N into one dataset.
     Merge {
-        #[arg(long)]
+        /// The merged dataset folder (written only once every part checks out).
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
         out: PathBuf,
         parts: Vec<PathBuf>,
     },
     /// Embed category names with a text encoder into an embedding table (safetensors).
     Embed {
-        #[arg(long, value_enum)]
+        #[arg(long, value_enum, help_heading = cli::METHOD)]
         encoder: Encoder,
         /// Weights folder: model.safetensors + config.json + tokenizer (vocab.txt / tokenizer.json /
         /// bpe_simple_vocab_16e6.txt.gz).
-        #[arg(long)]
+        #[arg(long, value_name = "DIR", help_heading = cli::METHOD)]
         weights: PathBuf,
         /// Text file with one name per line (`#` comments allowed).
-        #[arg(long, conflicts_with = "vocab")]
+        #[arg(long, value_name = "FILE", conflicts_with = "vocab", help_heading = cli::INPUT)]
         names: Option<PathBuf>,
         /// A vocabulary: `hm3dsem-ovexp92` (embedded) or a vocabulary JSON path; embeds every
-        /// category, `other`, every goal-split name and the ObjectNav goals' raw names.
-        #[arg(long)]
+        /// category, `other`, every goal-split name and the ObjectNav goals' raw names. (Unlike the
+        /// other subcommands' `--vocab FILE`, a name is accepted here: the names are the input.)
+        #[arg(long, value_name = "NAME|FILE", help_heading = cli::INPUT)]
         vocab: Option<String>,
         /// Prompt template; `{}` is replaced by the name (`_` read as a space).
-        #[arg(long, default_value = "{}")]
+        #[arg(long, default_value = "{}", help_heading = cli::METHOD)]
         prompt: String,
-        #[arg(long)]
+        /// The embedding table to write (safetensors).
+        #[arg(long, value_name = "FILE", help_heading = cli::OUTPUT)]
         out: PathBuf,
     },
     /// Generate procedural HM3DSem-style houses in HM3DSem format.
     Synth {
         /// Number of houses.
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, help_heading = cli::SIZE)]
         count: usize,
         /// Seed; the same seed gives byte-identical files.
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, help_heading = cli::SIZE)]
         seed: u64,
         /// Output dataset root (houses go to <out>/{train,val}/NNNNN-<id>/).
-        #[arg(long, value_name = "DIR")]
+        #[arg(long, value_name = "DIR", help_heading = cli::OUTPUT)]
         out: PathBuf,
         #[command(flatten)]
         common: Common,
@@ -113,13 +117,13 @@ enum Command {
         /// A scene folder, a .semantic.glb file, or a dataset root with train/val/minival folders.
         path: PathBuf,
         /// Also write a top-down render with a legend (one file per scene: <stem>-<id>.png if several).
-        #[arg(long)]
+        #[arg(long, value_name = "FILE", help_heading = cli::OUTPUT)]
         png: Option<PathBuf>,
         /// Print JSON lines instead of text.
-        #[arg(long)]
+        #[arg(long, help_heading = cli::OUTPUT)]
         json: bool,
         /// Voxel edge in metres.
-        #[arg(long, default_value_t = 0.05)]
+        #[arg(long, value_name = "M", default_value_t = 0.05, help_heading = cli::SIZE)]
         voxel_size: f32,
         #[command(flatten)]
         common: Common,
