@@ -282,7 +282,7 @@ fn open_checkpoints(job: &EvalJob) -> Result<(Vec<PathBuf>, Predictor, Dataset, 
 }
 
 /// The generation config the dataset's maps were made with (its manifest's `config`).
-pub fn generation_config(ds: &Dataset) -> Result<crate::factory::GenerateConfig> {
+pub fn generation_config(ds: &Dataset) -> Result<crate::store::GenerateConfig> {
     serde_json::from_value(ds.manifest.config.clone())
         .map_err(|e| Error::format(ds.root.join("manifest.json"), format!("`config` is not a generation config this build reads ({e}); regenerate the dataset with this version")))
 }
@@ -290,7 +290,7 @@ pub fn generation_config(ds: &Dataset) -> Result<crate::factory::GenerateConfig>
 /// The closed-loop settings for maps made with `generation`: its agent, camera, map and explorer
 /// (the maps the agent builds are then the maps the checkpoints trained on), with the evaluation's
 /// own settings from `eval` (steps, success rule, λ, the long-term goal interval).
-pub fn nav_for_dataset(eval: &NavConfig, generation: &crate::factory::GenerateConfig) -> NavConfig {
+pub fn nav_for_dataset(eval: &NavConfig, generation: &crate::store::GenerateConfig) -> NavConfig {
     let explore = crate::plan::ExploreConfig { goal_every: eval.explore.goal_every, ..generation.explore };
     NavConfig { agent: generation.agent, camera: generation.camera, map: generation.map, explore, ..eval.clone() }
 }
@@ -298,7 +298,7 @@ pub fn nav_for_dataset(eval: &NavConfig, generation: &crate::factory::GenerateCo
 /// Checks that every checkpoint can run on maps made with `generation` (dataset `manifest`): its
 /// window fits the map, and it trained on maps of the same cell size. Other differences of the
 /// map-making settings (camera, agent, mapping thresholds) are returned as warnings.
-fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], generation: &crate::factory::GenerateConfig, manifest: &Path) -> Result<Vec<String>> {
+fn check_geometry(checkpoints: &[PathBuf], infos: &[policy::CheckpointInfo], generation: &crate::store::GenerateConfig, manifest: &Path) -> Result<Vec<String>> {
     let mut warnings = Vec::new();
     let map = &generation.map;
     for (path, info) in checkpoints.iter().zip(infos) {

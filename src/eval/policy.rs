@@ -109,7 +109,7 @@ pub struct CheckpointInfo {
     pub train_scenes: Option<Vec<String>>,
     /// The generation config of the maps it trained on (`data_generation`; `None` in older
     /// runs).
-    pub data_generation: Option<crate::factory::GenerateConfig>,
+    pub data_generation: Option<crate::store::GenerateConfig>,
 }
 
 /// [`CheckpointInfo`] of checkpoint `path`, without loading the model.

@@ -93,7 +93,7 @@ pub struct Manifest {
     pub format_version: u32,
     /// `ovexp <version>`.
     pub generator: String,
-    /// The full generation config (see `factory::GenerateConfig`), as JSON.
+    /// The full generation config ([`super::GenerateConfig`]), as JSON.
     pub config: serde_json::Value,
     pub vocab: VocabInfo,
     /// `K/N` when this folder holds one part of a split job (`--shard K/N`).

@@ -7,11 +7,13 @@
 //! A dataset folder holds `manifest.json` (see [`Manifest`]) and `shards/<scene>.shard`: the
 //! concatenated records of one scene, located by offset and length, each with a CRC32.
 
+mod config;
 pub mod dataset;
 
 use crate::mapping::{CategoricalMap, MapFrame};
 use crate::sim::Pose;
 
+pub use config::GenerateConfig;
 pub use dataset::*;
 
 /// Record magic and version.

@@ -135,14 +135,19 @@ fn no_stage_imports_a_stage_above_it() {
     assert!(bad.is_empty(), "imports against the pipeline order:\n{}", bad.join("\n"));
 }
 
+/// Training never uses evaluation, and neither reaches into the map factory: what they read of
+/// a dataset (its generation config) lives in `store`.
 #[test]
-fn train_does_not_use_eval() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/train");
-    let mut files = Vec::new();
-    rust_files(&src, &mut files);
-    for f in files {
-        let code = code_outside_tests(&std::fs::read_to_string(&f).unwrap());
-        assert!(!imported_modules(&code).contains("eval"), "{} uses crate::eval", f.display());
+fn train_does_not_use_eval_and_neither_uses_the_factory() {
+    for (stage, banned) in [("train", &["eval", "factory"][..]), ("eval", &["factory"][..])] {
+        let mut files = Vec::new();
+        rust_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src").join(stage), &mut files);
+        for f in files {
+            let code = code_outside_tests(&std::fs::read_to_string(&f).unwrap());
+            for b in banned {
+                assert!(!imported_modules(&code).contains(*b), "{} uses crate::{b}", f.display());
+            }
+        }
     }
 }
 
