@@ -147,6 +147,13 @@ impl Device {
     }
 }
 
+/// Parses a binary's command line, with [`EXIT_CODES`] after the help of every subcommand too
+/// (not only the top-level `--help`). A usage error exits with 2, as `Parser::parse` does.
+pub fn parse<T: clap::Parser>() -> T {
+    let matches = T::command().mut_subcommands(|c| c.after_help(EXIT_CODES)).get_matches();
+    T::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+}
+
 /// The exit code of a run ([`EXIT_CODES`]): 0, or 1 with the error (and its causes) printed as
 /// `BIN: error: …`. Usage errors never get here: clap exits with 2 while parsing.
 pub fn exit_code(bin: &str, outcome: anyhow::Result<()>) -> ExitCode {

@@ -132,7 +132,7 @@ enum Command {
 
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
-    cli::exit_code("ovexp-data", run(Cli::parse()))
+    cli::exit_code("ovexp-data", run(cli::parse::<Cli>()))
 }
 
 fn parse_part(s: &str) -> Result<(usize, usize), String> {

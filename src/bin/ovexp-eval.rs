@@ -155,7 +155,7 @@ enum Command {
 
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
-    cli::exit_code("ovexp-eval", run(Cli::parse()))
+    cli::exit_code("ovexp-eval", run(cli::parse::<Cli>()))
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {

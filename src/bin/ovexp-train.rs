@@ -66,7 +66,7 @@ enum Command {
 
 fn main() -> ExitCode {
     ovexp::io::tune_allocator();
-    cli::exit_code("ovexp-train", run(Cli::parse()))
+    cli::exit_code("ovexp-train", run(cli::parse::<Cli>()))
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {

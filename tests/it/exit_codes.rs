@@ -109,13 +109,25 @@ fn checkpoints_takes_no_research_flags() {
     }
 }
 
-/// Every binary shows the one exit-code table after its `--help`.
+/// Every binary shows the one exit-code table after its `--help` and after each subcommand's.
 #[test]
 fn every_binary_shows_the_exit_code_table_in_its_help() {
-    for bin in [env!("CARGO_BIN_EXE_ovexp-data"), env!("CARGO_BIN_EXE_ovexp-train"), env!("CARGO_BIN_EXE_ovexp-eval")] {
-        let o = Command::new(bin).arg("--help").output().unwrap();
+    let (data, train, eval) = (env!("CARGO_BIN_EXE_ovexp-data"), env!("CARGO_BIN_EXE_ovexp-train"), env!("CARGO_BIN_EXE_ovexp-eval"));
+    let helps: [(&str, &[&str]); 9] = [
+        (data, &["--help"]),
+        (data, &["generate", "--help"]),
+        (data, &["render", "--help"]),
+        (train, &["--help"]),
+        (train, &["fit", "--help"]),
+        (train, &["export", "--help"]),
+        (eval, &["--help"]),
+        (eval, &["checkpoints", "--help"]),
+        (eval, &["study", "--help"]),
+    ];
+    for (bin, args) in helps {
+        let o = Command::new(bin).args(args).output().unwrap();
         assert_eq!(o.status.code(), Some(0));
         let help = String::from_utf8_lossy(&o.stdout);
-        assert!(help.contains(ovexp::cli::EXIT_CODES), "{bin}:\n{help}");
+        assert!(help.contains(ovexp::cli::EXIT_CODES), "{bin} {args:?}:\n{help}");
     }
 }
