@@ -184,7 +184,7 @@ impl<'a> NavWorld<'a> {
         self.goals.get(&k).map(|v| v.iter().map(|&c| self.ground_truth.frame.center(c)).collect()).unwrap_or_default()
     }
 
-    /// [`GoalPolicy::Oracle`](super::policy::GoalPolicy::Oracle)'s goal input for goal `k`: the
+    /// [`GoalPolicy::Oracle`]'s goal input for goal `k`: the
     /// world positions of its ground-truth cells, `[x0, z0, x1, z1, …]`.
     pub fn oracle_goal(&self, k: GoalClass) -> Vec<f32> {
         self.goal_points(k).into_iter().flat_map(|(x, z)| [x, z]).collect()
@@ -248,7 +248,7 @@ impl<'a> NavWorld<'a> {
         geodesic_distance(&self.nav.navigable, self.nav.width, self.nav.depth, &cells).iter().map(|v| v * self.nav.cell).collect()
     }
 
-    /// [`Self::success_field`], cached (fill it before running episodes in parallel).
+    /// `success_field`, cached (fill it before running episodes in parallel).
     pub fn distance_to_success(&mut self, k: GoalClass, cfg: &NavConfig) -> &[f32] {
         if !self.to_success.contains_key(&k) {
             let d = self.success_field(k, cfg);

@@ -185,7 +185,7 @@ fn target(ep: &Episode, input: &crate::mapping::CategoricalMap, goal: GoalClass)
 }
 
 /// Up to `limit` cases per goal split, seeded: samples of the dataset's `scene_split` scenes with
-/// a goal of each goal split whose target (see [`target`]) is not empty. The cases are spread
+/// a goal of each goal split whose target (see `target`) is not empty. The cases are spread
 /// over episodes: a pass takes one (shuffled) snapshot from each episode, in shuffled order, so
 /// a small `limit` still covers every scene rather than the first episode's snapshots.
 ///

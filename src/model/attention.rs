@@ -3,7 +3,7 @@
 //!
 //! At the paper's crop (720 → n = 2025 tokens) burn materialises eight 2025² attention maps
 //! per sample, several times over through autodiff (scores, softmax, dropout mask, their
-//! gradients): ~40 s of a 44 s CPU step. This kernel computes [`QB`] query rows at a time
+//! gradients): ~40 s of a 44 s CPU step. This kernel computes `QB` query rows at a time
 //! (their rows of scores stay in cache), keeps only each row's log-sum-exp for the backward pass,
 //! and recomputes probabilities there — the FlashAttention recurrence, specialised to the
 //! small head width of this model (d' / h = 8).

@@ -52,7 +52,7 @@ pub struct ModelConfig {
     pub activation: String,
     /// Input side (the training crop); the positional embedding has `(crop / P)²` rows.
     pub crop: usize,
-    /// Decoder widths: conv 3×3 (hidden → decoder_channels[0]), then up1 → decoder_channels[1].
+    /// Decoder widths: conv 3×3 (hidden → `decoder_channels[0]`), then up1 → `decoder_channels[1]`.
     pub decoder_channels: [usize; 2],
     /// Kernel = stride of the two transposed convolutions; their product must equal P.
     pub up_strides: [usize; 2],

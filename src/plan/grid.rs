@@ -52,7 +52,7 @@ impl PlanGrid {
     }
 
     /// [`Self::new`] with another clearance (map cells, see [`CLEARANCE`]) and given the bounding
-    /// box of the map's explored cells (map cells, inclusive; see [`explored_box`]), which a
+    /// box of the map's explored cells (map cells, inclusive; see `explored_box`), which a
     /// caller that follows one agent keeps up to date cheaply instead of scanning the whole map.
     pub fn with_known<'a>(map: &CategoricalMap, collisions: impl IntoIterator<Item = &'a usize>, clearance: usize, known: Option<[usize; 4]>) -> Self {
         let m = map.frame.size;

@@ -83,7 +83,7 @@ fn parse_mixes(text: &str) -> std::result::Result<Vec<(RoomMix, u32)>, String> {
 }
 
 /// Draws a house's room mix: an HM3DSem scene's, weighted by how many scenes share it, with at
-/// least one room of each of the [`REQUIRED_TYPES`]. With `rooms`, the mix whose total is closest
+/// least one room of each of the `REQUIRED_TYPES`. With `rooms`, the mix whose total is closest
 /// to it (ties at random).
 pub fn sample_mix(rng: &mut ChaCha8Rng, rooms: Option<usize>) -> RoomMix {
     let mixes = room_mixes();
