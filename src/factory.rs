@@ -415,47 +415,27 @@ fn run_scene(
     Ok(result)
 }
 
-/// Progress on stderr: an indicatif bar on a terminal, plain lines otherwise.
+/// Progress of a `generate` run: the episodes done on a [`crate::io::StageBar`] (a bar on a
+/// terminal, a plain line every 5 % otherwise), with the maps written and their rate.
 pub struct Progress {
-    bar: Option<indicatif::ProgressBar>,
-    plain: bool,
-    total: u64,
-    count: AtomicUsize,
+    bar: crate::io::StageBar,
     maps: AtomicUsize,
     start: Instant,
 }
 
 impl Progress {
     pub fn new(enabled: bool, total: u64) -> Self {
-        use std::io::IsTerminal;
-        let tty = std::io::stderr().is_terminal();
-        let bar = (enabled && tty).then(|| {
-            let b = indicatif::ProgressBar::new(total);
-            b.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  ETA {eta}").expect("valid template"));
-            b
-        });
-        Progress { bar, plain: enabled && !tty, total, count: AtomicUsize::new(0), maps: AtomicUsize::new(0), start: Instant::now() }
+        Progress { bar: crate::io::StageBar::new(enabled, "generate", total, "episodes"), maps: AtomicUsize::new(0), start: Instant::now() }
     }
 
     fn inc(&self, episodes: u64, maps: u64) {
-        let n = self.count.fetch_add(episodes as usize, Ordering::Relaxed) as u64 + episodes;
         let m = self.maps.fetch_add(maps as usize, Ordering::Relaxed) as u64 + maps;
         let rate = m as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
-        if let Some(b) = &self.bar {
-            b.set_position(n);
-            b.set_message(format!("{m} maps, {rate:.1} maps/s"));
-        } else if self.plain && episodes > 0 {
-            let step = (self.total / 20).max(1);
-            if n / step != (n - episodes) / step || n == self.total {
-                eprintln!("generate: {n}/{} episodes, {m} maps, {rate:.1} maps/s", self.total);
-            }
-        }
+        self.bar.inc(episodes, || format!("{m} maps, {rate:.1} maps/s"));
     }
 
     fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
+        self.bar.finish();
     }
 }
 

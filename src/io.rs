@@ -190,6 +190,7 @@ pub fn f32_safetensors(tensors: &[(&str, Vec<usize>, &[f32])], meta: Option<std:
 pub struct StageBar {
     bar: Option<indicatif::ProgressBar>,
     plain: Option<&'static str>,
+    unit: String,
     total: u64,
     done: std::sync::atomic::AtomicU64,
 }
@@ -205,7 +206,7 @@ impl StageBar {
             b.set_style(indicatif::ProgressStyle::with_template(&template).expect("valid template"));
             b
         });
-        StageBar { bar, plain: (enabled && !tty).then_some(stage), total, done: std::sync::atomic::AtomicU64::new(0) }
+        StageBar { bar, plain: (enabled && !tty).then_some(stage), unit: unit.to_string(), total, done: std::sync::atomic::AtomicU64::new(0) }
     }
 
     /// Advances by `n` units; `msg` says what the units gave so far (a loss, a rate).
@@ -217,7 +218,7 @@ impl StageBar {
         } else if let Some(stage) = self.plain {
             let step = (self.total / 20).max(1);
             if n > 0 && (after / step != (after - n) / step || after == self.total) {
-                eprintln!("{stage}: {after}/{} {}", self.total, msg());
+                eprintln!("{stage}: {after}/{} {}, {}", self.total, self.unit, msg());
             }
         }
     }
