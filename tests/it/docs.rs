@@ -8,20 +8,7 @@ use std::path::{Path, PathBuf};
 
 /// `README.md` and every `.md` file under `docs/`, sorted.
 fn doc_files(root: &Path) -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p.extension().is_some_and(|x| x == "md") {
-                out.push(p);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(&root.join("docs"), &mut out);
-    out.sort();
+    let mut out = crate::util::files_with_extension(&root.join("docs"), "md");
     let readme = root.join("README.md");
     if readme.is_file() {
         out.insert(0, readme);

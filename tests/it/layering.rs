@@ -5,7 +5,7 @@
 //! `#[cfg(test)]` items (tests may build a procedural house to test a lower stage).
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Each module's rank: a module may import only modules of a lower rank.
 const RANKS: &[(&str, u32)] = &[
@@ -88,22 +88,9 @@ fn imported_modules(code: &str) -> BTreeSet<String> {
     found
 }
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            rust_files(&p, out);
-        } else if p.extension().is_some_and(|x| x == "rs") {
-            out.push(p);
-        }
-    }
-}
-
 /// `(file, module, imported module)` for every import of a module not below the file's own.
 fn upward_imports(src_root: &Path) -> Vec<String> {
-    let mut files = Vec::new();
-    rust_files(src_root, &mut files);
-    files.sort();
+    let files = crate::util::files_with_extension(src_root, "rs");
     let mut bad = Vec::new();
     for f in files {
         let rel = f.strip_prefix(src_root).unwrap();
@@ -140,9 +127,7 @@ fn no_stage_imports_a_stage_above_it() {
 #[test]
 fn train_does_not_use_eval_and_neither_uses_the_factory() {
     for (stage, banned) in [("train", &["eval", "factory"][..]), ("eval", &["factory"][..])] {
-        let mut files = Vec::new();
-        rust_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src").join(stage), &mut files);
-        for f in files {
+        for f in crate::util::files_with_extension(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src").join(stage), "rs") {
             let code = code_outside_tests(&std::fs::read_to_string(&f).unwrap());
             for b in banned {
                 assert!(!imported_modules(&code).contains(*b), "{} uses crate::{b}", f.display());

@@ -1,6 +1,6 @@
 //! Helpers: temporary folders, hand-built GLB files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
@@ -95,4 +95,24 @@ pub fn tiny_dataset(dir: &Path, houses: usize) {
     c.min_explored_cells = 200;
     let job = ovexp::factory::GenerateJob { config: c, scenes: None, houses, out: dir.to_path_buf(), part: None, progress: false };
     ovexp::factory::generate(&job, ovexp::vocab::Vocabulary::embedded()).unwrap();
+}
+
+/// Every file under `dir` (recursively) whose extension is `ext`, sorted; none where `dir` does
+/// not exist.
+pub fn files_with_extension(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, ext, out);
+            } else if p.extension().is_some_and(|x| x == ext) {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, ext, &mut out);
+    out.sort();
+    out
 }
