@@ -60,6 +60,20 @@ enum Command {
     },
     /// Check every record's checksum and decode it.
     Verify { dir: PathBuf },
+    /// Write one sample's maps as safetensors, for other tools: `obstacle`, `explored` `[M, M]`,
+    /// `semantic` `[N, M, M]` (the input snapshot) and `ground_truth` `[N, M, M]`, all U8
+    /// confidences ×255, with metadata `scene`, `step`, `categories` (JSON list).
+    Sample {
+        dir: PathBuf,
+        /// Episode record (index into the manifest's episodes).
+        #[arg(long, value_name = "E", help_heading = cli::INPUT)]
+        episode: usize,
+        /// Input snapshot of that episode (0 = the first).
+        #[arg(long, value_name = "K", help_heading = cli::INPUT)]
+        snapshot: usize,
+        #[arg(long, value_name = "FILE", help_heading = cli::OUTPUT)]
+        out: PathBuf,
+    },
     /// Summarise a dataset: per storey and episode, the area explored, the floor coverage and the
     /// categories on the final maps and in the ground truth; then the totals.
     Info {
@@ -237,6 +251,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 t0.elapsed().as_secs_f64(),
                 out.display()
             );
+            Ok(())
+        }
+        Command::Sample { dir, episode, snapshot, out } => {
+            let d = Dataset::open(&dir)?;
+            let bytes = ovexp::store::dataset::sample_safetensors(&d, episode, snapshot)?;
+            ovexp::io::write_atomic(&out, &bytes)?;
+            println!("sample: episode {episode} snapshot {snapshot} → {}", out.display());
             Ok(())
         }
         Command::Verify { dir } => {

@@ -232,6 +232,94 @@ impl VisionMapAccumulator {
     }
 }
 
+/// Eq. 2 from RGB-D frames: the producer of vision maps. Each frame's depth pixels are
+/// back-projected through the toolkit's pinhole ([`crate::sim::sensor::back_project`]) and
+/// binned into map cells as the categorical mapper bins its hits ([`CategoricalMap::integrate`]
+/// makes the obstacle and explored planes, with the same thresholds, storey band and agent
+/// footprint); every point that the mapper would label — inside the storey band and
+/// `category_min` or more above the agent's feet, so not the floor — adds its pixel's feature
+/// to its cell's running mean ([`VisionMapAccumulator::add`]).
+#[derive(Debug, Clone)]
+pub struct VisionMapper {
+    pub map: crate::mapping::MapConfig,
+    pub camera: crate::sim::sensor::CameraConfig,
+    pub acc: VisionMapAccumulator,
+    /// Obstacle and explored as the categorical mapper makes them (no categories).
+    pub planes: CategoricalMap,
+    scratch: crate::mapping::FrameCounts,
+}
+
+impl VisionMapper {
+    /// An empty map on `frame` for `dim`-d features from encoder `encoder`.
+    pub fn new(frame: crate::mapping::MapFrame, map: crate::mapping::MapConfig, camera: crate::sim::sensor::CameraConfig, dim: usize, encoder: &str) -> Self {
+        VisionMapper { map, camera, acc: VisionMapAccumulator::new(frame.size, dim, encoder), planes: CategoricalMap::new(frame, 0), scratch: Default::default() }
+    }
+
+    /// Adds one frame: `features` row-major `fh × fw × dim` (a dense feature image, e.g. LSeg's
+    /// per-pixel CLIP features; a depth pixel `(v, u)` reads feature pixel
+    /// `(v·fh/H, u·fw/W)`, so a coarser feature grid is read nearest-lower), `depth`
+    /// `H × W` z-depth in metres (the camera's size), the agent's `pose` and `level`. Returns
+    /// the number of points that added a feature.
+    ///
+    /// # Errors
+    /// A message naming the mismatch when a shape disagrees with the camera or the map, or a
+    /// feature is NaN or infinite.
+    pub fn update(&mut self, features: &[f32], fh: usize, fw: usize, depth: &[f32], pose: crate::sim::Pose, level: crate::mapping::Level) -> std::result::Result<usize, String> {
+        let (w, h, dim) = (self.camera.width, self.camera.height, self.acc.dim);
+        if depth.len() != w * h {
+            return Err(format!("depth has {} values but the camera is {w}×{h} (width × height): pass a (height, width) depth image or set the camera's size", depth.len()));
+        }
+        if fh == 0 || fw == 0 || features.len() != fh * fw * dim {
+            return Err(format!("features must be (height, width, {dim}) with {dim} the map's feature size; got {} values for {fh}×{fw}", features.len()));
+        }
+        if let Some(i) = features.iter().position(|v| !v.is_finite()) {
+            return Err(format!("feature value {i} is {} (NaN or infinite)", features[i]));
+        }
+        let points = crate::sim::sensor::back_project(&self.camera, pose, level.feet, depth);
+        let hits: Vec<crate::sim::sensor::Hit> = points.iter().map(|p| crate::sim::sensor::Hit { x: p.x, y: p.y, z: p.z, id: 0, depth: 0.0, pixel: p.pixel }).collect();
+        self.planes.integrate(&self.map, self.camera.camera_height, &hits, &[], level, (pose.x, pose.z), &mut self.scratch);
+        let frame = self.planes.frame;
+        let lo = level.feet + self.map.category_min;
+        let mut added = 0;
+        for p in &points {
+            if p.y < lo || !level.band.contains(p.y) {
+                continue;
+            }
+            let Some(cell) = frame.cell_of(p.x, p.z) else { continue };
+            let (v, u) = (p.pixel as usize / w, p.pixel as usize % w);
+            let (fv, fu) = (v * fh / h, u * fw / w);
+            let at = (fv * fw + fu) * dim;
+            self.acc.add(cell as usize, &features[at..at + dim]);
+            added += 1;
+        }
+        for (dst, &src) in self.acc.obstacle.iter_mut().zip(&self.planes.obstacle) {
+            *dst = src as f32 / 255.0;
+        }
+        for (dst, &src) in self.acc.explored.iter_mut().zip(&self.planes.explored) {
+            *dst = src as f32 / 255.0;
+        }
+        Ok(added)
+    }
+
+    /// The `(C + 2) × M × M` map (obstacle, explored, running means). With `background`, explored
+    /// cells that no feature reached (floor, seen only from above the band) hold it — the
+    /// `other` embedding, as Eq. 1 fills explored cells without a category.
+    pub fn to_map(&self, background: Option<&[f32]>) -> Vec<f32> {
+        let mut out = self.acc.to_map();
+        if let Some(bg) = background {
+            let n = self.acc.size * self.acc.size;
+            for cell in 0..n {
+                if self.acc.count[cell] == 0 && self.acc.explored[cell] > 0.0 {
+                    for (d, v) in bg.iter().enumerate().take(self.acc.dim) {
+                        out[(2 + d) * n + cell] = *v;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
 /// A `(C + 2) × M × M` feature map loaded from safetensors (tensor `map`, metadata `encoder`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureMap {
@@ -343,6 +431,32 @@ mod tests {
         let folded = patch_conv(&s.dense_crop(0, 0, size, size), n + 3, size, size, &folded_w, o, p);
         for (a, b) in explicit.iter().zip(&folded) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn warping_a_language_map_equals_the_language_map_of_warped_class_weights() {
+        use crate::embed::warp::{Warp, warp_dense, warp_inputs};
+        let (n, dim, size) = (5, 4, 40);
+        let map = random_map(21, size, n);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let table: Vec<f32> = (0..(n + 1) * dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let s = ClassWeights::from_map(&map);
+        let lm = language_map(&s, &table, dim, 0, 0, size, size);
+        for warp in [
+            Warp { crop: 16, center: (20.0, 20.0), angle: 0.0, flip_h: false, flip_v: false, scale: 2.0 },
+            Warp { crop: 24, center: (9.0, 31.0), angle: 0.6, flip_h: true, flip_v: false, scale: 1.0 },
+        ] {
+            let dense = warp_dense(&lm, dim + 2, size, &warp);
+            let w = warp_inputs(&s, &warp);
+            let plane = warp.crop * warp.crop;
+            for p in 0..plane {
+                assert!((dense[p] - w[p]).abs() < 1e-5 && (dense[plane + p] - w[plane + p]).abs() < 1e-5);
+                for d in 0..dim {
+                    let want: f32 = (0..=n).map(|k| w[(2 + k) * plane + p] * table[k * dim + d]).sum();
+                    assert!((dense[(2 + d) * plane + p] - want).abs() < 1e-4, "pixel {p} dim {d}: {} vs {want}", dense[(2 + d) * plane + p]);
+                }
+            }
         }
     }
 

@@ -150,6 +150,35 @@ pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)
     (planes, entries)
 }
 
+/// Warps a dense `[channels, M, M]` map (a language or vision map) bilinearly into
+/// `[channels, c, c]`, with the arithmetic of [`warp_sparse`]; pixels off the map read 0. Both
+/// are linear, so the warp of a language map is the language map of the warped class weights.
+pub fn warp_dense(map: &[f32], channels: usize, m: usize, w: &Warp) -> Vec<f32> {
+    let c = w.crop;
+    let plane = c * c;
+    let mut out = vec![0f32; channels * plane];
+    let sources = w.sources();
+    for r in 0..c {
+        for col in 0..c {
+            let (sy, sx) = sources.at(r, col);
+            let (y0, x0) = (sy.floor(), sx.floor());
+            let (fy, fx) = (sy - y0, sx - x0);
+            let p = r * c + col;
+            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+                    continue;
+                }
+                let i = yy as usize * m + xx as usize;
+                for ch in 0..channels {
+                    out[ch * plane + p] += wt * map[ch * m * m + i];
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Nearest-neighbour warp of a dense `M × M` plane.
 pub fn warp_nearest(plane: &[f32], m: usize, w: &Warp) -> Vec<f32> {
     warp_nearest_by(m, w, |cell| plane[cell])

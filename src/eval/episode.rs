@@ -2,7 +2,8 @@
 //! policy (a checkpoint, FBE, random), any scene, a goal by category name whose embedding can be
 //! replaced by free text through a text encoder or by a vector from a file (image goals,
 //! InstanceImageNav-style). Writes `frame-NNNN.png` every few steps, `episode.png`,
-//! `trace.jsonl` (pose and action per step) and `result.json`.
+//! `trace.jsonl` (pose and action per step), `result.json` and, for a checkpoint,
+//! `prediction.safetensors` (its last prediction with the map it read).
 
 use std::path::{Path, PathBuf};
 
@@ -52,6 +53,44 @@ pub struct EpisodeJob {
     /// `checkpoints` runs it: the same seed, scene and episode give the same draws.
     pub detector: DetectorConfig,
     pub out: PathBuf,
+}
+
+/// Saves the policy's last prediction with what it was asked (`prediction.safetensors`): the
+/// map (`obstacle`, `explored` `[M, M]` U8; categories as COO `semantic_cells` U32,
+/// `semantic_categories` U16, `semantic_values` U8), `probabilities` `[M, M]` F32, and metadata
+/// `center_cell` (the map cell the model's window was centred on), `policy`, `goal`. The Python
+/// package's tests check its `Predictor.predict` against it.
+fn write_prediction(path: &Path, map: &crate::mapping::CategoricalMap, center: usize, prob: &[f32], policy: &str, goal: &str) -> Result<()> {
+    use safetensors::{Dtype, tensor::TensorView};
+    let m = map.frame.size;
+    let sem = map.semantic_sorted();
+    let cells: Vec<u8> = sem.iter().flat_map(|s| s.0.to_le_bytes()).collect();
+    let cats: Vec<u8> = sem.iter().flat_map(|s| s.1.to_le_bytes()).collect();
+    let vals: Vec<u8> = sem.iter().map(|s| s.2).collect();
+    let probs: Vec<u8> = prob.iter().flat_map(|v| v.to_le_bytes()).collect();
+    fn view(dtype: Dtype, shape: Vec<usize>, data: &[u8]) -> TensorView<'_> {
+        TensorView::new(dtype, shape, data).expect("shape matches data")
+    }
+    let tensors = vec![
+        ("obstacle".to_string(), view(Dtype::U8, vec![m, m], &map.obstacle)),
+        ("explored".to_string(), view(Dtype::U8, vec![m, m], &map.explored)),
+        ("semantic_cells".to_string(), view(Dtype::U32, vec![sem.len()], &cells)),
+        ("semantic_categories".to_string(), view(Dtype::U16, vec![sem.len()], &cats)),
+        ("semantic_values".to_string(), view(Dtype::U8, vec![sem.len()], &vals)),
+        ("probabilities".to_string(), view(Dtype::F32, vec![m, m], &probs)),
+    ];
+    let meta: std::collections::HashMap<String, String> = [
+        ("center_cell", center.to_string()),
+        ("policy", policy.to_string()),
+        ("goal", goal.to_string()),
+        ("categories", map.categories.to_string()),
+        ("cell", map.frame.cell.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let bytes = safetensors::serialize(tensors, Some(meta)).expect("serialising in-memory tensors");
+    crate::io::write_atomic(path, &bytes)
 }
 
 /// Reads a goal vector file (see [`GoalEmbedding::File`]).
@@ -217,6 +256,9 @@ pub fn run_episode_job(job: &EpisodeJob, vocab: &Vocabulary) -> Result<serde_jso
         trace.push('\n');
     }
     crate::io::write_atomic(&job.out.join("trace.jsonl"), trace.as_bytes())?;
+    if let (Some(prob), Some((map, center))) = (&r.last_probabilities, &r.last_prediction_input) {
+        write_prediction(&job.out.join("prediction.safetensors"), map, *center, prob, &policy.name(), &job.goal)?;
+    }
     let out = json!({"episode": ep, "result": r, "policy": policy.name(), "scene": job.scene.display().to_string(), "detector": world.detector.report()});
     crate::io::write_atomic(&job.out.join("result.json"), serde_json::to_string_pretty(&out).expect("serialise").as_bytes())?;
     Ok(out)

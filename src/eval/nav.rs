@@ -487,6 +487,10 @@ pub struct NavResult {
     pub actions: Vec<Action>,
     #[serde(skip)]
     pub last_probabilities: Option<Vec<f32>>,
+    /// The map and the map cell the window was centred on of [`Self::last_probabilities`]
+    /// (what the policy was asked; `ovexp-eval episode` saves both for cross-checks).
+    #[serde(skip)]
+    pub last_prediction_input: Option<(CategoricalMap, usize)>,
     #[serde(skip)]
     pub map: Option<CategoricalMap>,
     #[serde(skip)]
@@ -559,6 +563,7 @@ struct Trace {
     trajectory: Vec<Pose>,
     actions: Vec<Action>,
     last_probabilities: Option<Vec<f32>>,
+    last_prediction_input: Option<(CategoricalMap, usize)>,
     long_term_goals: Vec<usize>,
 }
 
@@ -645,10 +650,12 @@ impl<'w> EpisodeRun<'w> {
             let m = self.map.frame.size;
             let map = &self.map;
             let mut prob = None;
+            let mut center = 0;
             let (action, chose) =
                 self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| match long_term_goal(policy, map, grid, agent, goal, self.cfg.lambda, rng) {
                     Ok((g, p)) => {
                         prob = p;
+                        center = grid.center(agent, m);
                         g
                     }
                     Err(e) => {
@@ -660,6 +667,7 @@ impl<'w> EpisodeRun<'w> {
                 self.trace.long_term_goals.extend(self.explorer.goal().map(|g| plan.grid.center(g, m)));
                 if prob.is_some() {
                     self.trace.last_probabilities = prob;
+                    self.trace.last_prediction_input = Some((map.clone(), center));
                 }
             }
             action
@@ -725,6 +733,7 @@ impl<'w> EpisodeRun<'w> {
             trajectory: t.trajectory,
             actions: t.actions,
             last_probabilities: t.last_probabilities,
+            last_prediction_input: t.last_prediction_input,
             map,
             long_term_goals: t.long_term_goals,
         }

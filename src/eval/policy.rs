@@ -243,6 +243,74 @@ impl Predictor {
         out
     }
 
+    /// [`Self::probabilities`] for a dense `(C + 2) × M × M` map — a language map (Eq. 1) or a
+    /// vision map (Eq. 2) — read through the explicit patch embedding: the same window, stride,
+    /// views and output placement. `map` is row-major `[C + 2, M, M]` with `C` the model's
+    /// embedding size.
+    ///
+    /// # Errors
+    /// [`Error::Config`] when the map's shape does not fit the model or the goal's size differs.
+    pub fn probabilities_dense(&self, map: &[f32], size: usize, center: usize, goal: &[f32]) -> Result<Vec<f32>> {
+        let ch = self.config.embed_dim + 2;
+        if map.len() != ch * size * size {
+            return Err(Error::Config(format!("the map must be ({ch}, M, M) = {} channels (obstacle, explored, {} features) for {}; got {} values for M = {size}", ch, self.config.embed_dim, self.path.display(), map.len())));
+        }
+        self.check_goal(goal)?;
+        let s = self.config.input_stride;
+        let crop = self.config.crop.min(size / s);
+        if crop < self.config.patch || crop % self.config.patch != 0 {
+            return Err(Error::Config(format!("a {size}×{size} map is too small for {} (it reads {}×{} cells at stride {s})", self.path.display(), self.config.window(), self.config.window())));
+        }
+        let win = crop * s;
+        let (r0, c0) = crop_window(size, win, center);
+        let h = win as f32 / 2.0;
+        let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
+        let views = self.views.max(1);
+        let mut out = vec![0f32; size * size];
+        for v in 0..views {
+            let warp = view_warp(base, v);
+            let x = crate::embed::warp::warp_dense(map, ch, size, &warp);
+            let logits = self.logits_dense(x, crop, goal);
+            let p: Vec<f32> = logits.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
+            scatter_view(&p, &warp, size, 1.0 / views as f32, &mut out);
+        }
+        Ok(out)
+    }
+
+    /// The model's raw logits `[S, S]` for one model input `x` `[C + 2, S, S]` (S a multiple of
+    /// the patch size, at most the crop): no window, stride or views.
+    ///
+    /// # Errors
+    /// [`Error::Config`] when the shapes do not fit the model.
+    pub fn logits(&self, x: &[f32], side: usize, goal: &[f32]) -> Result<Vec<f32>> {
+        let ch = self.config.embed_dim + 2;
+        if x.len() != ch * side * side || side == 0 || side % self.config.patch != 0 || side > self.config.crop {
+            return Err(Error::Config(format!(
+                "the model input must be ({ch}, S, S) with S a multiple of {} up to {} (the crop of {}); got {} values for S = {side}",
+                self.config.patch,
+                self.config.crop,
+                self.path.display(),
+                x.len()
+            )));
+        }
+        self.check_goal(goal)?;
+        Ok(self.logits_dense(x.to_vec(), side, goal))
+    }
+
+    fn check_goal(&self, goal: &[f32]) -> Result<()> {
+        if goal.len() != self.config.embed_dim || goal.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Config(format!("the goal embedding must be {} finite values for {}; got {}", self.config.embed_dim, self.path.display(), goal.len())));
+        }
+        Ok(())
+    }
+
+    fn logits_dense(&self, x: Vec<f32>, side: usize, goal: &[f32]) -> Vec<f32> {
+        let ch = self.config.embed_dim + 2;
+        let x = Tensor::<4>::from_data(TensorData::new(x, [1, ch, side, side]), &self.device);
+        let g = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
+        self.model.forward(x, g).into_data().try_to_vec::<f32>().expect("the model's logits are f32")
+    }
+
     /// σ(P) on the crop grid (`[crop, crop]`) of the map's class weights read through `warp`.
     fn view_probabilities(&self, weights: &ClassWeights, warp: &Warp, goal: Tensor<2>) -> Vec<f32> {
         let crop = warp.crop;

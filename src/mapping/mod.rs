@@ -85,7 +85,7 @@ pub struct CategoricalMap {
 }
 
 /// Reusable per-frame counters (dense, reset through a touched list).
-#[derive(Default)]
+#[derive(Debug, Clone, Default)]
 pub struct FrameCounts {
     obstacle: Vec<u16>,
     explored: Vec<u16>,

@@ -210,6 +210,42 @@ pub fn render(scene: &SpanScene, cam: &CameraConfig, pose: Pose, floor: f32, out
     }
 }
 
+/// One back-projected depth pixel: world point and pixel index `v * width + u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub pixel: u32,
+}
+
+/// Back-projects a depth image — z-depth along the optical axis in metres, row-major
+/// `height × width` as [`render`] sees it (Habitat's depth sensor with `normalize_depth: false`)
+/// — through the same pinhole as [`render`] (focal length from the HFOV, centre
+/// `((W-1)/2, (H-1)/2)`, camera `camera_height` above `floor`, level, facing `pose.heading`).
+/// Pixels outside `[min_depth, max_depth]` (0, NaN, beyond range) give no point. The world
+/// points of a rendered frame come back as its [`Hit`]s (tested).
+///
+/// # Panics
+/// If `depth.len() != width * height` (callers check the shape first).
+pub fn back_project(cam: &CameraConfig, pose: Pose, floor: f32, depth: &[f32]) -> Vec<Point> {
+    assert_eq!(depth.len(), cam.width * cam.height, "depth image must be height × width");
+    let Pinhole { w, h, f, cx, cy, cam_y, fx, fz, rx, rz } = Pinhole::new(cam, pose, floor);
+    let mut out = Vec::with_capacity(w * h / 2);
+    for v in 0..h {
+        let yc = (cy - v as f32) / f;
+        for u in 0..w {
+            let d = depth[v * w + u];
+            if !(d >= cam.min_depth && d <= cam.max_depth) {
+                continue;
+            }
+            let xc = (u as f32 - cx) / f;
+            out.push(Point { x: pose.x + (fx + xc * rx) * d, y: cam_y + yc * d, z: pose.z + (fz + xc * rz) * d, pixel: (v * w + u) as u32 });
+        }
+    }
+    out
+}
+
 /// One axis of a 2D DDA from grid coordinate `g` (cells) along direction component `d` over
 /// cells of `size` metres: the cell step, the ray length per cell crossed, and the ray length to
 /// the first cell boundary (infinite along an axis the ray does not move on).
@@ -315,6 +351,31 @@ mod tests {
             for h in hits.iter().filter(|h| h.z < -2.05) {
                 let x_at_wall = pose.x + (h.x - pose.x) * (-2.0 - pose.z) / (h.z - pose.z);
                 assert!((-0.55..0.55).contains(&x_at_wall), "hit {h:?} crossed the wall at x = {x_at_wall}");
+            }
+        }
+    }
+
+    #[test]
+    fn back_projecting_a_rendered_depth_image_gives_back_its_hits() {
+        let g = wall_with_door();
+        let spans = SpanScene::new(&g);
+        let cam = CameraConfig::default();
+        for (i, heading) in [0.0f32, 0.7, -2.0].into_iter().enumerate() {
+            let pose = Pose { x: -0.5 + 0.5 * i as f32, z: 0.2, heading };
+            let mut hits = Vec::new();
+            render(&spans, &cam, pose, 0.0, &mut hits);
+            let mut depth = vec![0f32; cam.width * cam.height];
+            for h in &hits {
+                depth[h.pixel as usize] = h.depth;
+            }
+            let points = back_project(&cam, pose, 0.0, &depth);
+            assert_eq!(points.len(), hits.len());
+            let mut hits = hits.clone();
+            hits.sort_by_key(|h| h.pixel);
+            for (p, h) in points.iter().zip(&hits) {
+                assert_eq!(p.pixel, h.pixel);
+                let err = (p.x - h.x).abs().max((p.y - h.y).abs()).max((p.z - h.z).abs());
+                assert!(err < 1e-3, "pixel {}: {p:?} vs {h:?}", p.pixel);
             }
         }
     }

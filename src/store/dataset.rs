@@ -467,6 +467,46 @@ fn sha256_file(path: &Path) -> Result<String> {
     Ok(crate::io::hex(&h.finalize()))
 }
 
+/// One sample's maps as safetensors bytes (`ovexp-data sample`): `obstacle`, `explored`
+/// `[M, M]`, `semantic` `[N, M, M]` (input snapshot `snapshot` of episode `episode`) and
+/// `ground_truth` `[N, M, M]`, U8, with metadata `scene`, `step`, `categories` (JSON list).
+pub fn sample_safetensors(ds: &Dataset, episode: usize, snapshot: usize) -> Result<Vec<u8>> {
+    use safetensors::{Dtype, tensor::TensorView};
+    let maps = ds.read_episode(episode)?;
+    if snapshot + 1 >= maps.snapshots.len() {
+        return Err(Error::Config(format!("episode {episode} has {} input snapshots, not {}", maps.snapshots.len().saturating_sub(1), snapshot + 1)));
+    }
+    let map = &maps.snapshots[snapshot];
+    let m = map.frame.size;
+    let n = map.categories;
+    let planes = |cm: &crate::mapping::CategoricalMap| {
+        let mut out = vec![0u8; n * m * m];
+        for (&(c, k), &v) in &cm.semantic {
+            out[k as usize * m * m + c as usize] = v;
+        }
+        out
+    };
+    let (sem, gt) = (planes(map), planes(&maps.ground_truth));
+    fn view(shape: Vec<usize>, data: &[u8]) -> TensorView<'_> {
+        TensorView::new(Dtype::U8, shape, data).expect("shape matches data")
+    }
+    let tensors = vec![
+        ("obstacle".to_string(), view(vec![m, m], &map.obstacle)),
+        ("explored".to_string(), view(vec![m, m], &map.explored)),
+        ("semantic".to_string(), view(vec![n, m, m], &sem)),
+        ("ground_truth".to_string(), view(vec![n, m, m], &gt)),
+    ];
+    let e = &ds.manifest.episodes[episode];
+    let meta: std::collections::HashMap<String, String> = [
+        ("scene".to_string(), e.scene.clone()),
+        ("step".to_string(), maps.steps[snapshot].to_string()),
+        ("categories".to_string(), serde_json::to_string(&ds.manifest.vocab.categories).expect("serialise")),
+    ]
+    .into_iter()
+    .collect();
+    Ok(safetensors::serialize(tensors, Some(meta)).expect("serialising in-memory tensors"))
+}
+
 /// Writes [`CHECKSUMS`] for every file now under `root` (atomically).
 pub fn write_checksums(root: &Path) -> Result<()> {
     let mut text = String::new();

@@ -25,3 +25,4 @@ mod scripts;
 mod storeys;
 mod synth_roundtrip;
 mod train;
+mod vision;
