@@ -53,7 +53,8 @@ STOP, FORWARD, LEFT, RIGHT = 0, 1, 2, 3
 
 
 class OVExpAgent:
-    """OVExp's long-term goals (Eq. 6 on the predictor's map) with a greedy local policy."""
+    """OVExp's long-term goals (Eq. 6 on the predictor's map), walked to with the toolkit's
+    navigator; stops when `detect_fn` sees the goal."""
 
     def __init__(self, checkpoint: str, feature_fn: Optional[Callable[[Dict[str, Any]], np.ndarray]] = None, detect_fn: Optional[Callable[[Dict[str, Any], str], bool]] = None,
                  camera: Optional[Dict[str, Any]] = None, map_size: int = 960, cell: float = 0.05, goal_every: int = 10, lam: float = 5.0):
@@ -69,8 +70,9 @@ class OVExpAgent:
         self.goal = goal
         self.goal_vector = self.predictor.goal_embedding(goal)
         self.map = ovexp.VisionMap(self.map_size, self.cell, camera=self.camera, encoder=self.predictor.encoder, center=(x, z))
-        self.steps, self.target, self.long_term_goals = 0, None, []
-        self.last_pose, self.blocked = None, 0
+        self.steps, self.target, self.target_cell, self.long_term_goals = 0, None, None, []
+        self.nav = ovexp.Navigator()
+        self.last_pose, self.last_action = None, None
 
     def label_features(self, observations: Dict[str, Any]) -> np.ndarray:
         """Stand-in for LSeg: each pixel's feature is the checkpoint table's embedding of its
@@ -93,27 +95,23 @@ class OVExpAgent:
             prob = self.predictor.predict(self.map, self.goal_vector, center=agent_cell)
             goal = ovexp.select_long_term_goal(prob, self.map.obstacle, self.map.explored, agent_cell, lam=self.lam, cell=self.cell)
             if goal is not None:
-                self.target = self.map.world_of(*goal)
+                self.target, self.target_cell = self.map.world_of(*goal), goal
                 self.long_term_goals.append(goal)
         self.steps += 1
         return self.steer(pose)
 
     def steer(self, pose) -> int:
-        """Greedy: face the point goal, walk; after a blocked step, turn away for a few steps."""
+        """The toolkit's navigator towards the point goal; a forward move that left the agent
+        where it was is recorded as a collision."""
         if self.last_pose is not None and self.last_action == FORWARD and math.dist(self.last_pose[:2], pose[:2]) < 0.01:
-            self.blocked = 3
+            self.nav.collided(self.map, self.last_pose)
         self.last_pose = pose
-        if self.blocked:
-            self.blocked -= 1
+        action = self.nav.act(self.map, pose, self.target_cell) if self.target_cell is not None else None
+        if action is None:  # no goal, or unreachable: look around, and plan anew
+            self.target, self.target_cell = None, None
             self.last_action = LEFT
             return LEFT
-        if self.target is None:
-            self.last_action = LEFT
-            return LEFT
-        dx, dz = self.target[0] - pose[0], self.target[1] - pose[1]
-        want = math.atan2(-dx, -dz)  # heading 0 faces −z, counter-clockwise positive
-        err = (want - pose[2] + math.pi) % (2 * math.pi) - math.pi
-        self.last_action = FORWARD if abs(err) < math.radians(20) else (LEFT if err > 0 else RIGHT)
+        self.last_action = {"move_forward": FORWARD, "turn_left": LEFT, "turn_right": RIGHT}[action]
         return self.last_action
 
 

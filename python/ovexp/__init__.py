@@ -33,6 +33,7 @@ __all__ = [
     "VisionMap",
     "Predictor",
     "select_long_term_goal",
+    "Navigator",
     "read_safetensors",
     "pose_from_habitat",
     "__version__",
@@ -91,11 +92,9 @@ def _coo(semantic: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray, Optional[in
     sem = np.asarray(semantic)
     if sem.ndim != 3 or sem.shape[1] != sem.shape[2]:
         raise ValueError(f"semantic must be (N, M, M) or a (cells, categories, values) triple, got shape {sem.shape}")
-    sem = _u8_stack(sem)
-    k, r, c = np.nonzero(sem)
-    m = sem.shape[1]
-    cells = (r.astype(np.int64) * m + c).astype(np.uint32)
-    return cells, k.astype(np.uint16), sem[k, r, c].astype(np.uint8), sem.shape[0]
+    sem = np.ascontiguousarray(_u8_stack(sem))
+    cells, cats, vals = _ovexp.coo_from_dense(sem)
+    return cells, cats, vals, sem.shape[0]
 
 
 def _u8_stack(sem: np.ndarray) -> np.ndarray:
@@ -457,18 +456,20 @@ class Predictor:
         return self._p.predict_dense(x, _cell_index(center, m, "center"), g)
 
     def logits(self, x: Any, goal: Union[str, Any]) -> np.ndarray:
-        """Raw logits (S, S) for one model input `x` (C + 2, S, S) — no window, stride or views
-        (S a multiple of the patch size, at most the crop). For parity checks."""
+        """Raw logits (S, S) for one model input `x` (C + 2, S, S) with S = the crop — no window,
+        stride or views. For parity checks."""
         return self._p.logits(_f32(x, 3, "x (C + 2, S, S)"), self._goal(goal))
 
     def __repr__(self) -> str:
         return f"ovexp.Predictor({self.path!r}, window={self.window}, {self.embedding_dim}-d goals)"
 
 
-def select_long_term_goal(prob: Any, obstacle: Any, explored: Any, agent_cell: Cell, lam: float = 5.0, cell: float = 0.05) -> Optional[Tuple[int, int]]:
+def select_long_term_goal(prob: Any, obstacle: Any, explored: Any, agent_cell: Cell, lam: float = 5.0, cell: float = 0.05, exclude_radius: float = 0.75) -> Optional[Tuple[int, int]]:
     """Eq. 6 as `ovexp-eval` plans it: on the planning grid (4 × 4 map cells, obstacles
     dilated by the agent's clearance, passable only within the explored part's bounding box
-    plus 3 planning cells — beyond it the map knows nothing), the unexplored cell reachable from the agent that
+    plus 3 planning cells — beyond it the map knows nothing; the agent's cell freed and cells
+    within `exclude_radius` m of it, PEANUT's goal-reached distance, excluded), the unexplored
+    cell reachable from the agent that
     maximises `σ(P) · exp(−d / λ)` (d the geodesic distance in metres, λ = `lam`, PEANUT's 5 m).
     Returns the map cell `(row, col)` at the chosen planning cell's centre, or None when nothing
     unexplored is reachable. `prob` (M, M) probabilities; `obstacle`, `explored` (M, M) uint8
@@ -479,8 +480,39 @@ def select_long_term_goal(prob: Any, obstacle: Any, explored: Any, agent_cell: C
     if p.shape[0] != p.shape[1] or o.shape != p.shape or e.shape != p.shape:
         raise ValueError(f"prob, obstacle and explored must all be (M, M); got {p.shape}, {o.shape}, {e.shape}")
     m = p.shape[0]
-    g = _ovexp.select_long_term_goal(p, o, e, _cell_index(agent_cell, m, "agent_cell"), float(lam), float(cell))
+    g = _ovexp.select_long_term_goal(p, o, e, _cell_index(agent_cell, m, "agent_cell"), float(lam), float(cell), float(exclude_radius))
     return None if g is None else (g // m, g % m)
+
+
+class Navigator:
+    """The toolkit's local navigator, as `ovexp-eval`'s agent walks to its long-term goals: a
+    geodesic distance field over the planning grid of the agent's own map, followed downhill
+    and steered with the discrete actions (0.25 m forward, 30° turns); a blocked forward move
+    (`collided()`) becomes an obstacle. Keep one per episode.
+
+    `act(map, pose, goal_cell)` → "move_forward" / "turn_left" / "turn_right", or None when the
+    goal cell cannot be reached on the map. `map` is a VisionMap or a dict with `obstacle`,
+    `explored`, `map_center` (world x, z) and `cell` (a Dataset sample has them)."""
+
+    def __init__(self):
+        self._n = _ovexp.Navigator()
+
+    @staticmethod
+    def _planes(map):
+        if isinstance(map, VisionMap):
+            return _u8_plane(map.obstacle, "obstacle"), _u8_plane(map.explored, "explored"), map.cell, map.center
+        return _u8_plane(map["obstacle"], "obstacle"), _u8_plane(map["explored"], "explored"), float(map.get("cell", 0.05)), tuple(map.get("map_center", (0.0, 0.0)))
+
+    def act(self, map: Any, pose: Sequence[float], goal_cell: Cell) -> Optional[str]:
+        o, e, cell, (cx, cz) = self._planes(map)
+        x, z, h = (float(v) for v in pose)
+        return self._n.act(o, e, cell, cx, cz, x, z, h, _cell_index(goal_cell, o.shape[0], "goal_cell"))
+
+    def collided(self, map: Any, pose: Sequence[float]) -> None:
+        """The last move_forward from `pose` did not move the agent."""
+        o, e, cell, (cx, cz) = self._planes(map)
+        x, z, h = (float(v) for v in pose)
+        self._n.collided(o, e, cell, cx, cz, x, z, h)
 
 
 def read_safetensors(path: Union[str, os.PathLike]) -> Tuple[Dict[str, np.ndarray], Dict[str, str]]:

@@ -297,6 +297,33 @@ impl PyEmbeddingTable {
     }
 }
 
+/// COO `(cells u32, categories u16, values u8)` of dense `(N, M, M)` u8 category planes.
+#[pyfunction]
+fn coo_from_dense<'py>(py: Python<'py>, semantic: PyReadonlyArray3<'py, u8>) -> PyResult<(Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u16>>, Bound<'py, PyArray1<u8>>)> {
+    guard(|| {
+        let s = semantic.shape().to_vec();
+        if s[1] != s[2] || s[0] > u16::MAX as usize {
+            return Err(value_err(format!("semantic must be (N, M, M), got {s:?}")));
+        }
+        let data = slice(&semantic, "semantic")?;
+        let plane = s[1] * s[2];
+        let (cells, cats, vals) = py.detach(|| {
+            let (mut cells, mut cats, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+            for k in 0..s[0] {
+                for (c, &v) in data[k * plane..(k + 1) * plane].iter().enumerate() {
+                    if v > 0 {
+                        cells.push(c as u32);
+                        cats.push(k as u16);
+                        vals.push(v);
+                    }
+                }
+            }
+            (cells, cats, vals)
+        });
+        Ok((arr1(py, cells), arr1(py, cats), arr1(py, vals)))
+    })
+}
+
 /// Eq. 1 from a categorical map given as planes + COO categories.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
@@ -619,7 +646,7 @@ impl PyPredictor {
 /// Eq. 6 on the planning grid `ovexp-eval` plans on: returns the chosen map cell (the centre of
 /// the chosen planning cell) or `None` when nothing unexplored is reachable.
 #[pyfunction]
-#[pyo3(signature = (prob, obstacle, explored, agent_cell, lam=5.0, cell=0.05))]
+#[pyo3(signature = (prob, obstacle, explored, agent_cell, lam=5.0, cell=0.05, exclude_radius=0.75))]
 fn select_long_term_goal<'py>(
     py: Python<'py>,
     prob: PyReadonlyArray2<'py, f32>,
@@ -628,6 +655,7 @@ fn select_long_term_goal<'py>(
     agent_cell: usize,
     lam: f32,
     cell: f32,
+    exclude_radius: f32,
 ) -> PyResult<Option<usize>> {
     guard(|| {
         let m = prob.shape()[0];
@@ -651,12 +679,84 @@ fn select_long_term_goal<'py>(
         map.obstacle.copy_from_slice(slice(&obstacle, "obstacle")?);
         map.explored.copy_from_slice(slice(&explored, "explored")?);
         Ok(py.detach(|| {
-            let grid = ovexp::plan::PlanGrid::new(&map, std::iter::empty());
+            let mut grid = ovexp::plan::PlanGrid::new(&map, std::iter::empty());
             let agent = grid.of(agent_cell, m);
+            // as the explorer prepares it: the agent's cell freed, goals within reach excluded
+            grid.free(agent);
+            grid.exclude_near(agent, exclude_radius);
             let cp = ovexp::eval::policy::coarse_probabilities(p, m, grid.side);
             ovexp::plan::select_long_term_goal(&cp, &grid.passable, &grid.explored, grid.side, grid.side, agent, grid.cell, lam).map(|g| grid.center(g, m))
         }))
     })
+}
+
+/// The toolkit's local navigator (what `ovexp-eval`'s agent walks to its long-term goals
+/// with): a geodesic distance field over the planning grid, followed downhill, steered with
+/// the discrete actions; blocked forward moves become obstacles.
+#[pyclass(name = "Navigator", module = "ovexp._ovexp")]
+struct PyNavigator {
+    nav: ovexp::plan::Navigator,
+    step: usize,
+}
+
+fn nav_map(obstacle: &PyReadonlyArray2<'_, u8>, explored: &PyReadonlyArray2<'_, u8>, cell: f32, center: (f32, f32)) -> PyResult<CategoricalMap> {
+    let m = obstacle.shape()[0];
+    if obstacle.shape() != [m, m] || explored.shape() != [m, m] || m % ovexp::plan::CELLS != 0 {
+        return Err(value_err(format!("obstacle and explored must be (M, M) with M a multiple of {}; got {:?}, {:?}", ovexp::plan::CELLS, obstacle.shape(), explored.shape())));
+    }
+    let mut map = CategoricalMap::new(MapFrame { center_x: center.0, center_z: center.1, size: m, cell }, 0);
+    map.obstacle.copy_from_slice(slice(obstacle, "obstacle")?);
+    map.explored.copy_from_slice(slice(explored, "explored")?);
+    Ok(map)
+}
+
+#[pymethods]
+impl PyNavigator {
+    #[new]
+    fn new() -> Self {
+        PyNavigator { nav: Default::default(), step: 0 }
+    }
+
+    /// The next action (`move_forward`, `turn_left`, `turn_right`) from pose `(x, z, heading)`
+    /// towards map cell `goal_cell`, or `None` when the goal is unreachable on the map.
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (obstacle, explored, cell, center_x, center_z, x, z, heading, goal_cell))]
+    fn act(&mut self, obstacle: PyReadonlyArray2<'_, u8>, explored: PyReadonlyArray2<'_, u8>, cell: f32, center_x: f32, center_z: f32, x: f32, z: f32, heading: f32, goal_cell: usize) -> PyResult<Option<String>> {
+        guard(|| {
+            let map = nav_map(&obstacle, &explored, cell, (center_x, center_z))?;
+            let m = map.frame.size;
+            if goal_cell >= m * m {
+                return Err(value_err(format!("goal cell {goal_cell} lies outside the {m}×{m} map")));
+            }
+            let pose = Pose { x, z, heading };
+            let agent = map.frame.cell_of(x, z).ok_or_else(|| value_err(format!("the agent ({x}, {z}) is off the map")))? as usize;
+            self.step += 1;
+            let grid = ovexp::plan::PlanGrid::new(&map, self.nav.collisions.cells());
+            let (a, g) = (grid.of(agent, m), grid.of(goal_cell, m));
+            Ok(self.nav.act(&grid, &map, pose, a, &[g]).map(|a| {
+                match a {
+                    ovexp::sim::Action::MoveForward => "move_forward",
+                    ovexp::sim::Action::TurnLeft => "turn_left",
+                    ovexp::sim::Action::TurnRight => "turn_right",
+                    ovexp::sim::Action::Stop => "stop",
+                }
+                .to_string()
+            }))
+        })
+    }
+
+    /// Records that the last `move_forward` from pose `(x, z, heading)` was blocked.
+    #[allow(clippy::too_many_arguments)]
+    fn collided(&mut self, obstacle: PyReadonlyArray2<'_, u8>, explored: PyReadonlyArray2<'_, u8>, cell: f32, center_x: f32, center_z: f32, x: f32, z: f32, heading: f32) -> PyResult<()> {
+        guard(|| {
+            let map = nav_map(&obstacle, &explored, cell, (center_x, center_z))?;
+            let m = map.frame.size;
+            let agent = map.frame.cell_of(x, z).ok_or_else(|| value_err(format!("the agent ({x}, {z}) is off the map")))? as usize;
+            let grid = ovexp::plan::PlanGrid::new(&map, self.nav.collisions.cells());
+            self.nav.collided(&grid, &map, Pose { x, z, heading }, grid.of(agent, m), self.step);
+            Ok(())
+        })
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -895,7 +995,9 @@ fn _ovexp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVisionMap>()?;
     m.add_class::<PyPredictor>()?;
     m.add_class::<PySimulator>()?;
+    m.add_class::<PyNavigator>()?;
     m.add_function(wrap_pyfunction!(language_map_coo, m)?)?;
+    m.add_function(wrap_pyfunction!(coo_from_dense, m)?)?;
     m.add_function(wrap_pyfunction!(select_long_term_goal, m)?)?;
     m.add_function(wrap_pyfunction!(read_safetensors, m)?)?;
     m.add_function(wrap_pyfunction!(random_checkpoint, m)?)?;

@@ -8,6 +8,7 @@ Skipped where torch is not installed (`ovexp.torch` needs it; `ovexp` itself doe
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,7 +35,7 @@ CONFIGS = {
 
 
 @pytest.fixture(scope="module", params=sorted(CONFIGS))
-def checkpoint(request, tmp_path_factory):
+def rust_checkpoint(request, tmp_path_factory):
     """(name, model config, checkpoint path) of a Rust-initialised random checkpoint."""
     name = request.param
     out = tmp_path_factory.mktemp(name)
@@ -73,8 +74,8 @@ def max_diff(a, b):
     return float(np.abs(a - b).max())
 
 
-def test_state_dict_matches_the_checkpoint_names_and_shapes(checkpoint):
-    name, cfg, path = checkpoint
+def test_state_dict_matches_the_checkpoint_names_and_shapes(rust_checkpoint):
+    name, cfg, path = rust_checkpoint
     tensors = load_safetensors(path)
     ours = GoalPredictor(**cfg).state_dict()
     assert sorted(tensors) == sorted(ours)
@@ -86,10 +87,10 @@ def test_state_dict_matches_the_checkpoint_names_and_shapes(checkpoint):
     assert ("decoder.rooms.weight" in tensors) == bool(cfg.get("room_head"))
 
 
-def test_the_deterministic_initial_values_equal_rusts(checkpoint):
+def test_the_deterministic_initial_values_equal_rusts(rust_checkpoint):
     """Parameters Rust initialises to fixed values (norms, zero attention biases, the affinity's α
     and c, and the `output_prior` / `film_gamma_bias` options) start at the same values here."""
-    name, cfg, path = checkpoint
+    name, cfg, path = rust_checkpoint
     rust = load_safetensors(path)
     ours = {k: v.numpy() for k, v in GoalPredictor(**cfg).state_dict().items()}
     fixed = [k for k in ours if ".norm" in k or k.endswith("in_proj_bias") or k.endswith("out_proj.bias") or k in ("affinity.alpha", "affinity.c")]
@@ -103,8 +104,8 @@ def test_the_deterministic_initial_values_equal_rusts(checkpoint):
         np.testing.assert_allclose(ours[k], rust[k], rtol=0, atol=1e-6, err_msg=k)
 
 
-def test_logits_equal_the_rust_models(checkpoint):
-    name, cfg, path = checkpoint
+def test_logits_equal_the_rust_models(rust_checkpoint):
+    name, cfg, path = rust_checkpoint
     rng = np.random.default_rng(11)
     c, crop = cfg["embed_dim"], cfg["crop"]
     rust = ovexp.Predictor(path)
@@ -125,8 +126,8 @@ def test_logits_equal_the_rust_models(checkpoint):
     assert worst <= TOL, f"{name}: logits differ by {worst}"
 
 
-def test_whole_map_probabilities_equal_the_rust_predictors(checkpoint):
-    name, cfg, path = checkpoint
+def test_whole_map_probabilities_equal_the_rust_predictors(rust_checkpoint):
+    name, cfg, path = rust_checkpoint
     rng = np.random.default_rng(12)
     model = GoalPredictor.from_checkpoint(path)
     rust = ovexp.Predictor(path)
@@ -152,8 +153,8 @@ def test_whole_map_probabilities_equal_the_rust_predictors(checkpoint):
     assert worst <= TOL, f"{name}: probabilities differ by {worst}"
 
 
-def test_the_input_window_reads_blocks_at_the_input_stride(checkpoint):
-    name, cfg, path = checkpoint
+def test_the_input_window_reads_blocks_at_the_input_stride(rust_checkpoint):
+    name, cfg, path = rust_checkpoint
     model = GoalPredictor.from_checkpoint(path)
     s, crop, window = model.input_stride, model.crop, model.window
     rng = np.random.default_rng(13)
@@ -168,10 +169,10 @@ def test_the_input_window_reads_blocks_at_the_input_stride(checkpoint):
     assert np.array_equal(model.input_window(lang, 3 * m + m - 4).numpy(), x)
 
 
-def test_a_checkpoint_written_here_loads_in_rust(checkpoint, tmp_path):
+def test_a_checkpoint_written_here_loads_in_rust(rust_checkpoint, tmp_path):
     """Our safetensors writer against the Rust reader: changed weights written here give the
     Rust predictor the same logits as the module."""
-    name, cfg, path = checkpoint
+    name, cfg, path = rust_checkpoint
     copy = copy_run(path, tmp_path)
     model = GoalPredictor.from_checkpoint(path)
     with torch.no_grad():
@@ -188,8 +189,6 @@ def test_a_checkpoint_written_here_loads_in_rust(checkpoint, tmp_path):
 
 def copy_run(path, tmp_path):
     """A copy of the checkpoint and its config.json in `tmp_path`; the copy's checkpoint path."""
-    from pathlib import Path
-
     src = Path(path)
     shutil.copy(src.with_name("config.json"), tmp_path / "config.json")
     dst = tmp_path / src.name
@@ -287,8 +286,6 @@ def test_unknown_config_keys_are_refused(plain_checkpoint, tmp_path):
 def test_every_config_key_of_the_checkpoint_is_known(plain_checkpoint):
     """`config.json["model"]` as Rust writes it: every ModelConfig field, each a keyword here with
     Rust's default."""
-    from pathlib import Path
-
     meta = json.loads(Path(plain_checkpoint).with_name("config.json").read_text())
     assert set(meta["model"]) == set(DEFAULT_CONFIG)
     GoalPredictor(**meta["model"])

@@ -156,7 +156,10 @@ pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)
 pub fn warp_dense(map: &[f32], channels: usize, m: usize, w: &Warp) -> Vec<f32> {
     let c = w.crop;
     let plane = c * c;
-    let mut out = vec![0f32; channels * plane];
+    // The bilinear taps of every output pixel once (source cell, weight; weight 0 = none),
+    // then one pass per channel: each channel's plane is read in a small window, not strided
+    // across all channels per pixel.
+    let mut taps = vec![(0u32, 0f32); 4 * plane];
     let sources = w.sources();
     for r in 0..c {
         for col in 0..c {
@@ -164,16 +167,19 @@ pub fn warp_dense(map: &[f32], channels: usize, m: usize, w: &Warp) -> Vec<f32> 
             let (y0, x0) = (sy.floor(), sx.floor());
             let (fy, fx) = (sy - y0, sx - x0);
             let p = r * c + col;
-            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
+            for (t, (dy, dx, wt)) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)].into_iter().enumerate() {
                 let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
                 if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
                     continue;
                 }
-                let i = yy as usize * m + xx as usize;
-                for ch in 0..channels {
-                    out[ch * plane + p] += wt * map[ch * m * m + i];
-                }
+                taps[4 * p + t] = ((yy as usize * m + xx as usize) as u32, wt);
             }
+        }
+    }
+    let mut out = vec![0f32; channels * plane];
+    for (src, dst) in map.chunks_exact(m * m).zip(out.chunks_exact_mut(plane)).take(channels) {
+        for (o, t) in dst.iter_mut().zip(taps.chunks_exact(4)) {
+            *o = t.iter().map(|&(i, wt)| wt * src[i as usize]).sum();
         }
     }
     out

@@ -257,9 +257,9 @@ impl Predictor {
         }
         self.check_goal(goal)?;
         let s = self.config.input_stride;
-        let crop = self.config.crop.min(size / s);
-        if crop < self.config.patch || crop % self.config.patch != 0 {
-            return Err(Error::Config(format!("a {size}×{size} map is too small for {} (it reads {}×{} cells at stride {s})", self.path.display(), self.config.window(), self.config.window())));
+        let crop = self.config.crop;
+        if crop * s > size {
+            return Err(Error::Config(format!("a {size}×{size} map is smaller than the window of {} ({}×{} cells at stride {s}): pad the map", self.path.display(), crop * s, crop * s)));
         }
         let win = crop * s;
         let (r0, c0) = crop_window(size, win, center);
@@ -277,21 +277,15 @@ impl Predictor {
         Ok(out)
     }
 
-    /// The model's raw logits `[S, S]` for one model input `x` `[C + 2, S, S]` (S a multiple of
-    /// the patch size, at most the crop): no window, stride or views.
+    /// The model's raw logits `[S, S]` for one model input `x` `[C + 2, S, S]` (S = the crop; the
+    /// positional embedding fixes it): no window, stride or views.
     ///
     /// # Errors
     /// [`Error::Config`] when the shapes do not fit the model.
     pub fn logits(&self, x: &[f32], side: usize, goal: &[f32]) -> Result<Vec<f32>> {
         let ch = self.config.embed_dim + 2;
-        if x.len() != ch * side * side || side == 0 || side % self.config.patch != 0 || side > self.config.crop {
-            return Err(Error::Config(format!(
-                "the model input must be ({ch}, S, S) with S a multiple of {} up to {} (the crop of {}); got {} values for S = {side}",
-                self.config.patch,
-                self.config.crop,
-                self.path.display(),
-                x.len()
-            )));
+        if x.len() != ch * side * side || side != self.config.crop {
+            return Err(Error::Config(format!("the model input must be ({ch}, S, S) with S = {} (the crop of {}); got {} values for S = {side}", self.config.crop, self.path.display(), x.len())));
         }
         self.check_goal(goal)?;
         Ok(self.logits_dense(x.to_vec(), side, goal))
@@ -305,10 +299,13 @@ impl Predictor {
     }
 
     fn logits_dense(&self, x: Vec<f32>, side: usize, goal: &[f32]) -> Vec<f32> {
-        let ch = self.config.embed_dim + 2;
-        let x = Tensor::<4>::from_data(TensorData::new(x, [1, ch, side, side]), &self.device);
+        let (ch, p) = (self.config.embed_dim + 2, self.config.patch);
         let g = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
-        self.model.forward(x, g).into_data().try_to_vec::<f32>().expect("the model's logits are f32")
+        let tokens = self.kernel.forward_dense(&x, side, p);
+        let n = (side / p) * (side / p);
+        let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, n, self.config.patch_dim]), &self.device);
+        let affinity = self.model.affinity.as_ref().map(|a| a.from_map(Tensor::<4>::from_data(TensorData::new(x, [1, ch, side, side]), &self.device), g.clone(), p));
+        host::forward(&self.model, t, g, affinity).into_data().try_to_vec::<f32>().expect("the model's logits are f32")
     }
 
     /// σ(P) on the crop grid (`[crop, crop]`) of the map's class weights read through `warp`.

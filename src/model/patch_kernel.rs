@@ -421,6 +421,62 @@ impl PatchKernel {
         self.cin - 2
     }
 
+    /// Token embeddings without bias, `[n, D]` row-major, of one dense input `x`
+    /// `[cin, S, S]` (a language or vision map; S a multiple of P, n = (S / P)²): the stride-P
+    /// convolution as GEMMs over groups of input channels, `tokens += X_g · W_g` with `X_g`
+    /// `[n, G·P²]` the group's patches gathered once and `W_g [G·P², D]` its weight rows.
+    pub fn forward_dense(&self, x: &[f32], side: usize, p: usize) -> Vec<f32> {
+        const GROUP: usize = 32;
+        let (cin, pp, d) = (self.cin, self.patch_area, self.dim);
+        assert!(p * p == pp && p > 0 && side % p == 0 && x.len() == cin * side * side, "dense patch input [cin, S, S] with S a multiple of P");
+        let g = side / p;
+        let n = g * g;
+        let mut out = vec![0f32; n * d];
+        let mut patches = vec![0f32; n * GROUP * pp];
+        for c0 in (0..cin).step_by(GROUP) {
+            let group = GROUP.min(cin - c0);
+            let k = group * pp;
+            for c in 0..group {
+                let plane = &x[(c0 + c) * side * side..(c0 + c + 1) * side * side];
+                for i in 0..g {
+                    for j in 0..g {
+                        for a in 0..p {
+                            let at = (i * g + j) * k + c * pp + a * p;
+                            patches[at..at + p].copy_from_slice(&plane[(i * p + a) * side + j * p..][..p]);
+                        }
+                    }
+                }
+            }
+            let w = &self.weight[c0 * pp * d..(c0 + group) * pp * d];
+            // SAFETY: `out` is [n, d], `patches` holds [n, k], `w` [k, d], all row-major and in
+            // bounds.
+            unsafe {
+                gemm::gemm(
+                    n,
+                    d,
+                    k,
+                    out.as_mut_ptr(),
+                    1,
+                    d as isize,
+                    true,
+                    patches.as_ptr(),
+                    1,
+                    k as isize,
+                    w.as_ptr(),
+                    1,
+                    d as isize,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::Rayon(rayon::current_num_threads()),
+                );
+            }
+        }
+        out
+    }
+
     /// Weight row `row` of the plan's row space (structural rows from the weight itself,
     /// class rows from the folded table).
     #[inline]
