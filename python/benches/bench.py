@@ -12,7 +12,8 @@ name, config, median, p90, min, max, unit, threads, backend).
   `…_240_dense_sample` the same from a dense sample (its categories scanned to COO first).
 - `python.predict_dense_{240,720}`: the same queries on the dense (386, 960, 960) language map
   (explicit patch embedding; what a vision map takes) (ms per query).
-- `python.vision_map_update`: `VisionMap.update` of one 160×120 frame with 384-d features (ms).
+- `python.vision_map_update`: `VisionMap.update` of one 160×120 frame (depth rendered in a
+  procedural house) with 384-d features (ms).
 
 Without `--data` it generates a small 960² dataset with `ovexp-data` (found as the tests find
 it: OVEXP_BIN_DIR, $CARGO_TARGET_DIR/debug, target/debug). Checkpoints are seeded random
@@ -96,10 +97,13 @@ def main():
         figure(f"python.predict_dense_{crop}", {"map": m, "crop": crop, "input_stride": p[crop].input_stride, "channels": lm.shape[0]}, timed(lambda: p[crop].predict(lm, "chair", center=sample["agent_cell"]), max(2, reps // 3)), "ms", 1e3)
     del lm
     rng = np.random.default_rng(0)
-    vm = ovexp.VisionMap(m, 0.05, dim=384)
+    sim = ovexp.testing.Simulator(ovexp.testing.synth_house(tmp / "house", seed=1))
+    sim.reset(0)
+    frame = sim.observe()
+    vm = ovexp.VisionMap(m, 0.05, dim=384, center=frame["pose"][:2])
     feats = rng.standard_normal((120, 160, 384)).astype(np.float32)
-    depth = rng.uniform(0.6, 4.5, (120, 160)).astype(np.float32)
-    figure("python.vision_map_update", {"map": m, "frame": "160x120", "dim": 384}, timed(lambda: vm.update(feats, depth, (0.0, 0.0, 0.3)), reps), "ms", 1e3)
+    figure("python.vision_map_update", {"map": m, "frame": "160x120 (a rendered house frame)", "dim": 384, "points": int((frame["depth"] > 0).sum())},
+           timed(lambda: vm.update(feats, frame["depth"], frame["pose"], feet=frame["feet"]), reps), "ms", 1e3)
 
 
 if __name__ == "__main__":

@@ -215,6 +215,20 @@ impl VisionMapAccumulator {
         self.explored[cell] = 1.0;
     }
 
+    /// Adds `k` point features at once, given their sum: `M = (M N + Σ m) / (N + k)`, the
+    /// running mean after `k` [`Self::add`]s (up to rounding).
+    pub fn add_sum(&mut self, cell: usize, sum: &[f32], k: u32) {
+        let n = self.size * self.size;
+        let c = self.count[cell] as f32;
+        let total = c + k as f32;
+        for (d, f) in sum.iter().enumerate().take(self.dim) {
+            let m = &mut self.mean[d * n + cell];
+            *m = (*m * c + f) / total;
+        }
+        self.count[cell] += k;
+        self.explored[cell] = 1.0;
+    }
+
     /// The `(C + 2) × M × M` map (obstacle, explored, features).
     pub fn to_map(&self) -> Vec<f32> {
         let mut out = Vec::with_capacity((self.dim + 2) * self.size * self.size);
@@ -247,12 +261,28 @@ pub struct VisionMapper {
     /// Obstacle and explored as the categorical mapper makes them (no categories).
     pub planes: CategoricalMap,
     scratch: crate::mapping::FrameCounts,
+    /// Per frame: each touched cell's slot (`u32::MAX` = none), and the slots' feature sums,
+    /// point counts and cells.
+    slot: Vec<u32>,
+    sums: Vec<f32>,
+    points: Vec<u32>,
+    cells: Vec<u32>,
 }
 
 impl VisionMapper {
     /// An empty map on `frame` for `dim`-d features from encoder `encoder`.
     pub fn new(frame: crate::mapping::MapFrame, map: crate::mapping::MapConfig, camera: crate::sim::sensor::CameraConfig, dim: usize, encoder: &str) -> Self {
-        VisionMapper { map, camera, acc: VisionMapAccumulator::new(frame.size, dim, encoder), planes: CategoricalMap::new(frame, 0), scratch: Default::default() }
+        VisionMapper {
+            map,
+            camera,
+            acc: VisionMapAccumulator::new(frame.size, dim, encoder),
+            planes: CategoricalMap::new(frame, 0),
+            scratch: Default::default(),
+            slot: vec![u32::MAX; frame.size * frame.size],
+            sums: Vec::new(),
+            points: Vec::new(),
+            cells: Vec::new(),
+        }
     }
 
     /// Adds one frame: `features` row-major `fh × fw × dim` (a dense feature image, e.g. LSeg's
@@ -280,6 +310,9 @@ impl VisionMapper {
         self.planes.integrate(&self.map, self.camera.camera_height, &hits, &[], level, (pose.x, pose.z), &mut self.scratch);
         let frame = self.planes.frame;
         let lo = level.feet + self.map.category_min;
+        // The frame's points summed per cell first, then each cell's running mean updated once
+        // (`add_sum`): the same mean as a point-by-point update, without touching all C
+        // feature planes for every point.
         let mut added = 0;
         for p in &points {
             if p.y < lo || !level.band.contains(p.y) {
@@ -289,9 +322,30 @@ impl VisionMapper {
             let (v, u) = (p.pixel as usize / w, p.pixel as usize % w);
             let (fv, fu) = (v * fh / h, u * fw / w);
             let at = (fv * fw + fu) * dim;
-            self.acc.add(cell as usize, &features[at..at + dim]);
+            let slot = match self.slot[cell as usize] {
+                u32::MAX => {
+                    let s = self.cells.len();
+                    self.slot[cell as usize] = s as u32;
+                    self.cells.push(cell);
+                    self.points.push(0);
+                    self.sums.resize((s + 1) * dim, 0.0);
+                    s
+                }
+                s => s as usize,
+            };
+            for (acc, f) in self.sums[slot * dim..(slot + 1) * dim].iter_mut().zip(&features[at..at + dim]) {
+                *acc += f;
+            }
+            self.points[slot] += 1;
             added += 1;
         }
+        for (s, &cell) in self.cells.iter().enumerate() {
+            self.acc.add_sum(cell as usize, &self.sums[s * dim..(s + 1) * dim], self.points[s]);
+            self.slot[cell as usize] = u32::MAX;
+        }
+        self.cells.clear();
+        self.points.clear();
+        self.sums.clear();
         for (dst, &src) in self.acc.obstacle.iter_mut().zip(&self.planes.obstacle) {
             *dst = src as f32 / 255.0;
         }
@@ -473,6 +527,13 @@ mod tests {
             assert!((acc.mean[d * n + 5] - direct).abs() < 1e-6);
         }
         assert_eq!(acc.count[5], 3);
+        let mut batched = VisionMapAccumulator::new(4, 3, "lseg-vit-l16");
+        batched.add(5, &feats[0]);
+        batched.add_sum(5, &[5.0, 4.0, 0.0], 2);
+        for d in 0..3 {
+            assert!((batched.mean[d * n + 5] - acc.mean[d * n + 5]).abs() < 1e-6);
+        }
+        assert_eq!(batched.count[5], 3);
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("v.safetensors");
         acc.save(&p).unwrap();
