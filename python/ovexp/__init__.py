@@ -36,6 +36,7 @@ __all__ = [
     "Navigator",
     "read_safetensors",
     "pose_from_habitat",
+    "depth_from_habitat",
     "__version__",
 ]
 
@@ -46,6 +47,10 @@ Cell = Union[int, Tuple[int, int]]
 
 def _cell_index(cell: Cell, size: int, what: str = "cell") -> int:
     """A map cell as `row * size + col` from an index or a `(row, col)` pair."""
+    if cell is None:
+        raise ValueError(f"{what} is None (the agent is off the map?): give a (row, col) cell")
+    if isinstance(cell, np.ndarray) and cell.ndim == 0:
+        cell = int(cell)
     if isinstance(cell, (tuple, list, np.ndarray)) and len(cell) == 2:
         r, c = int(cell[0]), int(cell[1])
         if not (0 <= r < size and 0 <= c < size):
@@ -82,7 +87,10 @@ def _coo(semantic: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray, Optional[in
     """Categories as COO (cells u32, categories u16, values u8) and N if known, from a dense
     (N, M, M) array or a (cells, categories, values) triple."""
     if isinstance(semantic, tuple) and len(semantic) == 3:
-        cells, cats, vals = semantic
+        cells, cats, vals = (np.asarray(a) for a in semantic)
+        for a, name, top in [(cells, "cells", 2**32 - 1), (cats, "categories", 2**16 - 1), (vals, "values", 255)]:
+            if a.ndim != 1 or (a.size and (a.min() < 0 or a.max() > top)):
+                raise ValueError(f"semantic COO {name} must be a 1-D array of integers in [0, {top}]")
         return (
             np.ascontiguousarray(cells, dtype=np.uint32),
             np.ascontiguousarray(cats, dtype=np.uint16),
@@ -97,12 +105,21 @@ def _coo(semantic: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray, Optional[in
     return cells, cats, vals, sem.shape[0]
 
 
+def _same_grid(semantic: Any, obstacle: np.ndarray) -> None:
+    if not (isinstance(semantic, tuple) and len(semantic) == 3):
+        shape = np.shape(semantic)
+        if len(shape) == 3 and shape[1:] != obstacle.shape:
+            raise ValueError(f"semantic is {shape} but obstacle is {obstacle.shape}: the category planes must be (N, M, M) on the same grid")
+
+
 def _u8_stack(sem: np.ndarray) -> np.ndarray:
     if sem.dtype == np.bool_:
         return sem.astype(np.uint8) * 255
     if np.issubdtype(sem.dtype, np.floating):
         return np.clip(np.rint(sem * 255.0), 0, 255).astype(np.uint8)
-    return sem.astype(np.uint8, copy=False)
+    if sem.dtype == np.uint8:
+        return sem
+    return np.clip(sem, 0, 255).astype(np.uint8)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -258,6 +275,7 @@ def language_map(sample: Dict[str, Any], table: Union[EmbeddingTable, np.ndarray
     """
     obstacle = _u8_plane(sample["obstacle"], "obstacle")
     explored = _u8_plane(sample["explored"], "explored")
+    _same_grid(sample["semantic"], obstacle)
     cells, cats, vals, n = _coo(sample["semantic"])
     if isinstance(table, EmbeddingTable):
         names = list(categories if categories is not None else sample.get("categories") or [])
@@ -267,7 +285,7 @@ def language_map(sample: Dict[str, Any], table: Union[EmbeddingTable, np.ndarray
     else:
         class_table = _f32(table, 2, "the class table")
     num = n if n is not None else class_table.shape[0] - 1
-    return _ovexp.language_map_coo(obstacle, explored, cells, cats, vals, num, class_table)
+    return _ovexp.language_map_coo(obstacle, explored, (cells, cats, vals), num, class_table)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,11 +296,14 @@ def pose_from_habitat(position: Sequence[float], rotation: Any) -> Tuple[Tuple[f
     """`((x, z, heading), feet)` from a Habitat agent state (`sim.get_agent_state()`):
     `position` `[x, y, z]` (y = the agent's feet) and `rotation` a quaternion — an object with
     `.w`, `.y` (numpy-quaternion, Magnum) or a sequence `[x, y, z, w]`
-    (`habitat_sim.utils.common.quat_to_coeffs`). Habitat's agent faces −z at identity and a
+    (`habitat_sim.utils.common.quat_to_coeffs`), or a Magnum quaternion (`.scalar`,
+    `.vector`). Habitat's agent faces −z at identity and a
     yaw turns it about +y, which is the toolkit's heading (0 = facing −z, counter-clockwise seen
     from above): heading = 2·atan2(q_y, q_w)."""
     if hasattr(rotation, "w") and hasattr(rotation, "y"):
         qw, qy = float(rotation.w), float(rotation.y)
+    elif hasattr(rotation, "scalar") and hasattr(rotation, "vector"):
+        qw, qy = float(rotation.scalar), float(rotation.vector[1])
     else:
         q = list(rotation)
         if len(q) != 4:
@@ -291,6 +312,23 @@ def pose_from_habitat(position: Sequence[float], rotation: Any) -> Tuple[Tuple[f
     heading = 2.0 * math.atan2(qy, qw)
     heading = (heading + math.pi) % (2 * math.pi) - math.pi
     return (float(position[0]), float(position[2]), heading), float(position[1])
+
+
+def depth_from_habitat(depth: Any, min_depth: float = 0.5, max_depth: float = 5.0, normalized: bool = True) -> np.ndarray:
+    """Habitat's depth observation as `VisionMap.update` reads it: (H, W) float32 metres with 0
+    where Habitat has no measurement. habitat-lab's depth sensor clips to
+    `[min_depth, max_depth]` and, with `normalize_depth: True` (its default), maps that range
+    to [0, 1]; a pixel at either end is a clipped value (nothing within range, or too close),
+    not a surface, and is dropped (SemExp's preprocessing drops the far end too)."""
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim == 3 and d.shape[2] == 1:
+        d = d[:, :, 0]
+    if d.ndim != 2:
+        raise ValueError(f"depth must be (H, W) or (H, W, 1), got shape {d.shape}")
+    if normalized:
+        d = min_depth + d * (max_depth - min_depth)
+    eps = 1e-3 * (max_depth - min_depth)
+    return np.where((d > min_depth + eps) & (d < max_depth - eps), d, 0.0).astype(np.float32)
 
 
 class VisionMap:
@@ -303,8 +341,9 @@ class VisionMap:
 
     `update(features, depth, pose)`: `features` (h, w, C) float32 dense pixel features (e.g.
     LSeg's or a dense CLIP's, any h × w: depth pixel (v, u) reads feature pixel
-    (v·h/H, u·w/W)); `depth` (H, W) or (H, W, 1) z-depth in metres (Habitat's depth sensor
-    with `normalize_depth: False`; 0 / out of range = no point); `pose` `(x, z, heading)` in
+    (v·h/H, u·w/W)); `depth` (H, W) or (H, W, 1) z-depth in metres, 0 or out of
+    `[min_depth, max_depth]` = no point (pass Habitat's through `depth_from_habitat`, which
+    un-normalises it and drops its clipped pixels); `pose` `(x, z, heading)` in
     the Habitat world frame (see `pose_from_habitat`); `feet` the floor height under the agent
     (world y); `band` `(bottom, top)` heights of the storey (default: all).
 
@@ -312,6 +351,8 @@ class VisionMap:
     """
 
     def __init__(self, size: int = 960, cell: float = 0.05, camera: Optional[Dict[str, Any]] = None, dim: Optional[int] = None, encoder: str = "unknown", center: Tuple[float, float] = (0.0, 0.0), map_config: Optional[Dict[str, Any]] = None):
+        if int(size) <= 0 or not (math.isfinite(float(cell)) and float(cell) > 0):
+            raise ValueError(f"VisionMap needs size > 0 and a finite cell > 0 (got size {size}, cell {cell})")
         self._args = dict(size=int(size), cell=float(cell), encoder=str(encoder), center_x=float(center[0]), center_z=float(center[1]),
                           camera_json=json.dumps(_camera(camera)), map_json=json.dumps(map_config) if map_config else None)
         self._vm = None
@@ -335,6 +376,8 @@ class VisionMap:
             d = d[:, :, 0]
         d = _f32(d, 2, "depth (H, W)")
         if self._vm is None:
+            if f.shape[2] == 0:
+                raise ValueError("features have 0 channels")
             self._make(f.shape[2])
         elif f.shape[2] != self._vm.dim:
             raise ValueError(f"features have {f.shape[2]} channels but this map holds {self._vm.dim}-d features")
@@ -445,10 +488,11 @@ class Predictor:
             m = obstacle.shape[0]
             if center is None:
                 center = map.get("agent_cell") or (m // 2, m // 2)
+            _same_grid(map["semantic"], obstacle)
             cells, cats, vals, n = _coo(map["semantic"])
             if n is not None and n != len(self.categories):
                 raise ValueError(f"the map has {n} categories; {self.path} was trained on {len(self.categories)}")
-            return self._p.predict_categorical(obstacle, _u8_plane(map["explored"], "explored"), cells, cats, vals, _cell_index(center, m, "center"), g)
+            return self._p.predict_categorical(obstacle, _u8_plane(map["explored"], "explored"), (cells, cats, vals), _cell_index(center, m, "center"), g)
         x = _f32(map, 3, "map (C + 2, M, M)")
         m = x.shape[1]
         if center is None:
@@ -473,7 +517,12 @@ def select_long_term_goal(prob: Any, obstacle: Any, explored: Any, agent_cell: C
     maximises `σ(P) · exp(−d / λ)` (d the geodesic distance in metres, λ = `lam`, PEANUT's 5 m).
     Returns the map cell `(row, col)` at the chosen planning cell's centre, or None when nothing
     unexplored is reachable. `prob` (M, M) probabilities; `obstacle`, `explored` (M, M) uint8
-    confidences ×255, bool, or float in [0, 1]; `agent_cell` (row, col) or an index."""
+    confidences ×255, bool, or float in [0, 1]; `agent_cell` (row, col) or an index.
+
+    Stateless: `ovexp-eval`'s explorer also keeps, over an episode, the cells the agent walked
+    (marked explored: a level camera never sees the floor at its feet), its collision marks,
+    the goals it gave up, a new goal on arrival, and a tighter clearance when walled in; a caller
+    who wants those keeps them (mark visited cells explored before calling)."""
     p = _f32(prob, 2, "prob")
     o = _u8_plane(obstacle, "obstacle")
     e = _u8_plane(explored, "explored")

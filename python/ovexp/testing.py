@@ -56,6 +56,7 @@ class Episode:
     scene_id: str
     object_category: str
     start_position: List[float]
+    start_rotation: List[float]
 
 
 class _StubSim:
@@ -73,14 +74,19 @@ class StubHabitatEnv:
     - `reset()` → observations; `step(action)` (an int of habitat's action space, a name, or
       `{"action": …}`) → observations; `episode_over`; `current_episode.object_category`;
       `sim.get_agent_state()`; `get_metrics()` (steps, stopped, path length).
-    - observations: `depth` (H, W, 1) float32 metres (habitat's DEPTH_SENSOR with
-      `normalize_depth: False`; 0 = no return), `semantic_category` (H, W) int16 category
-      index into `categories` (-1 = none; habitat gives instance ids, which users map to
-      categories), `objectgoal` [index of the goal category], `compass`, `gps` (as habitat's
-      sensors: heading and start-relative position).
+    - observations, as habitat-lab's ObjectNav sensors give them:
+      - `depth` (H, W, 1) float32: clipped to [min_depth, max_depth] (a pixel with no return
+        reads min_depth, as habitat-sim's 0 clipped) and, with `normalize_depth` (habitat's
+        default), scaled to [0, 1];
+      - `semantic_category` (H, W) int16: category index into `categories`, -1 = none (habitat's
+        semantic sensor gives instance ids, which users map to categories);
+      - `objectgoal` [index of the goal category in `categories`];
+      - `gps` [forward, right] of the agent from its start, in the start's frame, and `compass`
+        [heading − start heading] (radians, counter-clockwise): habitat-lab's EpisodicGPSSensor
+        and EpisodicCompassSensor.
     """
 
-    def __init__(self, scene: Union[str, os.PathLike], goal: Optional[str] = None, seed: int = 0, max_steps: int = 500, camera: Optional[Dict[str, Any]] = None):
+    def __init__(self, scene: Union[str, os.PathLike], goal: Optional[str] = None, seed: int = 0, max_steps: int = 500, camera: Optional[Dict[str, Any]] = None, normalize_depth: bool = True):
         self._sim = _ovexp.Simulator(os.fspath(scene), 0, json.dumps(camera) if camera else None)
         self.categories: List[str] = self._sim.categories
         present = self._sim.present_categories
@@ -93,15 +99,17 @@ class StubHabitatEnv:
         self.max_steps = max_steps
         self.sim = _StubSim(self._sim)
         self.camera = json.loads(self._sim.camera_json)
-        self.current_episode = Episode(str(seed), os.fspath(scene), goal, [])
+        self.normalize_depth = normalize_depth
+        self.current_episode = Episode(str(seed), os.fspath(scene), goal, [], [])
         self.episode_over = True
         self._steps = 0
         self._path = 0.0
 
     def reset(self) -> Dict[str, Any]:
-        x, z, _ = self._sim.reset(self.seed)
-        self._start = (x, z)
+        x, z, h = self._sim.reset(self.seed)
+        self._start = (x, z, h)
         self.current_episode.start_position = [x, self._sim.feet, z]
+        self.current_episode.start_rotation = [0.0, math.sin(h / 2), 0.0, math.cos(h / 2)]
         self.episode_over = False
         self._steps, self._path, self._stopped = 0, 0.0, False
         return self._observations()
@@ -128,10 +136,18 @@ class StubHabitatEnv:
     def _observations(self) -> Dict[str, Any]:
         o = self._sim.observe()
         x, z, h = o["pose"]
+        x0, z0, h0 = self._start
+        # the displacement in the start's frame: rotated by −h0 about +y
+        dx, dz = x - x0, z - z0
+        xs, zs = dx * math.cos(h0) - dz * math.sin(h0), dx * math.sin(h0) + dz * math.cos(h0)
+        lo, hi = self.camera["min_depth"], self.camera["max_depth"]
+        depth = np.clip(o["depth"], lo, hi)
+        if self.normalize_depth:
+            depth = (depth - lo) / (hi - lo)
         return {
-            "depth": o["depth"][:, :, None],
+            "depth": depth[:, :, None].astype(np.float32),
             "semantic_category": o["category"],
             "objectgoal": np.array([self.categories.index(self.goal)]),
-            "compass": np.array([h], dtype=np.float32),
-            "gps": np.array([x - self._start[0], -(z - self._start[1])], dtype=np.float32),
+            "compass": np.array([(h - h0 + math.pi) % (2 * math.pi) - math.pi], dtype=np.float32),
+            "gps": np.array([-zs, xs], dtype=np.float32),
         }

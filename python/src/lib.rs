@@ -13,6 +13,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
+
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyIndexError, PyOSError, PyRuntimeError, PyValueError};
@@ -43,6 +44,25 @@ fn value_err(msg: impl Into<String>) -> PyErr {
     PyValueError::new_err(msg.into())
 }
 
+/// The most one array may take (bytes): a larger request is refused with a `MemoryError`
+/// naming it, instead of an allocation failure that aborts the interpreter.
+const MAX_ARRAY_BYTES: u128 = 32 << 30;
+
+fn check_bytes(elements: &[usize], bytes_each: usize, what: &str) -> PyResult<()> {
+    let total = elements.iter().fold(bytes_each as u128, |a, &e| a.saturating_mul(e as u128));
+    if total > MAX_ARRAY_BYTES {
+        return Err(pyo3::exceptions::PyMemoryError::new_err(format!("{what} would take {:.1} GB (shape {elements:?}); ovexp refuses arrays over {} GB: use a smaller map or feature size", total as f64 / 1e9, MAX_ARRAY_BYTES >> 30)));
+    }
+    Ok(())
+}
+
+fn finite(values: &[(f32, &str)]) -> PyResult<()> {
+    match values.iter().find(|(v, _)| !v.is_finite()) {
+        Some((v, name)) => Err(value_err(format!("{name} is {v}: it must be a finite number"))),
+        None => Ok(()),
+    }
+}
+
 /// Runs `f`, turning a panic into a `RuntimeError` that says it is a bug.
 fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
@@ -70,8 +90,17 @@ fn arr1<T: numpy::Element>(py: Python<'_>, v: Vec<T>) -> Bound<'_, PyArray1<T>> 
     Array1::from_vec(v).into_pyarray(py)
 }
 
+/// A map's categories as COO arrays from Python: `(cells u32, categories u16, values u8)`.
+type Coo<'py> = (PyReadonlyArray1<'py, u32>, PyReadonlyArray1<'py, u16>, PyReadonlyArray1<'py, u8>);
+
 /// A categorical map from its planes and categories as COO (`cells`, `categories`, `values`).
-fn categorical(obstacle: &[u8], explored: &[u8], size: usize, n: usize, cells: &[u32], cats: &[u16], vals: &[u8]) -> PyResult<CategoricalMap> {
+fn categorical(obstacle: &PyReadonlyArray2<'_, u8>, explored: &PyReadonlyArray2<'_, u8>, n: usize, semantic: &Coo<'_>) -> PyResult<CategoricalMap> {
+    let size = obstacle.shape()[0];
+    if obstacle.shape() != [size, size] || explored.shape() != [size, size] {
+        return Err(value_err(format!("obstacle and explored must both be (M, M); got {:?} and {:?}", obstacle.shape(), explored.shape())));
+    }
+    let (obstacle, explored) = (slice(obstacle, "obstacle")?, slice(explored, "explored")?);
+    let (cells, cats, vals) = (slice(&semantic.0, "cells")?, slice(&semantic.1, "categories")?, slice(&semantic.2, "values")?);
     if obstacle.len() != size * size || explored.len() != size * size {
         return Err(value_err(format!("obstacle and explored must be ({size}, {size})")));
     }
@@ -132,6 +161,26 @@ impl PyDataset {
     }
 }
 
+/// The manifest's episodes as a list of dicts.
+fn episode_list<'py>(ds: &Dataset, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+    let list = PyList::empty(py);
+    for (i, e) in ds.manifest.episodes.iter().enumerate() {
+        let d = PyDict::new(py);
+        d.set_item("index", i)?;
+        d.set_item("scene", &e.scene)?;
+        d.set_item("split", ds.scene_split(&e.scene).unwrap_or(""))?;
+        d.set_item("episode", e.episode)?;
+        d.set_item("storey", e.storey)?;
+        d.set_item("floor_height", e.floor_height)?;
+        d.set_item("start", (e.start.x, e.start.z, e.start.heading))?;
+        d.set_item("steps", e.steps.clone())?;
+        d.set_item("coverage", e.floor_coverage)?;
+        d.set_item("samples", e.steps.len().saturating_sub(1))?;
+        list.append(d)?;
+    }
+    Ok(list)
+}
+
 #[pymethods]
 impl PyDataset {
     #[new]
@@ -166,28 +215,13 @@ impl PyDataset {
 
     /// Every episode record as a dict.
     fn episodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
-        let list = PyList::empty(py);
-        for (i, e) in self.ds.manifest.episodes.iter().enumerate() {
-            let d = PyDict::new(py);
-            d.set_item("index", i)?;
-            d.set_item("scene", &e.scene)?;
-            d.set_item("split", self.ds.scene_split(&e.scene).unwrap_or(""))?;
-            d.set_item("episode", e.episode)?;
-            d.set_item("storey", e.storey)?;
-            d.set_item("floor_height", e.floor_height)?;
-            d.set_item("start", (e.start.x, e.start.z, e.start.heading))?;
-            d.set_item("steps", e.steps.clone())?;
-            d.set_item("coverage", e.floor_coverage)?;
-            d.set_item("samples", e.steps.len().saturating_sub(1))?;
-            list.append(d)?;
-        }
-        Ok(list)
+        guard(|| episode_list(&self.ds, py))
     }
 
     /// `(episode, snapshot)` of every input sample, of one split or all.
     #[pyo3(signature = (split=None))]
-    fn samples(&self, split: Option<&str>) -> Vec<(usize, usize)> {
-        self.ds.samples(split).into_iter().map(|s| (s.episode, s.snapshot)).collect()
+    fn samples(&self, split: Option<&str>) -> PyResult<Vec<(usize, usize)>> {
+        guard(|| Ok(self.ds.samples(split).into_iter().map(|s| (s.episode, s.snapshot)).collect()))
     }
 
     /// One sample as a dict of numpy arrays (see `ovexp.Dataset.sample`).
@@ -279,7 +313,7 @@ impl PyEmbeddingTable {
     }
 
     fn get<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        Ok(arr1(py, self.table.get(name).map_err(|e| pyo3::exceptions::PyKeyError::new_err(e.to_string()))?.to_vec()))
+        guard(|| Ok(arr1(py, self.table.get(name).map_err(|e| pyo3::exceptions::PyKeyError::new_err(e.to_string()))?.to_vec())))
     }
 
     fn __contains__(&self, name: &str) -> bool {
@@ -292,8 +326,10 @@ impl PyEmbeddingTable {
 
     /// `[K + 1, C]`: the rows of `categories` in order, then `other`'s.
     fn class_table<'py>(&self, py: Python<'py>, categories: Vec<String>, other: &str) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let t = ovexp::embed::langmap::class_table(&self.table, &categories, other).map_err(py_err)?;
-        Ok(arr2(py, t, (categories.len() + 1, self.table.dim)))
+        guard(|| {
+            let t = ovexp::embed::langmap::class_table(&self.table, &categories, other).map_err(py_err)?;
+            Ok(arr2(py, t, (categories.len() + 1, self.table.dim)))
+        })
     }
 }
 
@@ -302,8 +338,11 @@ impl PyEmbeddingTable {
 fn coo_from_dense<'py>(py: Python<'py>, semantic: PyReadonlyArray3<'py, u8>) -> PyResult<(Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u16>>, Bound<'py, PyArray1<u8>>)> {
     guard(|| {
         let s = semantic.shape().to_vec();
-        if s[1] != s[2] || s[0] > u16::MAX as usize {
+        if s[1] != s[2] {
             return Err(value_err(format!("semantic must be (N, M, M), got {s:?}")));
+        }
+        if s[0] > u16::MAX as usize {
+            return Err(value_err(format!("semantic has {} categories; at most {} are supported", s[0], u16::MAX)));
         }
         let data = slice(&semantic, "semantic")?;
         let plane = s[1] * s[2];
@@ -327,28 +366,23 @@ fn coo_from_dense<'py>(py: Python<'py>, semantic: PyReadonlyArray3<'py, u8>) -> 
 /// Eq. 1 from a categorical map given as planes + COO categories.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-fn language_map_coo<'py>(
-    py: Python<'py>,
-    obstacle: PyReadonlyArray2<'py, u8>,
-    explored: PyReadonlyArray2<'py, u8>,
-    cells: PyReadonlyArray1<'py, u32>,
-    categories: PyReadonlyArray1<'py, u16>,
-    values: PyReadonlyArray1<'py, u8>,
-    num_categories: usize,
-    class_table: PyReadonlyArray2<'py, f32>,
-) -> PyResult<Bound<'py, PyArray3<f32>>> {
+fn language_map_coo<'py>(py: Python<'py>, obstacle: PyReadonlyArray2<'py, u8>, explored: PyReadonlyArray2<'py, u8>, semantic: Coo<'py>, num_categories: usize, class_table: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyArray3<f32>>> {
     guard(|| {
         let m = obstacle.shape()[0];
         if obstacle.shape() != [m, m] {
             return Err(value_err(format!("obstacle must be square (M, M), got {:?}", obstacle.shape())));
         }
         let ts = class_table.shape().to_vec();
-        if ts[0] != num_categories + 1 {
+        if num_categories >= u16::MAX as usize || ts[0] != num_categories + 1 {
             return Err(value_err(format!("the class table has {} rows; a map of {num_categories} categories needs {} (categories, then other)", ts[0], num_categories + 1)));
         }
-        let map = categorical(slice(&obstacle, "obstacle")?, slice(&explored, "explored")?, m, num_categories, slice(&cells, "cells")?, slice(&categories, "categories")?, slice(&values, "values")?)?;
+        let map = categorical(&obstacle, &explored, num_categories, &semantic)?;
         let table = slice(&class_table, "class_table")?;
+        if table.iter().any(|v| !v.is_finite()) {
+            return Err(value_err("the class table holds NaN or infinite values"));
+        }
         let dim = ts[1];
+        check_bytes(&[dim + 2, m, m], 4, "the language map")?;
         let out = py.detach(|| language_map(&ClassWeights::from_map(&map), table, dim, 0, 0, m, m));
         Ok(arr3(py, out, (dim + 2, m, m)))
     })
@@ -358,17 +392,31 @@ fn language_map_coo<'py>(
 // Vision maps (Eq. 2)
 
 fn camera_from_json(json: Option<&str>) -> PyResult<CameraConfig> {
-    match json {
-        None => Ok(CameraConfig::default()),
-        Some(j) => serde_json::from_str(j).map_err(|e| value_err(format!("camera: {e} (keys: width, height, hfov_degrees, camera_height, min_depth, max_depth)"))),
+    let c: CameraConfig = match json {
+        None => CameraConfig::default(),
+        Some(j) => serde_json::from_str(j).map_err(|e| value_err(format!("camera: {e} (keys: width, height, hfov_degrees, camera_height, min_depth, max_depth; finite numbers)")))?,
+    };
+    finite(&[(c.hfov_degrees, "camera hfov_degrees"), (c.camera_height, "camera camera_height"), (c.min_depth, "camera min_depth"), (c.max_depth, "camera max_depth")])?;
+    if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 || !(c.hfov_degrees > 0.0 && c.hfov_degrees < 180.0) || !(c.min_depth >= 0.0 && c.max_depth > c.min_depth && c.max_depth <= 100.0) {
+        return Err(value_err(format!("camera {c:?}: 0 < width, height ≤ 8192, 0 < hfov_degrees < 180 and 0 ≤ min_depth < max_depth ≤ 100 are needed")));
     }
+    Ok(c)
 }
 
 fn map_config_from_json(json: Option<&str>) -> PyResult<MapConfig> {
-    match json {
-        None => Ok(MapConfig::default()),
-        Some(j) => serde_json::from_str(j).map_err(|e| value_err(format!("map config: {e}"))),
+    let c: MapConfig = match json {
+        None => MapConfig::default(),
+        Some(j) => serde_json::from_str(j).map_err(|e| value_err(format!("map config: {e}")))?,
+    };
+    finite(&[(c.obstacle_min, "map obstacle_min"), (c.category_min, "map category_min"), (c.footprint_radius, "map footprint_radius")])?;
+    let positive = [(c.obstacle_threshold, "obstacle_threshold"), (c.explored_threshold, "explored_threshold"), (c.category_threshold, "category_threshold")];
+    if let Some((v, name)) = positive.iter().find(|(v, _)| !(*v > 0.0 && v.is_finite())) {
+        return Err(value_err(format!("map {name} is {v}: it must be a finite number > 0")));
     }
+    if !(0.0..=5.0).contains(&c.footprint_radius) {
+        return Err(value_err(format!("map footprint_radius {} must lie in [0, 5] m", c.footprint_radius)));
+    }
+    Ok(c)
 }
 
 /// The Eq. 2 vision map (see `ovexp.VisionMap`).
@@ -384,13 +432,12 @@ impl PyVisionMap {
     #[allow(clippy::too_many_arguments)]
     fn new(size: usize, cell: f32, dim: usize, encoder: &str, center_x: f32, center_z: f32, camera_json: Option<&str>, map_json: Option<&str>) -> PyResult<Self> {
         guard(|| {
-            if size == 0 || size > 8192 || !(cell > 0.0) || dim == 0 {
-                return Err(value_err(format!("VisionMap needs 0 < size ≤ 8192, cell > 0 and dim > 0 (got size {size}, cell {cell}, dim {dim})")));
+            if size == 0 || size > 16384 || !(cell > 0.0 && cell.is_finite()) || dim == 0 {
+                return Err(value_err(format!("VisionMap needs 0 < size ≤ 16384, a finite cell > 0 and dim > 0 (got size {size}, cell {cell}, dim {dim})")));
             }
+            finite(&[(center_x, "center x"), (center_z, "center z")])?;
+            check_bytes(&[dim + 3, size, size], 4, "the vision map")?;
             let camera = camera_from_json(camera_json)?;
-            if camera.width == 0 || camera.height == 0 || !(camera.hfov_degrees > 0.0 && camera.hfov_degrees < 180.0) || !(camera.max_depth > camera.min_depth) {
-                return Err(value_err(format!("camera {camera:?}: width, height > 0, 0 < hfov < 180 and max_depth > min_depth are needed")));
-            }
             let mut map = map_config_from_json(map_json)?;
             map.size = size;
             map.cell = cell;
@@ -409,6 +456,10 @@ impl PyVisionMap {
             let cam = self.mapper.camera;
             if ds != [cam.height, cam.width] {
                 return Err(value_err(format!("depth is {:?} but the camera is (height, width) = ({}, {}): pass camera=dict(width=…, height=…) to VisionMap", ds, cam.height, cam.width)));
+            }
+            finite(&[(x, "pose x"), (z, "pose z"), (heading, "pose heading"), (feet, "feet")])?;
+            if band_bottom.is_some_and(f32::is_nan) || band_top.is_some_and(|t| !t.is_finite()) {
+                return Err(value_err("band: bottom and top must be numbers (top finite)"));
             }
             let band = Band { bottom: band_bottom.unwrap_or(f32::NEG_INFINITY), top: band_top };
             let f = slice(&features, "features")?;
@@ -475,8 +526,8 @@ impl PyVisionMap {
             let bg = match &background {
                 Some(b) => {
                     let s = slice(b, "background")?;
-                    if s.len() != a.dim {
-                        return Err(value_err(format!("background must have {} values (the map's feature size), got {}", a.dim, s.len())));
+                    if s.len() != a.dim || s.iter().any(|v| !v.is_finite()) {
+                        return Err(value_err(format!("background must be {} finite values (the map's feature size), got {}", a.dim, s.len())));
                     }
                     Some(s)
                 }
@@ -500,15 +551,15 @@ impl PyVisionMap {
 #[pyclass(name = "Predictor", module = "ovexp._ovexp", frozen)]
 struct PyPredictor {
     /// Boxed: the predictor holds 64-byte-aligned burn state, and a Python object's memory is
-    /// only 16-byte aligned.
-    inner: Mutex<Box<ovexp::eval::policy::Predictor>>,
+    /// only 16-byte aligned. Queries take `&self` (no lock), so threads can predict at once with
+    /// the GIL released.
+    inner: Box<ovexp::eval::policy::Predictor>,
     config_json: String,
 }
 
 impl PyPredictor {
     fn with<T>(&self, f: impl FnOnce(&ovexp::eval::policy::Predictor) -> PyResult<T>) -> PyResult<T> {
-        let p = self.inner.lock().map_err(|_| PyRuntimeError::new_err("the predictor was poisoned by an earlier internal error"))?;
-        f(&p)
+        guard(|| f(&self.inner))
     }
 }
 
@@ -523,7 +574,7 @@ impl PyPredictor {
             }
             let p = py.detach(|| ovexp::eval::policy::Predictor::load(&path)).map_err(py_err)?.with_views(views);
             let config_json = serde_json::to_string(&p.config).expect("serialise");
-            Ok(PyPredictor { inner: Mutex::new(Box::new(p)), config_json })
+            Ok(PyPredictor { inner: Box::new(p), config_json })
         })
     }
 
@@ -574,17 +625,7 @@ impl PyPredictor {
     /// Probabilities `(M, M)` for a categorical map (planes + COO), the window centred on
     /// `center_cell` — the path `ovexp-eval` runs.
     #[allow(clippy::too_many_arguments)]
-    fn predict_categorical<'py>(
-        &self,
-        py: Python<'py>,
-        obstacle: PyReadonlyArray2<'py, u8>,
-        explored: PyReadonlyArray2<'py, u8>,
-        cells: PyReadonlyArray1<'py, u32>,
-        categories: PyReadonlyArray1<'py, u16>,
-        values: PyReadonlyArray1<'py, u8>,
-        center_cell: usize,
-        goal: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn predict_categorical<'py>(&self, py: Python<'py>, obstacle: PyReadonlyArray2<'py, u8>, explored: PyReadonlyArray2<'py, u8>, semantic: Coo<'py>, center_cell: usize, goal: PyReadonlyArray1<'py, f32>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         guard(|| {
             let m = obstacle.shape()[0];
             let g = slice(&goal, "goal")?;
@@ -599,7 +640,7 @@ impl PyPredictor {
                 if p.config.window() > m {
                     return Err(value_err(format!("the model reads a window of {} cells but the map is {m} cells wide", p.config.window())));
                 }
-                let map = categorical(slice(&obstacle, "obstacle")?, slice(&explored, "explored")?, m, n, slice(&cells, "cells")?, slice(&categories, "categories")?, slice(&values, "values")?)?;
+                let map = categorical(&obstacle, &explored, n, &semantic)?;
                 let out = py.detach(|| p.probabilities(&map, center_cell, g));
                 Ok(arr2(py, out, (m, m)))
             })
@@ -668,8 +709,8 @@ fn select_long_term_goal<'py>(
         if agent_cell >= m * m {
             return Err(value_err(format!("agent cell {agent_cell} lies outside the {m}×{m} map")));
         }
-        if !(lam > 0.0) || !(cell > 0.0) {
-            return Err(value_err(format!("lam and cell must be > 0 (got {lam}, {cell})")));
+        if !(lam > 0.0 && lam.is_finite()) || !(cell >= 1e-3 && cell.is_finite()) || !(exclude_radius >= 0.0 && exclude_radius <= m as f32 * cell) {
+            return Err(value_err(format!("lam must be finite and > 0, cell finite and ≥ 0.001 m, exclude_radius in [0, the map's side] (got {lam}, {cell}, {exclude_radius})")));
         }
         let p = slice(&prob, "prob")?;
         if let Some(i) = p.iter().position(|v| v.is_nan()) {
@@ -701,6 +742,10 @@ struct PyNavigator {
 
 fn nav_map(obstacle: &PyReadonlyArray2<'_, u8>, explored: &PyReadonlyArray2<'_, u8>, cell: f32, center: (f32, f32)) -> PyResult<CategoricalMap> {
     let m = obstacle.shape()[0];
+    finite(&[(cell, "cell"), (center.0, "map center x"), (center.1, "map center z")])?;
+    if cell < 1e-3 {
+        return Err(value_err(format!("cell {cell} must be ≥ 0.001 m (the map's cell size; 0.05 for the toolkit's maps)")));
+    }
     if obstacle.shape() != [m, m] || explored.shape() != [m, m] || m % ovexp::plan::CELLS != 0 {
         return Err(value_err(format!("obstacle and explored must be (M, M) with M a multiple of {}; got {:?}, {:?}", ovexp::plan::CELLS, obstacle.shape(), explored.shape())));
     }
@@ -728,11 +773,14 @@ impl PyNavigator {
             if goal_cell >= m * m {
                 return Err(value_err(format!("goal cell {goal_cell} lies outside the {m}×{m} map")));
             }
+            finite(&[(x, "pose x"), (z, "pose z"), (heading, "pose heading")])?;
             let pose = Pose { x, z, heading };
             let agent = map.frame.cell_of(x, z).ok_or_else(|| value_err(format!("the agent ({x}, {z}) is off the map")))? as usize;
             self.step += 1;
-            let grid = ovexp::plan::PlanGrid::new(&map, self.nav.collisions.cells());
+            let mut grid = ovexp::plan::PlanGrid::new(&map, self.nav.collisions.cells());
             let (a, g) = (grid.of(agent, m), grid.of(goal_cell, m));
+            // as the explorer prepares it: the agent stands in its cell, so it is passable
+            grid.free(a);
             Ok(self.nav.act(&grid, &map, pose, a, &[g]).map(|a| {
                 match a {
                     ovexp::sim::Action::MoveForward => "move_forward",
@@ -750,6 +798,7 @@ impl PyNavigator {
     fn collided(&mut self, obstacle: PyReadonlyArray2<'_, u8>, explored: PyReadonlyArray2<'_, u8>, cell: f32, center_x: f32, center_z: f32, x: f32, z: f32, heading: f32) -> PyResult<()> {
         guard(|| {
             let map = nav_map(&obstacle, &explored, cell, (center_x, center_z))?;
+            finite(&[(x, "pose x"), (z, "pose z"), (heading, "pose heading")])?;
             let m = map.frame.size;
             let agent = map.frame.cell_of(x, z).ok_or_else(|| value_err(format!("the agent ({x}, {z}) is off the map")))? as usize;
             let grid = ovexp::plan::PlanGrid::new(&map, self.nav.collisions.cells());
@@ -852,9 +901,11 @@ impl PySimulator {
             "stop" => Action::Stop,
             other => return Err(value_err(format!("unknown action {other:?}: move_forward, turn_left, turn_right or stop"))),
         };
-        let (pose, collided) = self.nav.step(self.pose, a, &self.agent);
-        self.pose = pose;
-        Ok(collided)
+        guard(|| {
+            let (pose, collided) = self.nav.step(self.pose, a, &self.agent);
+            self.pose = pose;
+            Ok(collided)
+        })
     }
 
     /// The camera's frame: `depth` `(H, W)` float32 z-depth in metres (0 = no return) and
@@ -929,6 +980,8 @@ fn random_checkpoint(py: Python<'_>, out: PathBuf, model_json: &str, seed: u64, 
     guard(|| {
         let cfg: ovexp::model::ModelConfig = serde_json::from_str(model_json).map_err(|e| value_err(format!("model config: {e}")))?;
         cfg.validate().map_err(py_err)?;
+        check_bytes(&[cfg.embed_dim + 2, cfg.patch * cfg.patch, cfg.patch_dim], 4, "the patch embedding")?;
+        check_bytes(&[(cfg.crop / cfg.patch).pow(2), cfg.patch_dim], 4, "the positional embedding")?;
         let categories = categories.unwrap_or_else(|| ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"].map(String::from).to_vec());
         let other = "other".to_string();
         let mut names = categories.clone();

@@ -104,3 +104,62 @@ def test_pose_from_habitat_matches_the_simulators_heading(house):
         sx, sz, sh = env._sim.pose
         assert abs(x - sx) < 1e-5 and abs(z - sz) < 1e-5
         assert abs(np.angle(np.exp(1j * (h - sh)))) < 1e-5
+
+
+def test_threads_predict_at_once_without_deadlock(checkpoint, tiny_dataset):
+    import threading
+    ds = ovexp.Dataset(tiny_dataset)
+    p = ovexp.Predictor(checkpoint)
+    s = ds.sample(0, sparse=True)
+    want = p.predict(s, "chair")
+    results, errors = [], []
+
+    def work():
+        try:
+            for _ in range(3):
+                results.append(p.predict(s, "chair"))
+                p.categories  # a getter while another thread computes
+        except Exception as e:  # pragma: no cover - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert not any(t.is_alive() for t in threads), "deadlock"
+    assert not errors and len(results) == 9
+    for r in results:
+        np.testing.assert_array_equal(r, want)
+
+
+def test_nasty_inputs_raise_value_errors_not_crashes(checkpoint):
+    p = ovexp.Predictor(checkpoint)
+    m = 96
+    planes = dict(obstacle=np.zeros((m, m), np.uint8), explored=np.zeros((m, m), np.uint8))
+    with pytest.raises(ValueError, match="same grid"):
+        p.predict(dict(planes, semantic=np.zeros((92, m - 1, m - 1), np.uint8)), "chair")
+    with pytest.raises(ValueError, match="COO values"):
+        p.predict(dict(planes, semantic=(np.array([1]), np.array([0]), np.array([300]))), "chair")
+    with pytest.raises(ValueError, match="outside"):
+        p.predict(dict(planes, semantic=(np.array([m * m + 5]), np.array([0]), np.array([9]))), "chair")
+    with pytest.raises(ValueError, match="both be"):
+        p.predict(dict(obstacle=np.zeros((m, m), np.uint8), explored=np.zeros((1, m * m), np.uint8), semantic=np.zeros((92, m, m), np.uint8)), "chair")
+    with pytest.raises(ValueError, match="None"):
+        ovexp.select_long_term_goal(np.zeros((m, m), np.float32), planes["obstacle"], planes["explored"], None)
+    with pytest.raises(ValueError, match="exclude_radius"):
+        ovexp.select_long_term_goal(np.zeros((m, m), np.float32), planes["obstacle"], planes["explored"], (48, 48), exclude_radius=1e30)
+    with pytest.raises(MemoryError, match="GB"):
+        ovexp.VisionMap(16384, 0.05, dim=2048)
+    with pytest.raises(ValueError, match="footprint_radius"):
+        ovexp.VisionMap(64, 0.05, dim=3, map_config=dict(footprint_radius=1e30))
+    vm = ovexp.VisionMap(64, 0.05, dim=3, camera=dict(width=8, height=6))
+    with pytest.raises(ValueError, match="finite"):
+        vm.update(np.zeros((6, 8, 3), np.float32), np.ones((6, 8), np.float32), (np.nan, 0, 0))
+    with pytest.raises(ValueError):
+        ovexp.VisionMap(0, 0.05)
+    nav = ovexp.Navigator()
+    with pytest.raises(ValueError, match="finite"):
+        nav.act(dict(planes, cell=0.05, map_center=(0, 0)), (0.0, 0.0, float("nan")), (40, 40))
+    with pytest.raises(ValueError, match="crop"):
+        ovexp.testing.random_checkpoint(".", model=dict(crop=0))

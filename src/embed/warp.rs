@@ -97,6 +97,23 @@ fn offsets(entries: &[(u32, u16, f32)], n: usize) -> Vec<u32> {
     off
 }
 
+/// The four bilinear taps `(cell, weight)` of source point `(sy, sx)` (map pixels) on an
+/// `m × m` map; a tap off the map, or of no weight, has weight 0 (and cell 0).
+#[inline]
+fn bilinear_taps(sy: f32, sx: f32, m: usize) -> [(usize, f32); 4] {
+    let (y0, x0) = (sy.floor(), sx.floor());
+    let (fy, fx) = (sy - y0, sx - x0);
+    let mut out = [(0usize, 0f32); 4];
+    for (t, (dy, dx, wt)) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)].into_iter().enumerate() {
+        let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
+        if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+            continue;
+        }
+        out[t] = (yy as usize * m + xx as usize, wt);
+    }
+    out
+}
+
 /// Warps class weights bilinearly into a dense `[K + 2, c, c]` array (the dense form of
 /// [`warp_sparse`]).
 pub fn warp_inputs(s: &ClassWeights, w: &Warp) -> Vec<f32> {
@@ -124,16 +141,12 @@ pub fn warp_sparse(s: &ClassWeights, w: &Warp) -> (Vec<f32>, Vec<(u32, u16, f32)
     for r in 0..c {
         for col in 0..c {
             let (sy, sx) = sources.at(r, col);
-            let (y0, x0) = (sy.floor(), sx.floor());
-            let (fy, fx) = (sy - y0, sx - x0);
             let p = r * c + col;
             acc.clear();
-            for (dy, dx, wt) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)] {
-                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
-                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
+            for (i, wt) in bilinear_taps(sy, sx, m) {
+                if wt <= 0.0 {
                     continue;
                 }
-                let i = yy as usize * m + xx as usize;
                 planes[p] += wt * s.obstacle[i];
                 planes[plane + p] += wt * s.explored[i];
                 for &(_, k, v) in &s.entries[off[i] as usize..off[i + 1] as usize] {
@@ -164,15 +177,9 @@ pub fn warp_dense(map: &[f32], channels: usize, m: usize, w: &Warp) -> Vec<f32> 
     for r in 0..c {
         for col in 0..c {
             let (sy, sx) = sources.at(r, col);
-            let (y0, x0) = (sy.floor(), sx.floor());
-            let (fy, fx) = (sy - y0, sx - x0);
             let p = r * c + col;
-            for (t, (dy, dx, wt)) in [(0, 0, (1.0 - fy) * (1.0 - fx)), (0, 1, (1.0 - fy) * fx), (1, 0, fy * (1.0 - fx)), (1, 1, fy * fx)].into_iter().enumerate() {
-                let (yy, xx) = (y0 as i64 + dy, x0 as i64 + dx);
-                if wt <= 0.0 || yy < 0 || xx < 0 || yy >= m as i64 || xx >= m as i64 {
-                    continue;
-                }
-                taps[4 * p + t] = ((yy as usize * m + xx as usize) as u32, wt);
+            for (t, (i, wt)) in bilinear_taps(sy, sx, m).into_iter().enumerate() {
+                taps[4 * p + t] = (i as u32, wt);
             }
         }
     }

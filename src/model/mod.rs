@@ -144,8 +144,8 @@ impl ModelConfig {
     /// Checks the values, naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
-        if self.patch == 0 || self.crop % self.patch != 0 {
-            return bad(format!("model.crop ({}) must be a multiple of model.patch ({})", self.crop, self.patch));
+        if self.patch == 0 || self.crop == 0 || self.crop % self.patch != 0 {
+            return bad(format!("model.crop ({}) must be a positive multiple of model.patch ({})", self.crop, self.patch));
         }
         if self.up_strides[0] * self.up_strides[1] != self.patch {
             return bad(format!("model.up_strides {:?} must multiply to model.patch ({})", self.up_strides, self.patch));

@@ -232,7 +232,8 @@ fn known_window(known: Option<[usize; 4]>, side: usize) -> [usize; 4] {
 
 /// Calls `f` on every cell of a `side × side` grid within `radius` cells of cell `center`.
 pub(crate) fn disc(side: usize, center: usize, radius: f32, mut f: impl FnMut(usize)) {
-    let r = radius.floor() as isize;
+    // no cell lies farther than the grid's side (a huge radius must not loop for ever)
+    let r = radius.floor().min(side as f32) as isize;
     let (cx, cz) = ((center % side) as isize, (center / side) as isize);
     for dz in -r..=r {
         for dx in -r..=r {
