@@ -265,11 +265,18 @@ pub fn f32_from_le(bytes: &[u8]) -> Vec<f32> {
 /// Safetensors bytes of F32 tensors `(name, shape, values)` with optional metadata.
 pub fn f32_safetensors(tensors: &[(&str, Vec<usize>, &[f32])], meta: Option<std::collections::HashMap<String, String>>) -> Vec<u8> {
     let bytes: Vec<Vec<u8>> = tensors.iter().map(|t| t.2.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
-    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
-        .iter()
-        .zip(&bytes)
-        .map(|(t, b)| (t.0.to_string(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, t.1.clone(), b).expect("shape matches data")))
-        .collect();
+    let raw: Vec<(&str, safetensors::Dtype, Vec<usize>, &[u8])> = tensors.iter().zip(&bytes).map(|(t, b)| (t.0, safetensors::Dtype::F32, t.1.clone(), b.as_slice())).collect();
+    safetensors_bytes(&raw, meta)
+}
+
+/// Safetensors bytes of tensors of any dtype given as `(name, dtype, shape, little-endian
+/// bytes)`, with optional metadata.
+///
+/// # Panics
+/// If a tensor's bytes do not match its dtype and shape (callers build them from the shape).
+pub fn safetensors_bytes(tensors: &[(&str, safetensors::Dtype, Vec<usize>, &[u8])], meta: Option<std::collections::HashMap<String, String>>) -> Vec<u8> {
+    let views: Vec<(String, safetensors::tensor::TensorView)> =
+        tensors.iter().map(|&(name, dtype, ref shape, b)| (name.to_string(), safetensors::tensor::TensorView::new(dtype, shape.clone(), b).expect("shape matches data"))).collect();
     safetensors::serialize(views, meta).expect("serialising in-memory tensors")
 }
 

@@ -67,13 +67,7 @@ def _u8_plane(a: Any, what: str) -> np.ndarray:
     a = np.asarray(a)
     if a.ndim != 2:
         raise ValueError(f"{what} must be a 2-D (M, M) array, got shape {a.shape}")
-    if a.dtype == np.bool_:
-        a = a.astype(np.uint8) * 255
-    elif np.issubdtype(a.dtype, np.floating):
-        a = np.clip(np.rint(a * 255.0), 0, 255).astype(np.uint8)
-    elif a.dtype != np.uint8:
-        a = np.clip(a, 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(a)
+    return np.ascontiguousarray(_u8_stack(a))
 
 
 def _f32(a: Any, ndim: int, what: str) -> np.ndarray:
@@ -113,6 +107,7 @@ def _same_grid(semantic: Any, obstacle: np.ndarray) -> None:
 
 
 def _u8_stack(sem: np.ndarray) -> np.ndarray:
+    """Confidences as uint8 ×255: bool → 0/255, float in [0, 1] → ×255, integers clipped."""
     if sem.dtype == np.bool_:
         return sem.astype(np.uint8) * 255
     if np.issubdtype(sem.dtype, np.floating):

@@ -127,14 +127,11 @@ fn coo(map: &CategoricalMap) -> (Vec<u32>, Vec<u16>, Vec<u8>) {
     (sem.iter().map(|s| s.0).collect(), sem.iter().map(|s| s.1).collect(), sem.iter().map(|s| s.2).collect())
 }
 
-/// Dense `(N, M, M)` category planes.
+/// Dense `(N, M, M)` category planes ([`CategoricalMap::to_dense`] without its obstacle and
+/// explored planes).
 fn dense_categories(map: &CategoricalMap) -> Vec<u8> {
-    let n = map.frame.size * map.frame.size;
-    let mut out = vec![0u8; map.categories * n];
-    for (&(c, k), &v) in &map.semantic {
-        out[k as usize * n + c as usize] = v;
-    }
-    out
+    let mut dense = map.to_dense();
+    dense.split_off(2 * map.frame.size * map.frame.size)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -631,9 +628,7 @@ impl PyPredictor {
             let g = slice(&goal, "goal")?;
             self.with(|p| {
                 let n = p.categories.len();
-                if g.len() != p.config.embed_dim || g.iter().any(|v| !v.is_finite()) {
-                    return Err(value_err(format!("the goal embedding must be {} finite values for {}; got {}", p.config.embed_dim, p.path.display(), g.len())));
-                }
+                p.check_goal(g).map_err(py_err)?;
                 if m * m <= center_cell {
                     return Err(value_err(format!("center cell {center_cell} lies outside the {m}×{m} map")));
                 }
@@ -703,9 +698,6 @@ fn select_long_term_goal<'py>(
         if prob.shape() != [m, m] || obstacle.shape() != [m, m] || explored.shape() != [m, m] {
             return Err(value_err(format!("prob, obstacle and explored must all be (M, M); got {:?}, {:?}, {:?}", prob.shape(), obstacle.shape(), explored.shape())));
         }
-        if m % ovexp::plan::CELLS != 0 {
-            return Err(value_err(format!("the map side must be a multiple of {} (planning cells of {} map cells)", ovexp::plan::CELLS, ovexp::plan::CELLS)));
-        }
         if agent_cell >= m * m {
             return Err(value_err(format!("agent cell {agent_cell} lies outside the {m}×{m} map")));
         }
@@ -716,9 +708,7 @@ fn select_long_term_goal<'py>(
         if let Some(i) = p.iter().position(|v| v.is_nan()) {
             return Err(value_err(format!("prob holds NaN (cell {i}); Eq. 6 cannot rank NaN")));
         }
-        let mut map = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size: m, cell }, 0);
-        map.obstacle.copy_from_slice(slice(&obstacle, "obstacle")?);
-        map.explored.copy_from_slice(slice(&explored, "explored")?);
+        let map = nav_map(&obstacle, &explored, cell, (0.0, 0.0))?;
         Ok(py.detach(|| {
             let mut grid = ovexp::plan::PlanGrid::new(&map, std::iter::empty());
             let agent = grid.of(agent_cell, m);

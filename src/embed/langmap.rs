@@ -205,14 +205,7 @@ impl VisionMapAccumulator {
 
     /// Adds one point feature `m_t` to `cell`: `M_t = (M_{t-1} N_{t-1} + m_t) / (N_{t-1} + 1)`.
     pub fn add(&mut self, cell: usize, feature: &[f32]) {
-        let n = self.size * self.size;
-        let c = self.count[cell] as f32;
-        for (d, f) in feature.iter().enumerate().take(self.dim) {
-            let m = &mut self.mean[d * n + cell];
-            *m = (*m * c + f) / (c + 1.0);
-        }
-        self.count[cell] += 1;
-        self.explored[cell] = 1.0;
+        self.add_sum(cell, feature, 1);
     }
 
     /// Adds `k` point features at once, given their sum: `M = (M N + Σ m) / (N + k)`, the

@@ -61,23 +61,20 @@ pub struct EpisodeJob {
 /// `center_cell` (the map cell the model's window was centred on), `policy`, `goal`. The Python
 /// package's tests check its `Predictor.predict` against it.
 fn write_prediction(path: &Path, map: &crate::mapping::CategoricalMap, center: usize, prob: &[f32], policy: &str, goal: &str) -> Result<()> {
-    use safetensors::{Dtype, tensor::TensorView};
+    use safetensors::Dtype;
     let m = map.frame.size;
     let sem = map.semantic_sorted();
     let cells: Vec<u8> = sem.iter().flat_map(|s| s.0.to_le_bytes()).collect();
     let cats: Vec<u8> = sem.iter().flat_map(|s| s.1.to_le_bytes()).collect();
     let vals: Vec<u8> = sem.iter().map(|s| s.2).collect();
     let probs: Vec<u8> = prob.iter().flat_map(|v| v.to_le_bytes()).collect();
-    fn view(dtype: Dtype, shape: Vec<usize>, data: &[u8]) -> TensorView<'_> {
-        TensorView::new(dtype, shape, data).expect("shape matches data")
-    }
-    let tensors = vec![
-        ("obstacle".to_string(), view(Dtype::U8, vec![m, m], &map.obstacle)),
-        ("explored".to_string(), view(Dtype::U8, vec![m, m], &map.explored)),
-        ("semantic_cells".to_string(), view(Dtype::U32, vec![sem.len()], &cells)),
-        ("semantic_categories".to_string(), view(Dtype::U16, vec![sem.len()], &cats)),
-        ("semantic_values".to_string(), view(Dtype::U8, vec![sem.len()], &vals)),
-        ("probabilities".to_string(), view(Dtype::F32, vec![m, m], &probs)),
+    let tensors = [
+        ("obstacle", Dtype::U8, vec![m, m], map.obstacle.as_slice()),
+        ("explored", Dtype::U8, vec![m, m], map.explored.as_slice()),
+        ("semantic_cells", Dtype::U32, vec![sem.len()], &cells),
+        ("semantic_categories", Dtype::U16, vec![sem.len()], &cats),
+        ("semantic_values", Dtype::U8, vec![sem.len()], &vals),
+        ("probabilities", Dtype::F32, vec![m, m], &probs),
     ];
     let meta: std::collections::HashMap<String, String> = [
         ("center_cell", center.to_string()),
@@ -89,8 +86,7 @@ fn write_prediction(path: &Path, map: &crate::mapping::CategoricalMap, center: u
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    let bytes = safetensors::serialize(tensors, Some(meta)).expect("serialising in-memory tensors");
-    crate::io::write_atomic(path, &bytes)
+    crate::io::write_atomic(path, &crate::io::safetensors_bytes(&tensors, Some(meta)))
 }
 
 /// Reads a goal vector file (see [`GoalEmbedding::File`]).

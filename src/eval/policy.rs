@@ -225,20 +225,27 @@ impl Predictor {
     /// views of the window ([`view_warp`]), each mapped back to the map's frame.
     pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Vec<f32> {
         let m = map.frame.size;
-        let s = self.config.input_stride;
-        let crop = self.config.crop.min(m / s);
-        let win = crop * s;
-        let (r0, c0) = crop_window(m, win, center);
-        let h = win as f32 / 2.0;
-        let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
+        let crop = self.config.crop.min(m / self.config.input_stride);
         let weights = ClassWeights::from_map(map);
         let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
+        self.over_views(m, crop, center, |warp| self.view_probabilities(&weights, warp, goal.clone()))
+    }
+
+    /// The mean over [`Self::views`] views of the window of `crop` input pixels (at the input
+    /// stride) around map cell `center` of σ(P) from `view` (the crop grid's probabilities read
+    /// through a view's warp), each scattered back into the `size × size` map's frame.
+    fn over_views(&self, size: usize, crop: usize, center: usize, mut view: impl FnMut(&Warp) -> Vec<f32>) -> Vec<f32> {
+        let s = self.config.input_stride;
+        let win = crop * s;
+        let (r0, c0) = crop_window(size, win, center);
+        let h = win as f32 / 2.0;
+        let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
         let views = self.views.max(1);
-        let mut out = vec![0f32; m * m];
+        let mut out = vec![0f32; size * size];
         for v in 0..views {
             let warp = view_warp(base, v);
-            let p = self.view_probabilities(&weights, &warp, goal.clone());
-            scatter_view(&p, &warp, m, 1.0 / views as f32, &mut out);
+            let p = view(&warp);
+            scatter_view(&p, &warp, size, 1.0 / views as f32, &mut out);
         }
         out
     }
@@ -261,20 +268,10 @@ impl Predictor {
         if crop * s > size {
             return Err(Error::Config(format!("a {size}×{size} map is smaller than the window of {} ({}×{} cells at stride {s}): pad the map", self.path.display(), crop * s, crop * s)));
         }
-        let win = crop * s;
-        let (r0, c0) = crop_window(size, win, center);
-        let h = win as f32 / 2.0;
-        let base = Warp { crop, center: (r0 as f32 + h, c0 as f32 + h), angle: 0.0, flip_h: false, flip_v: false, scale: s as f32 };
-        let views = self.views.max(1);
-        let mut out = vec![0f32; size * size];
-        for v in 0..views {
-            let warp = view_warp(base, v);
-            let x = crate::embed::warp::warp_dense(map, ch, size, &warp);
-            let logits = self.logits_dense(x, crop, goal);
-            let p: Vec<f32> = logits.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
-            scatter_view(&p, &warp, size, 1.0 / views as f32, &mut out);
-        }
-        Ok(out)
+        Ok(self.over_views(size, crop, center, |warp| {
+            let logits = self.logits_dense(crate::embed::warp::warp_dense(map, ch, size, warp), crop, goal);
+            logits.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect()
+        }))
     }
 
     /// The model's raw logits `[S, S]` for one model input `x` `[C + 2, S, S]` (S = the crop; the
@@ -291,7 +288,11 @@ impl Predictor {
         Ok(self.logits_dense(x.to_vec(), side, goal))
     }
 
-    fn check_goal(&self, goal: &[f32]) -> Result<()> {
+    /// Checks a goal embedding's size and values against the model.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the checkpoint when it has the wrong size or a non-finite value.
+    pub fn check_goal(&self, goal: &[f32]) -> Result<()> {
         if goal.len() != self.config.embed_dim || goal.iter().any(|v| !v.is_finite()) {
             return Err(Error::Config(format!("the goal embedding must be {} finite values for {}; got {}", self.config.embed_dim, self.path.display(), goal.len())));
         }

@@ -471,30 +471,21 @@ fn sha256_file(path: &Path) -> Result<String> {
 /// `[M, M]`, `semantic` `[N, M, M]` (input snapshot `snapshot` of episode `episode`) and
 /// `ground_truth` `[N, M, M]`, U8, with metadata `scene`, `step`, `categories` (JSON list).
 pub fn sample_safetensors(ds: &Dataset, episode: usize, snapshot: usize) -> Result<Vec<u8>> {
-    use safetensors::{Dtype, tensor::TensorView};
+    use safetensors::Dtype;
     let maps = ds.read_episode(episode)?;
     if snapshot + 1 >= maps.snapshots.len() {
         return Err(Error::Config(format!("episode {episode} has {} input snapshots, not {}", maps.snapshots.len().saturating_sub(1), snapshot + 1)));
     }
     let map = &maps.snapshots[snapshot];
-    let m = map.frame.size;
-    let n = map.categories;
-    let planes = |cm: &crate::mapping::CategoricalMap| {
-        let mut out = vec![0u8; n * m * m];
-        for (&(c, k), &v) in &cm.semantic {
-            out[k as usize * m * m + c as usize] = v;
-        }
-        out
-    };
-    let (sem, gt) = (planes(map), planes(&maps.ground_truth));
-    fn view(shape: Vec<usize>, data: &[u8]) -> TensorView<'_> {
-        TensorView::new(Dtype::U8, shape, data).expect("shape matches data")
-    }
-    let tensors = vec![
-        ("obstacle".to_string(), view(vec![m, m], &map.obstacle)),
-        ("explored".to_string(), view(vec![m, m], &map.explored)),
-        ("semantic".to_string(), view(vec![n, m, m], &sem)),
-        ("ground_truth".to_string(), view(vec![n, m, m], &gt)),
+    let (m, n) = (map.frame.size, map.categories);
+    // dense (N + 2) × M × M: obstacle, explored, then the category planes
+    let (dense, gt) = (map.to_dense(), maps.ground_truth.to_dense());
+    let plane = m * m;
+    let tensors = [
+        ("obstacle", Dtype::U8, vec![m, m], &dense[..plane]),
+        ("explored", Dtype::U8, vec![m, m], &dense[plane..2 * plane]),
+        ("semantic", Dtype::U8, vec![n, m, m], &dense[2 * plane..]),
+        ("ground_truth", Dtype::U8, vec![n, m, m], &gt[2 * plane..]),
     ];
     let e = &ds.manifest.episodes[episode];
     let meta: std::collections::HashMap<String, String> = [
@@ -504,7 +495,7 @@ pub fn sample_safetensors(ds: &Dataset, episode: usize, snapshot: usize) -> Resu
     ]
     .into_iter()
     .collect();
-    Ok(safetensors::serialize(tensors, Some(meta)).expect("serialising in-memory tensors"))
+    Ok(crate::io::safetensors_bytes(&tensors, Some(meta)))
 }
 
 /// Writes [`CHECKSUMS`] for every file now under `root` (atomically).
