@@ -94,6 +94,33 @@ impl DetectorArgs {
     }
 }
 
+/// The maps the checkpoints read at test time (`ovexp-eval checkpoints`; a study's
+/// `settings.test_maps` and `[settings.feature_noise]`; [`crate::eval::openvocab`]).
+#[derive(Debug, Clone, clap::Args)]
+pub struct TestMapArgs {
+    /// Test maps, each a row per checkpoint: language (Eq. 1 of the training categories, what
+    /// the checkpoints trained on), open-vocabulary (Eq. 2 of a dense-feature sensor: every
+    /// instance by its raw name), open-vocabulary-noisy (the same with the modality-gap model).
+    #[arg(long, value_name = "MAPS", value_delimiter = ',', default_value = "language", value_parser = crate::eval::openvocab::TestMaps::parse, help_heading = METHOD)]
+    pub test_maps: Vec<crate::eval::openvocab::TestMaps>,
+    /// open-vocabulary-noisy: the cosine between a pixel's feature and its name's text
+    /// embedding (CLIP's image–text cosine: about 0.3).
+    #[arg(long, value_name = "COS", default_value_t = crate::eval::openvocab::FeatureNoise::default().cosine, help_heading = METHOD)]
+    pub feature_noise_cosine: f32,
+    /// open-vocabulary-noisy: per frame, the probability that an instance in view carries no
+    /// feature.
+    #[arg(long, value_name = "P", default_value_t = crate::eval::openvocab::FeatureNoise::default().dropout, value_parser = parse_rate, help_heading = METHOD)]
+    pub feature_noise_dropout: f32,
+}
+
+impl TestMapArgs {
+    /// The test maps and noise model these flags describe.
+    pub fn settings(&self) -> (Vec<crate::eval::openvocab::TestMaps>, crate::eval::openvocab::FeatureNoise) {
+        let noise = crate::eval::openvocab::FeatureNoise { cosine: self.feature_noise_cosine, dropout: self.feature_noise_dropout, ..Default::default() };
+        (self.test_maps.clone(), noise)
+    }
+}
+
 /// A detector rate: a probability in [0, 1].
 pub fn parse_rate(s: &str) -> std::result::Result<f32, String> {
     match s.parse::<f32>() {

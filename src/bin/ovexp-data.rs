@@ -118,6 +118,11 @@ enum Command {
         /// other subcommands' `--vocab FILE`, a name is accepted here: the names are the input.)
         #[arg(long, value_name = "NAME|FILE", help_heading = cli::INPUT)]
         vocab: Option<String>,
+        /// With --vocab: embed the vocabulary's raw names instead (every raw name of its
+        /// categories and unseen split, as the procedural houses name their instances), for
+        /// open-vocabulary test maps.
+        #[arg(long, requires = "vocab", help_heading = cli::INPUT)]
+        raw_names: bool,
         /// Prompt template; `{}` is replaced by the name (`_` read as a space).
         #[arg(long, default_value = "{}", help_heading = cli::METHOD)]
         prompt: String,
@@ -222,7 +227,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Embed { encoder, weights, names, vocab, prompt, out } => {
+        Command::Embed { encoder, weights, names, vocab, raw_names, prompt, out } => {
             let list: Vec<String> = match (names, vocab) {
                 (Some(p), _) => std::fs::read_to_string(&p)
                     .with_context(|| format!("reading {}", p.display()))?
@@ -233,7 +238,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     .collect(),
                 (None, Some(v)) => {
                     let voc = if v == Vocabulary::embedded().name() { Vocabulary::embedded().clone() } else { Vocabulary::load(Path::new(&v))? };
-                    ovexp::embed::vocabulary_names(&voc)
+                    if raw_names { ovexp::embed::vocabulary_raw_names(&voc) } else { ovexp::embed::vocabulary_names(&voc) }
                 }
                 (None, None) => bail!("give --names FILE or --vocab NAME"),
             };

@@ -49,8 +49,9 @@ enum Command {
         scenes: Option<PathBuf>,
         /// The checkpoints' text-encoder weights (a model folder, e.g. all-MiniLM-L6-v2's), to
         /// embed goal names of --habitat-episodes outside their embedding table (HM3D-OVON's
-        /// open-vocabulary goals).
-        #[arg(long, value_name = "DIR", requires = "habitat_episodes", help_heading = cli::INPUT)]
+        /// open-vocabulary goals) and the raw names of open-vocabulary test maps that no shipped
+        /// or cached table holds.
+        #[arg(long, value_name = "DIR", help_heading = cli::INPUT)]
         encoder_weights: Option<PathBuf>,
         /// Closed-loop episodes per goal split (seen, unseen), spread evenly over the held-out
         /// scenes; every policy runs the same episodes (paired comparison with FBE). With
@@ -80,6 +81,8 @@ enum Command {
         #[command(flatten)]
         detector: DetectorArgs,
         #[command(flatten)]
+        test_maps: cli::TestMapArgs,
+        #[command(flatten)]
         common: Common,
     },
     /// Research diagnostics described by a study file (TOML; examples in docs/studies/).
@@ -87,7 +90,8 @@ enum Command {
     /// The study names the runs, data and sizes as `checkpoints` takes them, which methods to
     /// score in table order (`methods`: random, cooccurrence, ground_truth, room_oracle_all,
     /// room_oracle_entered, room_oracle_doors, checkpoints; FBE always first) and `[settings]`
-    /// (lambda, goal_every, max_steps, ap_window, goals_not_in_view, tta, detector).
+    /// (lambda, goal_every, max_steps, ap_window, goals_not_in_view, tta, detector, test_maps,
+    /// feature_noise).
     Study {
         /// The study file.
         #[arg(value_name = "STUDY.toml", help_heading = cli::INPUT)]
@@ -172,7 +176,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Checkpoints { runs, data, split, habitat_episodes, scenes, encoder_weights, episodes, offline_cases, quick, seed, out, renders, wide, detector, common } => {
+        Command::Checkpoints { runs, data, split, habitat_episodes, scenes, encoder_weights, episodes, offline_cases, quick, seed, out, renders, wide, detector, test_maps, common } => {
             let vocab = common.setup()?;
             let mut job = EvalJob::checkpoints(runs);
             if let Some(out) = out {
@@ -182,6 +186,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (episodes, offline_cases) = study::sizes(episodes, offline_cases, quick);
             job = EvalJob { data, split, episodes, offline_cases, seed, renders, progress: true, habitat, encoder_weights, ..job };
             job.settings.detector = detector.config();
+            (job.settings.test_maps, job.settings.feature_noise) = test_maps.settings();
             let report = ovexp::eval::run_eval(&job, &vocab)?;
             print_report(&report, &job, wide);
             Ok(())

@@ -302,16 +302,12 @@ impl VisionMapper {
         let hits: Vec<crate::sim::sensor::Hit> = points.iter().map(|p| crate::sim::sensor::Hit { x: p.x, y: p.y, z: p.z, id: 0, depth: 0.0, pixel: p.pixel }).collect();
         self.planes.integrate(&self.map, self.camera.camera_height, &hits, &[], level, (pose.x, pose.z), &mut self.scratch);
         let frame = self.planes.frame;
-        let lo = level.feet + self.map.category_min;
         // The frame's points summed per cell first, then each cell's running mean updated once
         // (`add_sum`): the same mean as a point-by-point update, without touching all C
         // feature planes for every point.
         let mut added = 0;
         for p in &points {
-            if p.y < lo || !level.band.contains(p.y) {
-                continue;
-            }
-            let Some(cell) = frame.cell_of(p.x, p.z) else { continue };
+            let Some(cell) = feature_cell(&frame, &self.map, level, p.x, p.y, p.z) else { continue };
             let (v, u) = (p.pixel as usize / w, p.pixel as usize % w);
             let (fv, fu) = (v * fh / h, u * fw / w);
             let at = (fv * fw + fu) * dim;
@@ -361,6 +357,91 @@ impl VisionMapper {
                         out[(2 + d) * n + cell] = *v;
                     }
                 }
+            }
+        }
+        out
+    }
+}
+
+/// The map cell a camera point at world `(x, y, z)` adds its feature to, if any: the rule of
+/// [`CategoricalMap::integrate`] for category labels — inside the storey band and
+/// `category_min` or more above the agent's feet (so not the floor), on the map. Every Eq. 2
+/// producer ([`VisionMapper`], the evaluation's open-vocabulary sensor) bins by it, so a
+/// feature map and a categorical map made from the same frames mark the same cells.
+pub fn feature_cell(frame: &crate::mapping::MapFrame, map: &crate::mapping::MapConfig, level: crate::mapping::Level, x: f32, y: f32, z: f32) -> Option<u32> {
+    if y < level.feet + map.category_min || !level.band.contains(y) {
+        return None;
+    }
+    frame.cell_of(x, z)
+}
+
+/// Eq. 2 over a finite feature vocabulary, in sparse form: per cell, how many points of each
+/// vocabulary entry (a row of a feature table `[K, C]`) it has received. When every point's
+/// feature is a row of the table, the running mean of Eq. 2 is `Σ_k n_k f_k / Σ_k n_k` —
+/// whatever the order of the points — so these counts are the vision map exactly, and
+/// [`Self::class_weights`] hands it to the checkpoints' folded fast path (one fold of the table
+/// per checkpoint instead of a dense `C`-channel patch embedding per query).
+/// [`Self::dense_mean`] expands it for the explicit path and the tests.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FeatureCounts {
+    /// Points per `(cell, entry)`.
+    pub counts: std::collections::HashMap<(u32, u32), u32>,
+    /// Points per cell (`N` of Eq. 2), row-major `M × M`.
+    pub totals: Vec<u32>,
+}
+
+impl FeatureCounts {
+    /// An empty map of `size × size` cells.
+    pub fn new(size: usize) -> Self {
+        FeatureCounts { counts: Default::default(), totals: vec![0; size * size] }
+    }
+
+    /// Adds `k` points of entry `entry` to `cell`.
+    pub fn add(&mut self, cell: u32, entry: u32, k: u32) {
+        *self.counts.entry((cell, entry)).or_default() += k;
+        self.totals[cell as usize] += k;
+    }
+
+    /// The class weights `S` of the map (`entries` table rows, then `background` as class
+    /// `entries`): each cell with points weighs its entries by their share of its points; an
+    /// explored cell that no feature reached is weighted fully to the background, as Eq. 1 does
+    /// with `other`; the obstacle and explored planes are `planes`' (the categorical mapper's).
+    pub fn class_weights(&self, planes: &CategoricalMap, entries: usize) -> ClassWeights {
+        let n = planes.frame.size * planes.frame.size;
+        assert_eq!(self.totals.len(), n, "feature counts and planes must share the map");
+        let mut sorted: Vec<(u32, u32, u32)> = self.counts.iter().map(|(&(c, e), &k)| (c, e, k)).collect();
+        sorted.sort_unstable();
+        let mut entries_out = Vec::with_capacity(sorted.len() + n / 8);
+        let mut j = 0;
+        for cell in 0..n as u32 {
+            let total = self.totals[cell as usize];
+            if total > 0 {
+                while j < sorted.len() && sorted[j].0 == cell {
+                    entries_out.push((cell, sorted[j].1 as u16, sorted[j].2 as f32 / total as f32));
+                    j += 1;
+                }
+            } else if planes.explored[cell as usize] > 0 {
+                entries_out.push((cell, entries as u16, 1.0));
+            }
+        }
+        ClassWeights {
+            size: planes.frame.size,
+            classes: entries + 1,
+            obstacle: planes.obstacle.iter().map(|&v| v as f32 / 255.0).collect(),
+            explored: planes.explored.iter().map(|&v| v as f32 / 255.0).collect(),
+            entries: entries_out,
+        }
+    }
+
+    /// The running means `[C, M, M]` for feature table `table` `[K, C]` (zero where no point
+    /// landed).
+    pub fn dense_mean(&self, table: &[f32], dim: usize) -> Vec<f32> {
+        let n = self.totals.len();
+        let mut out = vec![0f32; dim * n];
+        for (&(cell, e), &k) in &self.counts {
+            let w = k as f32 / self.totals[cell as usize] as f32;
+            for (d, f) in table[e as usize * dim..(e as usize + 1) * dim].iter().enumerate() {
+                out[d * n + cell as usize] += w * f;
             }
         }
         out
@@ -503,6 +584,50 @@ mod tests {
                     let want: f32 = (0..=n).map(|k| w[(2 + k) * plane + p] * table[k * dim + d]).sum();
                     assert!((dense[(2 + d) * plane + p] - want).abs() < 1e-4, "pixel {p} dim {d}: {} vs {want}", dense[(2 + d) * plane + p]);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn sparse_eq2_over_a_feature_vocabulary_equals_the_running_mean_frame_by_frame() {
+        let (size, dim, k) = (12, 5, 7);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let table: Vec<f32> = (0..k * dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut counts = FeatureCounts::new(size);
+        let mut reference = VisionMapAccumulator::new(size, dim, "test");
+        for _frame in 0..30 {
+            // a frame's points: (cell, entry), summed per cell before the running mean is updated
+            let mut per_cell: std::collections::BTreeMap<usize, (Vec<f32>, u32)> = Default::default();
+            for _ in 0..rng.random_range(0..40) {
+                let (cell, e) = (rng.random_range(0..size * size), rng.random_range(0..k));
+                counts.add(cell as u32, e as u32, 1);
+                let s = per_cell.entry(cell).or_insert((vec![0.0; dim], 0));
+                s.0.iter_mut().zip(&table[e * dim..(e + 1) * dim]).for_each(|(a, f)| *a += f);
+                s.1 += 1;
+            }
+            for (cell, (sum, n)) in per_cell {
+                reference.add_sum(cell, &sum, n);
+            }
+        }
+        let mean = counts.dense_mean(&table, dim);
+        for (a, b) in mean.iter().zip(&reference.mean) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+        assert_eq!(counts.totals, reference.count);
+        // as class weights: the same map through Eq. 1's explicit path, empty explored cells `other`
+        let mut planes = CategoricalMap::new(MapFrame { center_x: 0.0, center_z: 0.0, size, cell: 0.05 }, 0);
+        for c in 0..size * size {
+            planes.explored[c] = if reference.count[c] > 0 || c % 3 == 0 { 255 } else { 0 };
+        }
+        let other: Vec<f32> = (0..dim).map(|d| d as f32).collect();
+        let full: Vec<f32> = table.iter().copied().chain(other.iter().copied()).collect();
+        let w = counts.class_weights(&planes, k);
+        let lm = language_map(&w, &full, dim, 0, 0, size, size);
+        let n = size * size;
+        for c in 0..n {
+            for d in 0..dim {
+                let want = if reference.count[c] > 0 { reference.mean[d * n + c] } else if planes.explored[c] > 0 { other[d] } else { 0.0 };
+                assert!((lm[(2 + d) * n + c] - want).abs() < 1e-4, "cell {c} dim {d}");
             }
         }
     }

@@ -54,6 +54,19 @@ pub fn vocabulary_names(vocab: &Vocabulary) -> Vec<String> {
     out
 }
 
+/// The raw names a vocabulary's objects can carry — every raw name (and the name) of its
+/// categories and of its unseen split, deduplicated and sorted — what the procedural generator
+/// names its instances with, and what open-vocabulary test maps embed
+/// ([`crate::eval::openvocab`]). Structural names carry no feature and are left out.
+pub fn vocabulary_raw_names(vocab: &Vocabulary) -> Vec<String> {
+    let mut out = std::collections::BTreeSet::new();
+    for c in vocab.categories().iter().chain(vocab.unseen()) {
+        out.insert(c.name.clone());
+        out.extend(c.raw_names.iter().map(|r| r.0.clone()));
+    }
+    out.into_iter().filter(|n| vocab.classify(n) != crate::vocab::Label::Structural).collect()
+}
+
 /// The text fed to the encoder for a table name: `prompt` with `{}` replaced by the name, `_` read
 /// as a space (`tv_monitor` → `tv monitor`).
 pub fn prompt_text(prompt: &str, name: &str) -> String {
@@ -85,4 +98,31 @@ pub fn build_table(kind: EncoderKind, weights: &Path, names: &[String], prompt: 
         }
     };
     EmbeddingTable::new(names.to_vec(), vectors, dim, &encoder_id, &sha, prompt, true, command).map_err(Error::Config)
+}
+
+/// Embeds `names` with the encoder that made `base`, whose weights are in `weights` (they must be
+/// the same weights: their SHA-256 is checked against `base`'s), with `base`'s prompt.
+///
+/// # Errors
+/// An encoder this build cannot run, weights that are not `base`'s, an encoder failure.
+pub fn embed_like(base: &EmbeddingTable, names: &[String], weights: &Path, command: &str) -> Result<EmbeddingTable> {
+    let kind = if base.encoder == minilm::MINILM_ID {
+        EncoderKind::MiniLm
+    } else if base.encoder.to_lowercase().contains("clip") {
+        EncoderKind::Clip
+    } else {
+        return Err(Error::Config(format!("the embedding table was made with encoder {}, which this build cannot run", base.encoder)));
+    };
+    let fresh = build_table(kind, weights, names, &base.prompt, command)?;
+    if fresh.weights_sha256 != base.weights_sha256 || fresh.dim != base.dim {
+        return Err(Error::Config(format!(
+            "the encoder weights in {} (SHA-256 {}, {}-d) are not those the table was made with (SHA-256 {}, {}-d): pass the same weights",
+            weights.display(),
+            fresh.weights_sha256,
+            fresh.dim,
+            base.weights_sha256,
+            base.dim
+        )));
+    }
+    Ok(fresh)
 }

@@ -23,6 +23,7 @@ pub mod habitat;
 pub mod nav;
 pub mod objectnav_file;
 pub mod offline;
+pub mod openvocab;
 pub mod policy;
 pub mod prior;
 pub mod report;
@@ -115,6 +116,18 @@ pub fn default_out(runs: &[PathBuf]) -> PathBuf {
     }
 }
 
+/// The raw-name features of open-vocabulary test maps ([`openvocab::raw_name_table`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct RawNames {
+    /// Distinct raw names with a feature in the evaluated scenes.
+    pub names: usize,
+    /// How many of them this run embedded (the rest came from the checkpoint's table, the
+    /// shipped raw-name table or the cache).
+    pub embedded_now: usize,
+    /// The cache of embedded names.
+    pub cache: String,
+}
+
 /// Everything `eval.json` holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
@@ -158,6 +171,14 @@ pub struct EvalReport {
     pub detector: detector::DetectorReport,
     /// Views each checkpoint query averaged (a study's `settings.tta`; 1 = none).
     pub tta_views: usize,
+    /// The maps the checkpoints read at test time, a row each (`settings.test_maps`).
+    pub test_maps: Vec<openvocab::TestMaps>,
+    /// The modality-gap model of `open-vocabulary-noisy` rows, when there are any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feature_noise: Option<openvocab::FeatureNoise>,
+    /// The raw names the open-vocabulary rows' sensor embedded, when there are any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_names: Option<RawNames>,
     /// Side of the window (map cells, and metres) whose unexplored cells offline AP ranks,
     /// around the agent, the same for every method (a study's `settings.ap_window`).
     pub ap_window_cells: usize,
@@ -522,7 +543,7 @@ pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
     eval_nav.validate()?;
     let detector = detector::Detector::new(job.settings.detector, vocab)?;
     let (checkpoints, mut predictors, ds, infos) = open_checkpoints(job, vocab)?;
-    let mut methods = Method::list(&job.methods, checkpoints.len());
+    let mut methods = Method::list(&job.methods, checkpoints.len(), &job.settings.test_maps);
     // the maps' settings: the dataset's, or (Habitat episodes without one) the checkpoint's
     let (generation, reference) = match &ds {
         Some(ds) => (generation_config(ds)?, ds.root.join("manifest.json")),
@@ -615,6 +636,7 @@ pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
         eprintln!("eval: warning: {w}");
     }
     std::fs::create_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+    let (open_vocab, raw_names) = open_vocabulary_models(job, &methods, &predictors, &tasks, ds.as_ref(), vocab)?;
     let door_stats = if rooms_needed { rooms::DoorStats::from_generator(rooms::DOOR_STATS_HOUSES, rooms::DOOR_STATS_SEED) } else { Default::default() };
     let prior = prior::CooccurrencePrior::from_room_stats(vocab, categories, Default::default());
     let planned = match &set {
@@ -633,6 +655,8 @@ pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
         prior: &prior,
         door_stats: &door_stats,
         bar: &bar,
+        open_vocab: &open_vocab,
+        rendered: last_checkpoint(&methods),
     };
     let per_world = job.episodes.div_ceil(tasks.iter().map(|t| if let SceneTask::Dataset(e) = t { worlds_with_episodes(e) } else { 0 }).sum::<usize>().max(1));
     let shares = Shares::new(tasks.len(), splits.len());
@@ -691,13 +715,15 @@ pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
         None => Vec::new(),
     };
     let mut scored = Scored::default();
-    let last_checkpoint = Method::Checkpoint(checkpoints.len() - 1);
+    let last_checkpoint = context.rendered;
     for (&method, mut res) in methods.iter().zip(by_method) {
+        // offline metrics read the stored categorical maps, which hold no instances: an
+        // open-vocabulary row has closed-loop results only
         let off = match &ds {
-            Some(ds) => context.score_offline(ds, &cases, &truth, &houses, method)?,
-            None => Vec::new(),
+            Some(ds) if !method.reads_feature_maps() => context.score_offline(ds, &cases, &truth, &houses, method)?,
+            _ => Vec::new(),
         };
-        if method == last_checkpoint {
+        if Some(method) == last_checkpoint {
             // the first `renders` episodes, in episode order
             for (i, (r, key)) in res.iter_mut().zip(keyed.iter().map(|k| k.0)).enumerate() {
                 if r.map.is_none() {
@@ -741,6 +767,9 @@ pub fn run_eval(job: &EvalJob, vocab: &Vocabulary) -> Result<EvalReport> {
         nav_config: nav.clone(),
         detector: detector.report(),
         tta_views: job.settings.tta,
+        test_maps: job.settings.test_maps.clone(),
+        feature_noise: job.settings.test_maps.contains(&openvocab::TestMaps::OpenVocabularyNoisy).then_some(job.settings.feature_noise),
+        raw_names,
         ap_window_cells: window,
         ap_window_m: window as f32 * geometry.0,
         episodes_per_second: n_episodes as f64 / secs.max(1e-9),
@@ -787,6 +816,57 @@ fn scene_tasks<'a>(job: &EvalJob, ds: Option<&'a Dataset>) -> Result<(Vec<SceneT
         return Err(Error::format(&h.file, format!("none of its scenes is under {} (wanted {}): point --scenes at the HM3DSem folder holding them", h.scenes.display(), ids.join(", "))));
     }
     Ok((tasks, Some(set), sampled, missing))
+}
+
+/// The method whose episodes are rendered: the last checkpoint on the last of the test maps.
+fn last_checkpoint(methods: &[Method]) -> Option<Method> {
+    methods.iter().rev().find(|m| matches!(m, Method::Checkpoint(..))).copied()
+}
+
+/// The open-vocabulary test maps of every checkpoint method that reads them: the raw names of
+/// the evaluated scenes (read from their descriptors, nothing loaded), embedded with each
+/// checkpoint's encoder ([`openvocab::raw_name_table`], cached in the output folder), their
+/// feature vocabulary folded into the checkpoint.
+#[allow(clippy::type_complexity)]
+fn open_vocabulary_models(
+    job: &EvalJob,
+    methods: &[Method],
+    predictors: &[Predictor],
+    tasks: &[SceneTask],
+    ds: Option<&Dataset>,
+    vocab: &Vocabulary,
+) -> Result<(HashMap<(usize, openvocab::TestMaps), openvocab::OpenVocabModel>, Option<RawNames>)> {
+    let wanted: Vec<(usize, openvocab::TestMaps)> = methods.iter().filter_map(|m| match m {
+        Method::Checkpoint(ci, t) if t.is_open_vocabulary() => Some((*ci, *t)),
+        _ => None,
+    }).collect();
+    let mut out = HashMap::new();
+    if wanted.is_empty() {
+        return Ok((out, None));
+    }
+    // the descriptors of the scenes (a scene whose descriptor is not found is reported, and
+    // skipped, when it is loaded)
+    let descriptors: Vec<PathBuf> = tasks.iter().filter_map(|t| match t {
+        SceneTask::Dataset(entry) => {
+            let ds = ds.expect("dataset scenes come from a dataset");
+            let source = if Path::new(&entry.source).is_relative() { ds.root.join(&entry.source) } else { PathBuf::from(&entry.source) };
+            scene::source::discover(&source).ok().and_then(|s| s.into_iter().next()).map(|s| s.txt)
+        }
+        SceneTask::Habitat { source, .. } => Some(source.txt.clone()),
+    }).filter(|p| p.is_file()).collect();
+    let names = openvocab::raw_names_of(&descriptors, vocab)?;
+    let cache = job.out.join(openvocab::RAW_NAME_CACHE);
+    let mut tables: HashMap<usize, crate::embed::EmbeddingTable> = HashMap::new();
+    let mut embedded = 0;
+    for &(ci, t) in &wanted {
+        if !tables.contains_key(&ci) {
+            let (table, now) = openvocab::raw_name_table(&predictors[ci].table, &names, job.encoder_weights.as_deref(), &cache)?;
+            embedded += now;
+            tables.insert(ci, table);
+        }
+        out.insert((ci, t), openvocab::OpenVocabModel::new(&predictors[ci], t, &tables[&ci], job.settings.feature_noise, job.seed)?);
+    }
+    Ok((out, Some(RawNames { names: names.len(), embedded_now: embedded, cache: cache.display().to_string() })))
 }
 
 /// What every scene of an evaluation shares.
@@ -866,8 +946,7 @@ impl SceneJob<'_> {
         // the scene's worlds and episodes: (world, key, episode, keep its map for rendering)
         let mut worlds: Vec<NavWorld> = Vec::new();
         let mut eps: Vec<(usize, EpisodeKey, NavEpisode, bool)> = Vec::new();
-        let last_ci = ctx.checkpoints.len() - 1;
-        let renders = if self.methods.contains(&Method::Checkpoint(last_ci)) { job.renders } else { 0 };
+        let renders = if ctx.rendered.is_some() { job.renders } else { 0 };
         match task {
             SceneTask::Dataset(entry) => {
                 // one world per storey with room for episodes (a scene without storeys: its bottom)
@@ -973,6 +1052,10 @@ struct MethodContext<'a> {
     prior: &'a prior::CooccurrencePrior,
     door_stats: &'a rooms::DoorStats,
     bar: &'a crate::io::StageBar,
+    /// Each checkpoint's open-vocabulary test maps, by checkpoint index and kind.
+    open_vocab: &'a HashMap<(usize, openvocab::TestMaps), openvocab::OpenVocabModel>,
+    /// The method whose episodes are rendered: the last checkpoint's last row.
+    rendered: Option<Method>,
 }
 
 impl MethodContext<'_> {
@@ -984,7 +1067,8 @@ impl MethodContext<'_> {
             Method::Cooccurrence => ("cooccurrence".into(), None),
             Method::GroundTruth => ("ground_truth".into(), None),
             Method::RoomOracle(k) => (k.method_name().into(), None),
-            Method::Checkpoint(ci) => (method_name(self.checkpoints, ci), self.predictors[ci].epoch),
+            Method::Checkpoint(ci, openvocab::TestMaps::Language) => (method_name(self.checkpoints, ci), self.predictors[ci].epoch),
+            Method::Checkpoint(ci, t) => (format!("{} {}", method_name(self.checkpoints, ci), t.name()), self.predictors[ci].epoch),
         }
     }
 
@@ -997,7 +1081,8 @@ impl MethodContext<'_> {
             // Eq. 6 on the goal's true cells: the most a prediction can gain in closed loop
             Method::GroundTruth => GoalPolicy::Oracle,
             Method::RoomOracle(k) => GoalPolicy::Rooms(k),
-            Method::Checkpoint(ci) => GoalPolicy::Model(&self.predictors[ci]),
+            Method::Checkpoint(ci, openvocab::TestMaps::Language) => GoalPolicy::Model(&self.predictors[ci]),
+            Method::Checkpoint(ci, t) => GoalPolicy::OpenVocab(&self.predictors[ci], &self.open_vocab[&(ci, t)]),
         }
     }
 
@@ -1006,7 +1091,7 @@ impl MethodContext<'_> {
     fn run_nav(&self, method: Method, worlds: &[NavWorld], eps: &[(usize, EpisodeKey, NavEpisode, bool)], house: Option<&rooms::House>) -> Result<Vec<NavResult>> {
         let policy = self.policy(method);
         let (name, _) = self.name(method);
-        let renders = method == Method::Checkpoint(self.checkpoints.len() - 1);
+        let renders = Some(method) == self.rendered;
         let goal_of = |w: &NavWorld, e: &NavEpisode| -> Result<GoalInput> {
             match method {
                 Method::Fbe | Method::Random => Ok(GoalInput::None),
@@ -1015,7 +1100,7 @@ impl MethodContext<'_> {
                     let house = house.ok_or_else(|| Error::Runtime(format!("room oracle without the rooms of scene {}", w.id)))?;
                     Ok(GoalInput::Rooms(rooms::goal_input(self.prior, self.door_stats, &e.goal_name, house, k)?))
                 }
-                Method::Cooccurrence | Method::Checkpoint(_) => policy.goal_input(&e.goal_name),
+                Method::Cooccurrence | Method::Checkpoint(..) => policy.goal_input(&e.goal_name),
             }
         };
         eps.par_iter()
@@ -1023,7 +1108,7 @@ impl MethodContext<'_> {
                 let w = &worlds[*wi];
                 let mut r = nav::run_episode(w, e, &policy, &goal_of(w, e)?, self.nav, self.job.seed, renders && *keep)?;
                 // each episode names its row, so checkpoints of several runs that share a stem stay apart
-                if let Method::Checkpoint(_) = method {
+                if let Method::Checkpoint(..) = method {
                     r.policy = name.clone();
                 }
                 self.bar.inc(1, || name.clone());

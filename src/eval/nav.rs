@@ -19,7 +19,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::detector::{Detector, FrameLabels};
-use super::policy::{GoalInput, GoalPolicy, long_term_goal};
+use super::openvocab::FeatureSensor;
+use super::policy::{GoalInput, GoalPolicy, long_term_goal_with};
 use super::stats::{self, Design, Interval, Ratio};
 use crate::mapping::{CategoricalMap, FrameCounts, Level, MapConfig, MapFrame};
 use crate::plan::{ExploreConfig, Explorer, Step};
@@ -501,7 +502,7 @@ pub struct NavResult {
 /// `keep` keeps the final map, probabilities and trajectory for rendering.
 ///
 /// # Errors
-/// When the policy's prediction cannot be ranked (NaN; [`long_term_goal`]).
+/// When the policy's prediction cannot be ranked (NaN; [`super::policy::long_term_goal`]).
 pub fn run_episode(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, goal: &GoalInput, cfg: &NavConfig, seed: u64, keep: bool) -> crate::Result<NavResult> {
     run_episode_with(world, ep, policy, goal, cfg, seed, Recording { keep, every: 0, on_frame: &mut |_| {} })
 }
@@ -535,7 +536,11 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
         }
     };
     let detector_key = Detector::episode_key(seed, &ep.scene, &ep.split, ep.id);
-    let mut run = EpisodeRun::start(world, ep, cfg, episode_explorer_seed(seed, ep), detector_key);
+    let sensor = match policy {
+        GoalPolicy::OpenVocab(_, m) => Some(FeatureSensor::new(&m.vocabulary, world.scene, detector_key, cfg.map.size, &world.labels)),
+        _ => None,
+    };
+    let mut run = EpisodeRun::start(world, ep, cfg, episode_explorer_seed(seed, ep), detector_key, sensor);
     while run.steps < cfg.max_steps {
         let Some((action, plan)) = run.decide(policy, goal, rec.keep)? else {
             break;
@@ -582,6 +587,8 @@ struct EpisodeRun<'w> {
     /// The current frame's labels of a noisy detector.
     frame_labels: FrameLabels,
     scratch: FrameCounts,
+    /// The dense-feature sensor and its Eq. 2 map, for a policy reading open-vocabulary maps.
+    features: Option<FeatureSensor<'w>>,
     explorer: Explorer,
     pose: Pose,
     path: f64,
@@ -591,7 +598,7 @@ struct EpisodeRun<'w> {
 }
 
 impl<'w> EpisodeRun<'w> {
-    fn start(world: &'w NavWorld<'w>, ep: &'w NavEpisode, cfg: &'w NavConfig, explorer_seed: u64, detector_key: u64) -> Self {
+    fn start(world: &'w NavWorld<'w>, ep: &'w NavEpisode, cfg: &'w NavConfig, explorer_seed: u64, detector_key: u64, features: Option<FeatureSensor<'w>>) -> Self {
         let frame = MapFrame { center_x: ep.start.x, center_z: ep.start.z, size: cfg.map.size, cell: cfg.map.cell };
         let mut run = EpisodeRun {
             world,
@@ -603,6 +610,7 @@ impl<'w> EpisodeRun<'w> {
             detector_key,
             frame_labels: FrameLabels::default(),
             scratch: FrameCounts::default(),
+            features,
             explorer: Explorer::new(cfg.explore, cfg.camera.max_depth, explorer_seed),
             pose: ep.start,
             path: 0.0,
@@ -624,6 +632,9 @@ impl<'w> EpisodeRun<'w> {
         sensor::render(&world.spans, &cfg.camera, pose, feet, &mut self.hits);
         let labels = world.detector.frame_labels(self.detector_key, self.steps as u64, &self.hits, &world.labels, &mut self.frame_labels);
         self.map.integrate(&cfg.map, cfg.camera.camera_height, &self.hits, labels, Level { feet, band }, (pose.x, pose.z), &mut self.scratch);
+        if let Some(sensor) = self.features.as_mut() {
+            sensor.observe(&self.hits, self.steps as u64, &cfg.map, &self.map.frame, Level { feet, band });
+        }
         let cat_lo = feet + cfg.map.category_min;
         for h in self.hits.iter().filter(|h| h.y >= cat_lo && band.contains(h.y)) {
             let is_goal = match self.ep.goal {
@@ -640,7 +651,7 @@ impl<'w> EpisodeRun<'w> {
 
     /// The next action (`None` when the agent left its map): once the goal is detected, walk
     /// to a place near it and stop there; otherwise explore with `policy`'s long-term goals.
-    /// An error when the policy's prediction cannot be ranked ([`long_term_goal`]).
+    /// An error when the policy's prediction cannot be ranked ([`super::policy::long_term_goal`]).
     fn decide(&mut self, policy: &GoalPolicy, goal: &GoalInput, keep: bool) -> crate::Result<Option<(Action, Step)>> {
         let Some(mut plan) = self.explorer.begin(&self.map, self.pose) else {
             return Ok(None);
@@ -649,10 +660,11 @@ impl<'w> EpisodeRun<'w> {
         let action = self.towards_detected(&plan).unwrap_or_else(|| {
             let m = self.map.frame.size;
             let map = &self.map;
+            let features = self.features.as_ref().map(|f| &f.counts);
             let mut prob = None;
             let mut center = 0;
             let (action, chose) =
-                self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| match long_term_goal(policy, map, grid, agent, goal, self.cfg.lambda, rng) {
+                self.explorer.explore(&mut plan, map, self.pose, &mut |grid, agent, rng| match long_term_goal_with(policy, map, features, grid, agent, goal, self.cfg.lambda, rng) {
                     Ok((g, p)) => {
                         prob = p;
                         center = grid.center(agent, m);

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use super::prior::CooccurrencePrior;
 use super::rooms::RoomKnowledge;
 use crate::embed::EmbeddingTable;
-use crate::embed::langmap::ClassWeights;
+use crate::embed::langmap::{ClassWeights, FeatureCounts};
 use crate::embed::warp::{Warp, warp_sparse};
 use crate::mapping::CategoricalMap;
 use crate::model::patch_kernel::{KernelScratch, PatchKernel, PatchPlan};
@@ -29,11 +29,9 @@ pub struct Predictor {
     pub epoch: Option<usize>,
     model: GoalPredictor,
     kernel: PatchKernel,
-    /// The class embeddings (`[K, C]`: categories, then `other`) folded into the patch weights,
-    /// `[K, P², D]`, once per checkpoint (a query then costs the token sums, not the fold).
-    folded: Vec<f32>,
-    /// The class embeddings `[K, C]` themselves (the goal-affinity channels score them).
-    class_table: Tensor<2>,
+    /// The class embeddings (`[K, C]`: categories, then `other`) folded into the patch weights
+    /// once per checkpoint (a query then costs the token sums, not the fold).
+    classes: FoldedClasses,
     pub table: EmbeddingTable,
     pub categories: Vec<String>,
     /// The background class name (`vocab.other` of the run's config).
@@ -44,6 +42,23 @@ pub struct Predictor {
     /// [`Predictor::probabilities`]). 1 by default.
     pub views: usize,
     device: Device,
+}
+
+/// A class table `[K, C]` folded into a checkpoint's patch weights (`[K, P², D]`), with the
+/// table itself (the goal-affinity channels score its rows).
+pub struct FoldedClasses {
+    folded: Vec<f32>,
+    table: Tensor<2>,
+    /// `K`.
+    pub rows: usize,
+}
+
+impl FoldedClasses {
+    fn new(kernel: &PatchKernel, table: Vec<f32>, dim: usize, device: &Device) -> Self {
+        let rows = table.len() / dim;
+        let folded = kernel.fold_all(&table);
+        FoldedClasses { folded, table: Tensor::<2>::from_data(TensorData::new(table, [rows, dim]), device), rows }
+    }
 }
 
 /// The view counts [`Predictor::views`] takes: none, the four flips, the eight symmetries of
@@ -150,10 +165,9 @@ impl Predictor {
         let device = Device::flex();
         let model = checkpoint::load(path, &config, &device)?;
         let kernel = PatchKernel::inference(model.patch_weight_host(), config.embed_dim + 2, config.patch * config.patch, config.patch_dim);
-        let folded = kernel.fold_all(&classes);
-        let class_table = Tensor::<2>::from_data(TensorData::new(classes, [categories.len() + 1, config.embed_dim]), &device);
+        let classes = FoldedClasses::new(&kernel, classes, config.embed_dim, &device);
         let epoch = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.strip_prefix("epoch-")).and_then(|s| s.parse().ok());
-        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, folded, class_table, table, categories, other, data_dir, views: 1, device })
+        Ok(Predictor { path: path.to_path_buf(), config, epoch, model, kernel, classes, table, categories, other, data_dir, views: 1, device })
     }
 
     /// The same predictor averaging `views` views per query ([`Self::views`]).
@@ -187,25 +201,7 @@ impl Predictor {
                 table.weights_sha256
             )));
         };
-        let kind = if table.encoder == crate::embed::minilm::MINILM_ID {
-            crate::embed::EncoderKind::MiniLm
-        } else if table.encoder.to_lowercase().contains("clip") {
-            crate::embed::EncoderKind::Clip
-        } else {
-            return Err(Error::Config(format!("the embedding table of {} was made with encoder {}, which this build cannot run", self.path.display(), table.encoder)));
-        };
-        let fresh = crate::embed::build_table(kind, weights, &missing, &table.prompt, "ovexp-eval (goal names of an episode file)")?;
-        if fresh.weights_sha256 != table.weights_sha256 || fresh.dim != table.dim {
-            return Err(Error::Config(format!(
-                "the encoder weights in {} (SHA-256 {}, {}-d) are not those the table of {} was made with (SHA-256 {}, {}-d): pass the same weights",
-                weights.display(),
-                fresh.weights_sha256,
-                fresh.dim,
-                self.path.display(),
-                table.weights_sha256,
-                table.dim
-            )));
-        }
+        let fresh = crate::embed::embed_like(table, &missing, weights, "ovexp-eval (goal names of an episode file)").map_err(|e| Error::Config(format!("{e} (the table of {})", self.path.display())))?;
         let mut names = table.names.clone();
         names.extend(fresh.names);
         let mut vectors = table.vectors.clone();
@@ -224,11 +220,33 @@ impl Predictor {
     /// [`Self::views`] > 1 the probabilities are the mean over that many flipped and turned
     /// views of the window ([`view_warp`]), each mapped back to the map's frame.
     pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &[f32]) -> Vec<f32> {
-        let m = map.frame.size;
+        self.probabilities_of(&ClassWeights::from_map(map), &self.classes, center, goal)
+    }
+
+    /// [`Self::probabilities`] for class weights over another class table, folded by
+    /// [`Self::fold_classes`]: an Eq. 2 map over a feature vocabulary
+    /// ([`crate::embed::langmap::FeatureCounts::class_weights`]) reads through the same fast
+    /// path as a language map.
+    pub fn probabilities_of(&self, weights: &ClassWeights, classes: &FoldedClasses, center: usize, goal: &[f32]) -> Vec<f32> {
+        assert_eq!(weights.classes, classes.rows, "class weights over {} classes for a table of {}", weights.classes, classes.rows);
+        let m = weights.size;
         let crop = self.config.crop.min(m / self.config.input_stride);
-        let weights = ClassWeights::from_map(map);
         let goal = Tensor::<2>::from_data(TensorData::new(goal.to_vec(), [1, goal.len()]), &self.device);
-        self.over_views(m, crop, center, |warp| self.view_probabilities(&weights, warp, goal.clone()))
+        self.over_views(m, crop, center, |warp| self.view_probabilities(weights, classes, warp, goal.clone()))
+    }
+
+    /// Folds a class table `[K, C]` (rows of this model's embedding size) into the patch
+    /// weights, for [`Self::probabilities_of`].
+    ///
+    /// # Errors
+    /// [`Error::Config`] when the table is not whole `C`-d rows or has more rows than class
+    /// weights can index (65,536).
+    pub fn fold_classes(&self, table: Vec<f32>) -> Result<FoldedClasses> {
+        let c = self.config.embed_dim;
+        if table.is_empty() || table.len() % c != 0 || table.len() / c > u16::MAX as usize + 1 {
+            return Err(Error::Config(format!("a class table for {} must be 1 to 65,536 rows of {c} values; got {} values", self.path.display(), table.len())));
+        }
+        Ok(FoldedClasses::new(&self.kernel, table, c, &self.device))
     }
 
     /// The mean over [`Self::views`] views of the window of `crop` input pixels (at the input
@@ -310,7 +328,7 @@ impl Predictor {
     }
 
     /// σ(P) on the crop grid (`[crop, crop]`) of the map's class weights read through `warp`.
-    fn view_probabilities(&self, weights: &ClassWeights, warp: &Warp, goal: Tensor<2>) -> Vec<f32> {
+    fn view_probabilities(&self, weights: &ClassWeights, classes: &FoldedClasses, warp: &Warp, goal: Tensor<2>) -> Vec<f32> {
         let crop = warp.crop;
         let (planes, entries) = warp_sparse(weights, warp);
         let mut sparse = SparseClasses::default();
@@ -319,12 +337,12 @@ impl Predictor {
         }
         let plan = PatchPlan::new(&planes, &sparse, 1, crop, self.config.patch);
         let mut tokens = Vec::new();
-        self.kernel.forward_prefolded(&plan, &self.folded, &mut tokens, &mut KernelScratch::default());
+        self.kernel.forward_prefolded(&plan, &classes.folded, &mut tokens, &mut KernelScratch::default());
         let g = crop / self.config.patch;
         let t = Tensor::<3>::from_data(TensorData::new(tokens, [1, g * g, self.config.patch_dim]), &self.device);
         let affinity = self.model.affinity.is_some().then(|| {
             let planes = Tensor::<4>::from_data(TensorData::new(planes, [1, 2, crop, crop]), &self.device);
-            self.model.affinity_tokens(planes, &sparse, goal.clone(), self.class_table.clone())
+            self.model.affinity_tokens(planes, &sparse, goal.clone(), classes.table.clone())
         });
         burn::tensor::activation::sigmoid(host::forward(&self.model, t, goal, affinity.flatten())).into_data().try_to_vec::<f32>().expect("the model's logits are f32")
     }
@@ -342,6 +360,9 @@ pub fn crop_window(size: usize, crop: usize, center: usize) -> (usize, usize) {
 pub enum GoalPolicy<'a> {
     /// A trained checkpoint: Eq. 6 on its predicted probabilities.
     Model(&'a Predictor),
+    /// A trained checkpoint reading open-vocabulary test maps ([`super::openvocab`]): Eq. 6 on
+    /// its probabilities of the agent's Eq. 2 feature map. Its goal input is the checkpoint's.
+    OpenVocab(&'a Predictor, &'a super::openvocab::OpenVocabModel),
     /// Frontier-based exploration: Eq. 6 with a flat prediction, i.e. the nearest frontier.
     Frontier,
     /// The non-learned co-occurrence prior ([`super::prior`]): Eq. 6 on its probabilities; its
@@ -395,6 +416,7 @@ impl GoalPolicy<'_> {
     pub fn name(&self) -> String {
         match self {
             GoalPolicy::Model(p) => p.path.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string(),
+            GoalPolicy::OpenVocab(p, m) => format!("{} {}", GoalPolicy::Model(p).name(), m.maps.name()),
             GoalPolicy::Frontier => "fbe".into(),
             GoalPolicy::Prior(_) => "cooccurrence".into(),
             GoalPolicy::Random => "random".into(),
@@ -408,7 +430,7 @@ impl GoalPolicy<'_> {
     /// inputs come from the scene: [`GoalInput::TrueCells`], [`GoalInput::Rooms`].
     pub fn goal_input(&self, name: &str) -> Result<GoalInput> {
         Ok(match self {
-            GoalPolicy::Model(p) => GoalInput::Embedding(p.goal_embedding(name)?),
+            GoalPolicy::Model(p) | GoalPolicy::OpenVocab(p, _) => GoalInput::Embedding(p.goal_embedding(name)?),
             GoalPolicy::Prior(p) => GoalInput::CategoryWeights(p.goal_weights(name)?),
             GoalPolicy::Frontier | GoalPolicy::Random => GoalInput::None,
             GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
@@ -423,8 +445,22 @@ impl GoalPolicy<'_> {
     /// # Errors
     /// [`Error::Runtime`] when `goal` is not the input this policy reads.
     pub fn probabilities(&self, map: &CategoricalMap, center: usize, goal: &GoalInput) -> Result<Option<Vec<f32>>> {
+        self.probabilities_with(map, None, center, goal)
+    }
+
+    /// [`Self::probabilities`] with the agent's open-vocabulary feature map, which
+    /// [`GoalPolicy::OpenVocab`] reads (with the planes of `map`).
+    ///
+    /// # Errors
+    /// [`Error::Runtime`] when `goal` is not the input this policy reads, or an open-vocabulary
+    /// policy has no feature map.
+    pub fn probabilities_with(&self, map: &CategoricalMap, features: Option<&FeatureCounts>, center: usize, goal: &GoalInput) -> Result<Option<Vec<f32>>> {
         Ok(match (self, goal) {
             (GoalPolicy::Model(p), GoalInput::Embedding(e)) => Some(p.probabilities(map, center, e)),
+            (GoalPolicy::OpenVocab(p, m), GoalInput::Embedding(e)) => {
+                let features = features.ok_or_else(|| Error::Runtime(format!("policy {} reads open-vocabulary maps, and the agent made none", self.name())))?;
+                Some(p.probabilities_of(&features.class_weights(map, m.vocabulary.background()), &m.folded, center, e))
+            }
             (GoalPolicy::Prior(prior), GoalInput::CategoryWeights(w)) => Some(prior.probabilities(map, w, CELLS)),
             (GoalPolicy::Oracle, GoalInput::TrueCells(points)) => Some(oracle_probabilities(map, points)),
             (GoalPolicy::Rooms(k), GoalInput::Rooms(input)) => Some(super::rooms::probabilities(map, input, *k)),
@@ -474,14 +510,30 @@ pub fn long_term_goal(
     lambda: f32,
     rng: &mut ChaCha8Rng,
 ) -> Result<(Option<usize>, Option<Vec<f32>>)> {
+    long_term_goal_with(policy, map, None, grid, agent, goal, lambda, rng)
+}
+
+/// [`long_term_goal`] with the agent's open-vocabulary feature map
+/// ([`GoalPolicy::probabilities_with`]).
+#[allow(clippy::too_many_arguments)]
+pub fn long_term_goal_with(
+    policy: &GoalPolicy,
+    map: &CategoricalMap,
+    features: Option<&FeatureCounts>,
+    grid: &PlanGrid,
+    agent: usize,
+    goal: &GoalInput,
+    lambda: f32,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Option<usize>, Option<Vec<f32>>)> {
     let side = grid.side;
-    let prob = policy.probabilities(map, grid.center(agent, map.frame.size), goal)?;
+    let prob = policy.probabilities_with(map, features, grid.center(agent, map.frame.size), goal)?;
     Ok(match policy {
-        GoalPolicy::Model(_) | GoalPolicy::Prior(_) | GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
+        GoalPolicy::Model(_) | GoalPolicy::OpenVocab(..) | GoalPolicy::Prior(_) | GoalPolicy::Oracle | GoalPolicy::Rooms(_) => {
             let prob = prob.expect("a predicting policy has probabilities");
             if let Some(i) = prob.iter().position(|p| p.is_nan()) {
                 let what = match policy {
-                    GoalPolicy::Model(p) => format!("checkpoint {}", p.path.display()),
+                    GoalPolicy::Model(p) | GoalPolicy::OpenVocab(p, _) => format!("checkpoint {}", p.path.display()),
                     _ => format!("policy {}", policy.name()),
                 };
                 return Err(Error::Runtime(format!(

@@ -11,6 +11,7 @@ use serde::Deserialize;
 
 use super::detector::DetectorConfig;
 use super::nav::NavConfig;
+use super::openvocab::{FeatureNoise, TestMaps};
 use super::rooms::RoomKnowledge;
 use crate::{Error, Result};
 
@@ -113,14 +114,14 @@ pub enum Method {
     Cooccurrence,
     GroundTruth,
     RoomOracle(RoomKnowledge),
-    /// The checkpoint at this index of the evaluation's checkpoints.
-    Checkpoint(usize),
+    /// The checkpoint at this index of the evaluation's checkpoints, on these test maps.
+    Checkpoint(usize, TestMaps),
 }
 
 impl Method {
     /// The methods to score, in table order: FBE, then `names` with `checkpoints` expanded to
-    /// each of the `checkpoints` checkpoints.
-    pub fn list(names: &[MethodName], checkpoints: usize) -> Vec<Method> {
+    /// each of the `checkpoints` checkpoints on each of `test_maps`.
+    pub fn list(names: &[MethodName], checkpoints: usize, test_maps: &[TestMaps]) -> Vec<Method> {
         let mut out = vec![Method::Fbe];
         for name in names {
             match name {
@@ -130,7 +131,7 @@ impl Method {
                 MethodName::RoomOracleAll => out.push(Method::RoomOracle(RoomKnowledge::All)),
                 MethodName::RoomOracleEntered => out.push(Method::RoomOracle(RoomKnowledge::Entered)),
                 MethodName::RoomOracleDoors => out.push(Method::RoomOracle(RoomKnowledge::Doors)),
-                MethodName::Checkpoints => out.extend((0..checkpoints).map(Method::Checkpoint)),
+                MethodName::Checkpoints => out.extend((0..checkpoints).flat_map(|ci| test_maps.iter().map(move |&t| Method::Checkpoint(ci, t)))),
             }
         }
         out
@@ -139,6 +140,12 @@ impl Method {
     /// Whether the method needs the houses' room layouts (the room oracles).
     pub fn needs_rooms(self) -> bool {
         matches!(self, Method::RoomOracle(_))
+    }
+
+    /// Whether the method reads open-vocabulary feature maps (which only the closed-loop agent
+    /// makes).
+    pub fn reads_feature_maps(self) -> bool {
+        matches!(self, Method::Checkpoint(_, t) if t.is_open_vocabulary())
     }
 }
 
@@ -169,6 +176,30 @@ pub struct Settings {
     /// oracle, an upper bound): what class the camera's hits carry for every policy's map and
     /// goal detector ([`super::detector`]). Offline metrics do not depend on it.
     pub detector: DetectorConfig,
+    /// The maps each checkpoint reads at test time, each a row of its own
+    /// ([`super::openvocab::TestMaps`]: `language`, the default and what they trained on;
+    /// `open-vocabulary`, Eq. 2 of raw-name features; `open-vocabulary-noisy`, the same with
+    /// `feature_noise`). A name or a list. FBE and the oracles do not read semantic maps.
+    #[serde(deserialize_with = "one_or_many")]
+    pub test_maps: Vec<TestMaps>,
+    /// The modality-gap model of `open-vocabulary-noisy` (`[settings.feature_noise]`:
+    /// `cosine`, `dropout`, `variants`; [`super::openvocab::FeatureNoise`]).
+    pub feature_noise: FeatureNoise,
+}
+
+/// A name or a list of names.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Vec<TestMaps>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    let names = match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => vec![s],
+        OneOrMany::Many(v) => v,
+    };
+    names.iter().map(|n| TestMaps::parse(n).map_err(serde::de::Error::custom)).collect()
 }
 
 impl Default for Settings {
@@ -182,6 +213,8 @@ impl Default for Settings {
             goals_not_in_view: false,
             tta: 1,
             detector: DetectorConfig::ORACLE,
+            test_maps: vec![TestMaps::Language],
+            feature_noise: FeatureNoise::default(),
         }
     }
 }
@@ -204,6 +237,15 @@ impl Settings {
         if !super::policy::TTA_VIEWS.contains(&self.tta) {
             return Err(format!("settings.tta = {}: give 1 (none), 4 (the flips) or 8 (flips and quarter turns)", self.tta));
         }
+        if self.test_maps.is_empty() {
+            return Err(format!("settings.test_maps = []: give at least one of {}", TestMaps::EVERY.map(TestMaps::name).join(", ")));
+        }
+        for (i, t) in self.test_maps.iter().enumerate() {
+            if self.test_maps[..i].contains(t) {
+                return Err(format!("settings.test_maps names {:?} twice: give each once", t.name()));
+            }
+        }
+        self.feature_noise.validate()?;
         self.detector.validate()
     }
 
@@ -348,6 +390,15 @@ mod tests {
     }
 
     #[test]
+    fn test_maps_take_a_name_or_a_list() {
+        let one = parse("runs = [\"r\"]\n[settings]\ntest_maps = \"open-vocabulary\"").unwrap();
+        assert_eq!(one.settings.test_maps, [TestMaps::OpenVocabulary]);
+        let many = parse("runs = [\"r\"]\n[settings]\ntest_maps = [\"language\", \"open-vocabulary-noisy\"]\n[settings.feature_noise]\ncosine = 0.5").unwrap();
+        assert_eq!(many.settings.test_maps, [TestMaps::Language, TestMaps::OpenVocabularyNoisy]);
+        assert_eq!(many.settings.feature_noise, FeatureNoise { cosine: 0.5, ..FeatureNoise::default() });
+    }
+
+    #[test]
     fn quick_sizes_yield_to_the_ones_given() {
         assert_eq!(sizes(None, None, true), (8, 100));
         assert_eq!(sizes(Some(3), None, true), (3, 100));
@@ -360,15 +411,21 @@ mod tests {
     #[test]
     fn methods_expand_in_table_order_behind_fbe() {
         use MethodName::*;
-        let m = Method::list(&[Random, RoomOracleAll, Checkpoints, GroundTruth], 2);
-        assert_eq!(m, [Method::Fbe, Method::Random, Method::RoomOracle(RoomKnowledge::All), Method::Checkpoint(0), Method::Checkpoint(1), Method::GroundTruth]);
-        assert_eq!(Method::list(&[], 3), [Method::Fbe]);
+        let lang = [TestMaps::Language];
+        let m = Method::list(&[Random, RoomOracleAll, Checkpoints, GroundTruth], 2, &lang);
+        assert_eq!(m, [Method::Fbe, Method::Random, Method::RoomOracle(RoomKnowledge::All), Method::Checkpoint(0, TestMaps::Language), Method::Checkpoint(1, TestMaps::Language), Method::GroundTruth]);
+        assert_eq!(Method::list(&[], 3, &lang), [Method::Fbe]);
+        let both = [TestMaps::Language, TestMaps::OpenVocabulary];
+        assert_eq!(
+            Method::list(&[Checkpoints], 2, &both),
+            [Method::Fbe, Method::Checkpoint(0, TestMaps::Language), Method::Checkpoint(0, TestMaps::OpenVocabulary), Method::Checkpoint(1, TestMaps::Language), Method::Checkpoint(1, TestMaps::OpenVocabulary)]
+        );
         assert!(m.iter().filter(|m| m.needs_rooms()).count() == 1);
         let all = parse(
             "runs = [\"r\"]\nmethods = [\"random\", \"cooccurrence\", \"ground_truth\", \"room_oracle_all\", \"room_oracle_entered\", \"room_oracle_doors\", \"checkpoints\"]",
         )
         .unwrap();
-        let names: Vec<&str> = Method::list(&all.methods, 0)
+        let names: Vec<&str> = Method::list(&all.methods, 0, &[TestMaps::Language])
             .into_iter()
             .filter_map(|m| match m {
                 Method::RoomOracle(k) => Some(k.method_name()),
@@ -396,6 +453,11 @@ mod tests {
             ("runs = [\"r\"]\nmethods = [\"oracle\"]", vec!["oracle", "ground_truth", "room_oracle_doors"]),
             ("runs = [\"r\"]\nmethods = [\"random\", \"random\"]", vec!["\"random\" twice"]),
             ("runs = []", vec!["runs = []"]),
+            ("runs = [\"r\"]\n[settings]\ntest_maps = \"vision\"", vec!["s.toml", "vision", "open-vocabulary-noisy"]),
+            ("runs = [\"r\"]\n[settings]\ntest_maps = []", vec!["settings.test_maps = []"]),
+            ("runs = [\"r\"]\n[settings]\ntest_maps = [\"language\", \"language\"]", vec!["\"language\" twice"]),
+            ("runs = [\"r\"]\n[settings.feature_noise]\ncosine = 0.0", vec!["settings.feature_noise.cosine", "(0, 1]"]),
+            ("runs = [\"r\"]\n[settings.feature_noise]\ndropout = 1.0", vec!["settings.feature_noise.dropout"]),
             ("data = \"d\"", vec!["runs"]),
             ("runs = [\"r\"]\nscenes = \"s\"", vec!["habitat_episodes and scenes"]),
             ("runs = [\"r\"]\nepisodes = \"many\"", vec!["episodes"]),

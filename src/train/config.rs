@@ -100,6 +100,37 @@ pub struct DataConfig {
     /// scenes' floor regions ([`crate::scene::RegionGrid`]), loaded when training starts.
     pub target_room: f64,
     pub augment: AugmentConfig,
+    /// Open-vocabulary training maps (`[data.features]`; ours, off by default): the class
+    /// features the language maps are made of, redrawn every batch the way the evaluation's
+    /// open-vocabulary test maps make them ([`crate::eval::openvocab`]).
+    pub features: FeatureMapsConfig,
+}
+
+/// `[data.features]`: how a batch's class features are drawn (both off: Eq. 1's category-name
+/// embeddings, the paper's). The goal embedding is always the category name's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureMapsConfig {
+    /// Every batch, each category's feature is the embedding of one of its HM3DSem raw names,
+    /// drawn by their instance counts (`couch` for `sofa`, as the test-time sensor names
+    /// instances); from the shipped raw-name table of the training table's encoder.
+    pub raw_names: bool,
+    /// Every batch, each category's feature is turned to this cosine with itself, in a random
+    /// direction (the test maps' modality-gap model, `settings.feature_noise.cosine`); 1 = clean.
+    pub cosine: f64,
+}
+
+impl Default for FeatureMapsConfig {
+    fn default() -> Self {
+        FeatureMapsConfig { raw_names: false, cosine: 1.0 }
+    }
+}
+
+impl FeatureMapsConfig {
+    /// Whether a batch's features differ from Eq. 1's.
+    pub fn is_on(&self) -> bool {
+        self.raw_names || self.cosine < 1.0
+    }
 }
 
 impl Default for DataConfig {
@@ -114,6 +145,7 @@ impl Default for DataConfig {
             goal_noise: 0.0,
             target_radius: 0.0,
             target_room: 0.0,
+            features: FeatureMapsConfig::default(),
             augment: AugmentConfig::default(),
         }
     }
@@ -167,6 +199,9 @@ pub fn validate(cfg: &TrainConfig, ds: &Dataset, table: &EmbeddingTable, vocab: 
     }
     if !(0.0..=1.0).contains(&cfg.data.hide_goal) {
         return Err(Error::Config(format!("data.hide_goal is {} but is a probability: set it in [0, 1] (0 = off)", cfg.data.hide_goal)));
+    }
+    if !(cfg.data.features.cosine > 0.0 && cfg.data.features.cosine <= 1.0) {
+        return Err(Error::Config(format!("data.features.cosine is {}: give the feature–text cosine in (0, 1] (1 = clean features)", cfg.data.features.cosine)));
     }
     if !(0.0..=10.0).contains(&cfg.data.goal_noise) {
         return Err(Error::Config(format!("data.goal_noise is {} but is a relative noise norm: set it in [0, 10] (0 = off)", cfg.data.goal_noise)));

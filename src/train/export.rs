@@ -68,6 +68,11 @@ pub fn export(job: &ExportJob, vocab: &Vocabulary) -> Result<ExportReport> {
             cfg.data.goal_noise
         )));
     }
+    if cfg.data.features.is_on() {
+        return Err(Error::Config(
+            "[data.features] redraws the class features every batch, and an export stores one class table: export without [data.features] and redraw the table's rows in the PyTorch trainer".into(),
+        ));
+    }
     let names = ds.manifest.vocab.categories.clone();
     let classes = crate::embed::langmap::class_table(&table, &names, &ds.manifest.vocab.other)?;
     let train = training_samples(cfg, &ds)?;

@@ -136,6 +136,8 @@ struct RunInputs<'j> {
     /// autodiff device (for burn).
     classes: Vec<f32>,
     class_tensor: Tensor<2>,
+    /// `[data.features]`'s per-batch class features, when on.
+    features: Option<BatchFeatures>,
     train: Vec<SampleRef>,
     val: Vec<SampleRef>,
     /// The backend without autodiff (validation) and with it (training).
@@ -315,6 +317,7 @@ impl<'j> FitRun<'j> {
             }
         }
         let class_tensor = Tensor::<2>::from_data(TensorData::new(classes.clone(), [names.len() + 1, cfg.model.embed_dim]), &device);
+        let features = cfg.data.features.is_on().then(|| BatchFeatures::new(&cfg.data.features, &table, &names, &classes, vocab, cfg.optim.seed)).transpose()?;
         write_run_config(&job.out, cfg, &recorded, &ds, &table, &trained_scene_ids(&ds, &train))?;
         let steps_per_epoch = train.len().div_ceil(cfg.optim.batch_size);
         let total = steps_per_epoch * cfg.optim.epochs;
@@ -337,6 +340,7 @@ impl<'j> FitRun<'j> {
             names,
             classes,
             class_tensor,
+            features,
             train,
             val,
             base_device,
@@ -493,8 +497,10 @@ fn loss_and_grads(
     let (cfg, pos_weight) = (inputs.cfg, inputs.cfg.optim.pos_weight);
     Ok(match (kernel, &b.plan) {
         (Some(k), Some(plan)) => {
-            let tokens = kernel_tokens(k, plan, &inputs.classes, b.n, &cfg.model, &inputs.device);
-            let affinity = model.affinity_tokens(x, &b.sparse, g.clone(), inputs.class_tensor.clone());
+            let drawn = inputs.features.as_ref().map(|f| f.draw(step, &inputs.device));
+            let (classes, class_tensor) = drawn.as_ref().map_or((&inputs.classes, &inputs.class_tensor), |(c, t)| (c, t));
+            let tokens = kernel_tokens(k, plan, classes, b.n, &cfg.model, &inputs.device);
+            let affinity = model.affinity_tokens(x, &b.sparse, g.clone(), class_tensor.clone());
             let rooms = b.room_targets(cfg.model.crop, cfg.model.up_strides[1], &inputs.device);
             let out =
                 crate::model::host::forward_backward(model, tokens, g, affinity, |l, r| objective(l, r, y, rooms, pos_weight, cfg.optim.room_loss), cfg.optim.seed ^ step as u64);
@@ -505,12 +511,86 @@ fn loss_and_grads(
             (out.loss, out.grads)
         }
         _ => {
-            let (l, r) = model.forward_sparse_heads(x, &b.sparse, g, inputs.class_tensor.clone());
+            let class_tensor = match &inputs.features {
+                Some(f) => f.draw(step, &inputs.device).1,
+                None => inputs.class_tensor.clone(),
+            };
+            let (l, r) = model.forward_sparse_heads(x, &b.sparse, g, class_tensor);
             let (loss, reported) = objective(l, r, y, b.room_targets(cfg.model.crop, cfg.model.up_strides[1], &inputs.device), pos_weight, cfg.optim.room_loss);
             let lv = reported.into_data().try_to_vec::<f32>().map_err(|e| Error::Runtime(format!("reading a tensor back: {e:?}")))?[0] as f64;
             (lv, GradientsParams::from_grads(loss.backward(), model))
         }
     })
+}
+
+/// `[data.features]`: each batch's class features (categories, then `other`, which stays
+/// clean): per category a raw name's embedding drawn by its HM3DSem count (with `raw_names`),
+/// turned to `cosine` with itself in a random direction (below 1). A pure function of the seed
+/// and the step, so a resumed run draws what the uninterrupted one did.
+struct BatchFeatures {
+    /// Per category: its candidate features and their weights (its name alone without
+    /// `raw_names`).
+    candidates: Vec<Vec<(Vec<f32>, u64)>>,
+    other: Vec<f32>,
+    cosine: f32,
+    seed: u64,
+}
+
+impl BatchFeatures {
+    fn new(cfg: &super::config::FeatureMapsConfig, table: &EmbeddingTable, names: &[String], classes: &[f32], vocab: &Vocabulary, seed: u64) -> Result<Self> {
+        let dim = table.dim;
+        let raw = if cfg.raw_names {
+            let shipped = EmbeddingTable::from_bytes(crate::eval::openvocab::PROCEDURAL_RAW_NAMES).map_err(|e| Error::Runtime(format!("the shipped raw-name table is broken: {e}")))?;
+            if shipped.encoder != table.encoder || shipped.weights_sha256 != table.weights_sha256 || shipped.dim != dim {
+                return Err(Error::Config(format!(
+                    "data.features.raw_names needs raw-name embeddings of the training table's encoder ({}), and the shipped raw-name table is of {}: leave raw_names out",
+                    table.encoder, shipped.encoder
+                )));
+            }
+            Some(shipped)
+        } else {
+            None
+        };
+        let mut candidates = Vec::with_capacity(names.len());
+        for (k, name) in names.iter().enumerate() {
+            let own = classes[k * dim..(k + 1) * dim].to_vec();
+            let mut c: Vec<(Vec<f32>, u64)> = Vec::new();
+            if let (Some(raw), Some((_, cat))) = (&raw, vocab.find(name)) {
+                for (r, count) in &cat.raw_names {
+                    if let Ok(v) = raw.get(r) {
+                        c.push((v.to_vec(), (*count).max(1)));
+                    }
+                }
+            }
+            if c.is_empty() {
+                c.push((own, 1));
+            }
+            candidates.push(c);
+        }
+        let other = classes[names.len() * dim..].to_vec();
+        Ok(BatchFeatures { candidates, other, cosine: cfg.cosine as f32, seed })
+    }
+
+    /// Step `step`'s class table `[K, C]`, on the host and on `device`.
+    fn draw(&self, step: usize, device: &Device) -> (Vec<f32>, Tensor<2>) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(crate::io::hash_seed(&[b"ovexp batch features", &self.seed.to_le_bytes(), &(step as u64).to_le_bytes()]));
+        let mut out = Vec::with_capacity((self.candidates.len() + 1) * self.other.len());
+        for c in &self.candidates {
+            let total: u64 = c.iter().map(|x| x.1).sum();
+            let mut x = rng.random_range(0..total);
+            let f = c.iter().find(|(_, w)| if x < *w { true } else { x -= w; false }).map_or(&c[0].0, |p| &p.0);
+            if self.cosine < 1.0 {
+                out.extend(crate::eval::openvocab::noisy_feature(f, self.cosine, &mut rng));
+            } else {
+                out.extend_from_slice(f);
+            }
+        }
+        out.extend_from_slice(&self.other);
+        let k = self.candidates.len() + 1;
+        let t = Tensor::<2>::from_data(TensorData::new(out.clone(), [k, self.other.len()]), device);
+        (out, t)
+    }
 }
 
 /// Fault injection for the tests, like [`crate::io`]'s: `OVEXP_FAULT_LOADER_PANIC=E:B` makes the
@@ -528,6 +608,44 @@ static LOADER_FAULT: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn batch_features_draw_raw_names_by_count_turned_to_the_cosine_and_the_same_at_the_same_step() {
+        let vocab = Vocabulary::embedded();
+        let table = EmbeddingTable::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors")).unwrap();
+        let names: Vec<String> = ["sofa", "chair"].iter().map(|s| s.to_string()).collect();
+        let classes = crate::embed::langmap::class_table(&table, &names, "other").unwrap();
+        let raw = EmbeddingTable::from_bytes(crate::eval::openvocab::PROCEDURAL_RAW_NAMES).unwrap();
+        let dim = table.dim;
+        let cos = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
+        let device = Device::flex();
+        let cfg = super::super::config::FeatureMapsConfig { raw_names: true, cosine: 1.0 };
+        let f = BatchFeatures::new(&cfg, &table, &names, &classes, vocab, 0).unwrap();
+        let sofa = &vocab.find("sofa").unwrap().1.raw_names;
+        let mut seen = std::collections::BTreeMap::<String, usize>::new();
+        for step in 0..400 {
+            let (t, tensor) = f.draw(step, &device);
+            assert_eq!(tensor.dims(), [3, dim]);
+            assert_eq!(&t[2 * dim..], &classes[2 * dim..], "`other` stays clean");
+            let row = &t[..dim];
+            let name = sofa.iter().find(|(r, _)| raw.get(r).is_ok_and(|v| v == row)).map(|r| r.0.clone()).expect("a raw name of sofa");
+            *seen.entry(name).or_default() += 1;
+            if step < 3 {
+                assert_eq!(f.draw(step, &device).0, t, "a pure function of the step");
+            }
+        }
+        // drawn by HM3DSem instance counts: the most frequent raw name most often
+        let top = sofa.iter().filter(|r| raw.contains(&r.0)).max_by_key(|r| r.1).unwrap().0.clone();
+        assert_eq!(seen.iter().max_by_key(|e| e.1).unwrap().0, &top, "{seen:?}");
+        assert!(seen.len() > 1, "{seen:?}");
+        let noisy = BatchFeatures::new(&super::super::config::FeatureMapsConfig { raw_names: false, cosine: 0.3 }, &table, &names, &classes, vocab, 0).unwrap();
+        let (t, _) = noisy.draw(5, &device);
+        for k in 0..2 {
+            let c = cos(&t[k * dim..(k + 1) * dim], &classes[k * dim..(k + 1) * dim]);
+            assert!((c - 0.3).abs() < 1e-4, "category {k}: cosine {c}");
+        }
+        assert_ne!(noisy.draw(6, &device).0, t, "a new direction every batch");
+    }
 
     /// Linear warm-up to `lr` over `warmup_steps`, then a cosine from `lr` to `min_lr` at the
     /// schedule's end, flat after it.

@@ -21,6 +21,7 @@ mod memory;
 mod model;
 mod mutation;
 mod nav;
+mod open_vocab;
 mod scripts;
 mod storeys;
 mod synth_roundtrip;
