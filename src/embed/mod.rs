@@ -3,6 +3,7 @@
 //! categorical maps on the fly (Eq. 1, with the folded fast path) plus vision maps (Eq. 2).
 
 pub mod clip;
+pub mod features;
 pub mod langmap;
 pub mod layers;
 pub mod minilm;

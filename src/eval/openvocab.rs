@@ -34,7 +34,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -43,10 +43,7 @@ use crate::embed::langmap::FeatureCounts;
 use crate::vocab::{Label, Vocabulary};
 use crate::{Error, Result};
 
-/// The shipped all-MiniLM-L6-v2 table of every raw name of vocabulary `hm3dsem-ovexp92` (its
-/// categories', its unseen split's, and its structural names): what the procedural generator
-/// names its instances with (`datasets/embeddings/README.md`).
-pub const PROCEDURAL_RAW_NAMES: &[u8] = include_bytes!("../../datasets/embeddings/minilm-hm3dsem-ovexp92-raw-names.safetensors");
+pub use crate::embed::features::{PROCEDURAL_RAW_NAMES, gaussian, noisy_feature};
 
 /// The cache file of raw-name embeddings in an evaluation's output folder.
 pub const RAW_NAME_CACHE: &str = "raw-names.safetensors";
@@ -275,28 +272,6 @@ impl FeatureVocabulary {
     pub fn dropped(&self, key: u64, frame: u64, id: u16) -> bool {
         self.dropout > 0.0 && super::detector::draws(key ^ 0x6f70_656e_766f_6361, frame, id).0 < self.dropout as f64
     }
-}
-
-/// A unit vector at cosine `cosine` to `f` (normalised): `c·f̂ + √(1 − c²)·u`, `u` a uniformly
-/// random unit vector orthogonal to `f`, scaled by `|f|`.
-pub fn noisy_feature(f: &[f32], cosine: f32, rng: &mut ChaCha8Rng) -> Vec<f32> {
-    let norm = f.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-    let fh: Vec<f32> = f.iter().map(|v| v / norm).collect();
-    // a Gaussian vector, made orthogonal to f̂ and normalised
-    let mut u: Vec<f32> = (0..f.len()).map(|_| gaussian(rng)).collect();
-    let dot: f32 = u.iter().zip(&fh).map(|(a, b)| a * b).sum();
-    for (a, b) in u.iter_mut().zip(&fh) {
-        *a -= dot * b;
-    }
-    let un = u.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-    let s = (1.0 - cosine * cosine).max(0.0).sqrt();
-    fh.iter().zip(&u).map(|(a, b)| norm * (cosine * a + s * b / un)).collect()
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
-    let u1: f32 = rng.random_range(f32::EPSILON..1.0);
-    let u2: f32 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
 }
 
 /// The dense-feature sensor of one episode: the feature row of every instance of the world's

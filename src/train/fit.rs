@@ -540,7 +540,7 @@ impl BatchFeatures {
     fn new(cfg: &super::config::FeatureMapsConfig, table: &EmbeddingTable, names: &[String], classes: &[f32], vocab: &Vocabulary, seed: u64) -> Result<Self> {
         let dim = table.dim;
         let raw = if cfg.raw_names {
-            let shipped = EmbeddingTable::from_bytes(crate::eval::openvocab::PROCEDURAL_RAW_NAMES).map_err(|e| Error::Runtime(format!("the shipped raw-name table is broken: {e}")))?;
+            let shipped = EmbeddingTable::from_bytes(crate::embed::features::PROCEDURAL_RAW_NAMES).map_err(|e| Error::Runtime(format!("the shipped raw-name table is broken: {e}")))?;
             if shipped.encoder != table.encoder || shipped.weights_sha256 != table.weights_sha256 || shipped.dim != dim {
                 return Err(Error::Config(format!(
                     "data.features.raw_names needs raw-name embeddings of the training table's encoder ({}), and the shipped raw-name table is of {}: leave raw_names out",
@@ -581,7 +581,7 @@ impl BatchFeatures {
             let mut x = rng.random_range(0..total);
             let f = c.iter().find(|(_, w)| if x < *w { true } else { x -= w; false }).map_or(&c[0].0, |p| &p.0);
             if self.cosine < 1.0 {
-                out.extend(crate::eval::openvocab::noisy_feature(f, self.cosine, &mut rng));
+                out.extend(crate::embed::features::noisy_feature(f, self.cosine, &mut rng));
             } else {
                 out.extend_from_slice(f);
             }
@@ -615,7 +615,7 @@ mod tests {
         let table = EmbeddingTable::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/embeddings/minilm-hm3dsem-ovexp92.safetensors")).unwrap();
         let names: Vec<String> = ["sofa", "chair"].iter().map(|s| s.to_string()).collect();
         let classes = crate::embed::langmap::class_table(&table, &names, "other").unwrap();
-        let raw = EmbeddingTable::from_bytes(crate::eval::openvocab::PROCEDURAL_RAW_NAMES).unwrap();
+        let raw = EmbeddingTable::from_bytes(crate::embed::features::PROCEDURAL_RAW_NAMES).unwrap();
         let dim = table.dim;
         let cos = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
         let device = Device::flex();
