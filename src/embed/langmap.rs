@@ -37,33 +37,41 @@ pub struct ClassWeights {
 impl ClassWeights {
     /// Builds `S` from a categorical map (`N = map.categories`, class `N` = `other`).
     pub fn from_map(map: &CategoricalMap) -> Self {
-        let n = map.frame.size * map.frame.size;
-        let other = map.categories as u16;
-        let sem = map.semantic_sorted();
-        let mut entries = Vec::with_capacity(sem.len() + n / 8);
+        Self::normalised(map, map.categories, &map.semantic_sorted())
+    }
+
+    /// `S` from per-cell class amounts `sorted` (`(cell, class, amount)` sorted by cell, classes
+    /// `0..background`) on the planes of `planes`: each cell's classes weighted by their share of
+    /// its amount, an explored cell without any weighted fully to class `background` (Eq. 1's
+    /// `other`). The categorical map's confidences ([`Self::from_map`]) and Eq. 2's point counts
+    /// ([`FeatureCounts::class_weights`]) both go through it.
+    fn normalised<V: Copy + Into<u32>>(planes: &CategoricalMap, background: usize, sorted: &[(u32, u16, V)]) -> Self {
+        let n = planes.frame.size * planes.frame.size;
+        let mut entries = Vec::with_capacity(sorted.len() + n / 8);
         let mut j = 0;
         for cell in 0..n as u32 {
             let start = j;
             let mut total = 0u32;
-            while j < sem.len() && sem[j].0 == cell {
-                total += sem[j].2 as u32;
+            while j < sorted.len() && sorted[j].0 == cell {
+                total += sorted[j].2.into();
                 j += 1;
             }
             if total > 0 {
-                for &(c, k, v) in &sem[start..j] {
+                for &(c, k, v) in &sorted[start..j] {
+                    let v: u32 = v.into();
                     if v > 0 {
                         entries.push((c, k, v as f32 / total as f32));
                     }
                 }
-            } else if map.explored[cell as usize] > 0 {
-                entries.push((cell, other, 1.0));
+            } else if planes.explored[cell as usize] > 0 {
+                entries.push((cell, background as u16, 1.0));
             }
         }
         ClassWeights {
-            size: map.frame.size,
-            classes: map.categories + 1,
-            obstacle: map.obstacle.iter().map(|&v| v as f32 / 255.0).collect(),
-            explored: map.explored.iter().map(|&v| v as f32 / 255.0).collect(),
+            size: planes.frame.size,
+            classes: background + 1,
+            obstacle: planes.obstacle.iter().map(|&v| v as f32 / 255.0).collect(),
+            explored: planes.explored.iter().map(|&v| v as f32 / 255.0).collect(),
             entries,
         }
     }
@@ -407,30 +415,10 @@ impl FeatureCounts {
     /// explored cell that no feature reached is weighted fully to the background, as Eq. 1 does
     /// with `other`; the obstacle and explored planes are `planes`' (the categorical mapper's).
     pub fn class_weights(&self, planes: &CategoricalMap, entries: usize) -> ClassWeights {
-        let n = planes.frame.size * planes.frame.size;
-        assert_eq!(self.totals.len(), n, "feature counts and planes must share the map");
-        let mut sorted: Vec<(u32, u32, u32)> = self.counts.iter().map(|(&(c, e), &k)| (c, e, k)).collect();
+        assert_eq!(self.totals.len(), planes.frame.size * planes.frame.size, "feature counts and planes must share the map");
+        let mut sorted: Vec<(u32, u16, u32)> = self.counts.iter().map(|(&(c, e), &k)| (c, e as u16, k)).collect();
         sorted.sort_unstable();
-        let mut entries_out = Vec::with_capacity(sorted.len() + n / 8);
-        let mut j = 0;
-        for cell in 0..n as u32 {
-            let total = self.totals[cell as usize];
-            if total > 0 {
-                while j < sorted.len() && sorted[j].0 == cell {
-                    entries_out.push((cell, sorted[j].1 as u16, sorted[j].2 as f32 / total as f32));
-                    j += 1;
-                }
-            } else if planes.explored[cell as usize] > 0 {
-                entries_out.push((cell, entries as u16, 1.0));
-            }
-        }
-        ClassWeights {
-            size: planes.frame.size,
-            classes: entries + 1,
-            obstacle: planes.obstacle.iter().map(|&v| v as f32 / 255.0).collect(),
-            explored: planes.explored.iter().map(|&v| v as f32 / 255.0).collect(),
-            entries: entries_out,
-        }
+        ClassWeights::normalised(planes, entries, &sorted)
     }
 
     /// The running means `[C, M, M]` for feature table `table` `[K, C]` (zero where no point

@@ -847,11 +847,7 @@ fn open_vocabulary_models(
     // the descriptors of the scenes (a scene whose descriptor is not found is reported, and
     // skipped, when it is loaded)
     let descriptors: Vec<PathBuf> = tasks.iter().filter_map(|t| match t {
-        SceneTask::Dataset(entry) => {
-            let ds = ds.expect("dataset scenes come from a dataset");
-            let source = if Path::new(&entry.source).is_relative() { ds.root.join(&entry.source) } else { PathBuf::from(&entry.source) };
-            scene::source::discover(&source).ok().and_then(|s| s.into_iter().next()).map(|s| s.txt)
-        }
+        SceneTask::Dataset(entry) => ds.expect("dataset scenes come from a dataset").scene_source(entry).ok().map(|s| s.txt),
         SceneTask::Habitat { source, .. } => Some(source.txt.clone()),
     }).filter(|p| p.is_file()).collect();
     let names = openvocab::raw_names_of(&descriptors, vocab)?;

@@ -537,7 +537,7 @@ pub fn run_episode_with(world: &NavWorld, ep: &NavEpisode, policy: &GoalPolicy, 
     };
     let detector_key = Detector::episode_key(seed, &ep.scene, &ep.split, ep.id);
     let sensor = match policy {
-        GoalPolicy::OpenVocab(_, m) => Some(FeatureSensor::new(&m.vocabulary, world.scene, detector_key, cfg.map.size, &world.labels)),
+        GoalPolicy::OpenVocab(_, m) => Some(FeatureSensor::new(&m.vocabulary, world.scene, detector_key, cfg.map.size)),
         _ => None,
     };
     let mut run = EpisodeRun::start(world, ep, cfg, episode_explorer_seed(seed, ep), detector_key, sensor);
@@ -631,12 +631,14 @@ impl<'w> EpisodeRun<'w> {
         self.hits.clear();
         sensor::render(&world.spans, &cfg.camera, pose, feet, &mut self.hits);
         let labels = world.detector.frame_labels(self.detector_key, self.steps as u64, &self.hits, &world.labels, &mut self.frame_labels);
-        self.map.integrate(&cfg.map, cfg.camera.camera_height, &self.hits, labels, Level { feet, band }, (pose.x, pose.z), &mut self.scratch);
+        let level = Level { feet, band };
+        self.map.integrate(&cfg.map, cfg.camera.camera_height, &self.hits, labels, level, (pose.x, pose.z), &mut self.scratch);
         if let Some(sensor) = self.features.as_mut() {
-            sensor.observe(&self.hits, self.steps as u64, &cfg.map, &self.map.frame, Level { feet, band });
+            sensor.observe(&self.hits, self.steps as u64, &cfg.map, &self.map.frame, level);
         }
-        let cat_lo = feet + cfg.map.category_min;
-        for h in self.hits.iter().filter(|h| h.y >= cat_lo && band.contains(h.y)) {
+        // the goal detector sees what the map labels, where it labels it
+        for h in &self.hits {
+            let Some(cell) = crate::embed::langmap::feature_cell(&self.map.frame, &cfg.map, level, h.x, h.y, h.z) else { continue };
             let is_goal = match self.ep.goal {
                 // a named (open-vocabulary) goal is missed at the detector's rate; it has no
                 // confusable partner
@@ -644,7 +646,7 @@ impl<'w> EpisodeRun<'w> {
                 goal => labels.get(h.id as usize).and_then(GoalClass::of) == Some(goal),
             };
             if is_goal {
-                self.detected.extend(self.map.frame.cell_of(h.x, h.z));
+                self.detected.insert(cell);
             }
         }
     }

@@ -172,9 +172,13 @@ pub fn raw_name_table(base: &EmbeddingTable, names: &BTreeSet<String>, weights: 
             None => missing.push(n.clone()),
         }
     }
-    let fresh = if missing.is_empty() {
-        None
-    } else {
+    // a table's rows as (name, feature), and a table of such rows with `base`'s encoder
+    let rows = |t: &EmbeddingTable| t.names.iter().map(|n| (n.clone(), t.get(n).expect("its own name").to_vec())).collect::<Vec<_>>();
+    let table_of = |rows: Vec<(String, Vec<f32>)>, normalized: bool, command: &str| {
+        let (n, v): (Vec<String>, Vec<Vec<f32>>) = rows.into_iter().unzip();
+        EmbeddingTable::new(n, v.concat(), base.dim, &base.encoder, &base.weights_sha256, &base.prompt, normalized, command).map_err(Error::Config)
+    };
+    if !missing.is_empty() {
         let Some(weights) = weights else {
             let shown = missing.iter().take(5).map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ");
             return Err(Error::Config(format!(
@@ -188,20 +192,13 @@ pub fn raw_name_table(base: &EmbeddingTable, names: &BTreeSet<String>, weights: 
         };
         let fresh = crate::embed::embed_like(base, &missing, weights, "ovexp-eval --test-maps open-vocabulary (raw names of the evaluated scenes)")?;
         // the cache keeps what it had and the new names
-        let mut keep: Vec<(String, Vec<f32>)> = cached.iter().filter(|t| same(t)).flat_map(|t| t.names.iter().map(|n| (n.clone(), t.get(n).expect("its own name").to_vec()))).collect();
-        keep.extend(fresh.names.iter().map(|n| (n.clone(), fresh.get(n).expect("its own name").to_vec())));
-        let (cn, cv): (Vec<String>, Vec<Vec<f32>>) = keep.into_iter().unzip();
-        EmbeddingTable::new(cn, cv.concat(), base.dim, &base.encoder, &base.weights_sha256, &base.prompt, fresh.normalized, &fresh.command).map_err(Error::Config)?.save(cache)?;
-        Some(fresh)
-    };
-    let embedded = missing.len();
-    if let Some(fresh) = &fresh {
-        found.extend(fresh.names.iter().map(|n| (n.clone(), fresh.get(n).expect("its own name").to_vec())));
+        let mut keep: Vec<(String, Vec<f32>)> = cached.iter().filter(|t| same(t)).flat_map(rows).collect();
+        keep.extend(rows(&fresh));
+        table_of(keep, fresh.normalized, &fresh.command)?.save(cache)?;
+        found.extend(rows(&fresh));
     }
     found.sort_by(|a, b| a.0.cmp(&b.0));
-    let (n, v): (Vec<String>, Vec<Vec<f32>>) = found.into_iter().unzip();
-    let table = EmbeddingTable::new(n, v.concat(), base.dim, &base.encoder, &base.weights_sha256, &base.prompt, base.normalized, "raw names of the evaluated scenes").map_err(Error::Config)?;
-    Ok((table, embedded))
+    Ok((table_of(found, base.normalized, "raw names of the evaluated scenes")?, missing.len()))
 }
 
 /// The feature vocabulary of open-vocabulary maps: every raw name's feature (or, with noise,
@@ -290,11 +287,10 @@ pub struct FeatureSensor<'v> {
 
 impl<'v> FeatureSensor<'v> {
     /// The sensor for an episode (detector key `key`) in scene `scene` on a `size × size` map.
-    pub fn new(vocabulary: &'v FeatureVocabulary, scene: &crate::scene::Scene, key: u64, size: usize, vocab_labels: &[Label]) -> Self {
+    pub fn new(vocabulary: &'v FeatureVocabulary, scene: &crate::scene::Scene, key: u64, size: usize) -> Self {
         let mut rows = vec![u32::MAX; scene.objects.iter().map(|o| o.id as usize + 1).max().unwrap_or(0)];
         for o in &scene.objects {
-            let structural = vocab_labels.get(o.id as usize).is_some_and(|l| *l == Label::Structural);
-            if o.id != 0 && !structural {
+            if o.id != 0 && o.label != Label::Structural {
                 rows[o.id as usize] = vocabulary.row_of(&scene.id, o.id, &o.raw_name).unwrap_or(u32::MAX);
             }
         }

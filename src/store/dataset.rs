@@ -316,10 +316,15 @@ impl Dataset {
     /// Where scene `s` of the manifest was read from (recorded relative to the dataset folder
     /// when it lies inside it), and the scene loaded from there.
     pub fn load_scene(&self, s: &SceneEntry, vocab: &crate::vocab::Vocabulary) -> Result<(crate::scene::SceneSource, crate::scene::Scene)> {
-        let source = if Path::new(&s.source).is_relative() { self.root.join(&s.source) } else { PathBuf::from(&s.source) };
-        let src = crate::scene::source::discover(&source)?.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))?;
+        let src = self.scene_source(s)?;
         let scene = crate::scene::load(&src, vocab, &crate::scene::LoadOptions::default())?;
         Ok((src, scene))
+    }
+
+    /// Where scene `s` of the manifest was read from (its files, nothing loaded).
+    pub fn scene_source(&self, s: &SceneEntry) -> Result<crate::scene::SceneSource> {
+        let source = if Path::new(&s.source).is_relative() { self.root.join(&s.source) } else { PathBuf::from(&s.source) };
+        crate::scene::source::discover(&source)?.into_iter().next().ok_or_else(|| Error::format(&source, "no scene here"))
     }
 
     /// Split of a scene (`train`, `val`), if known.

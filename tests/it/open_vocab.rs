@@ -39,7 +39,7 @@ fn observe(scene: &Scene, vocabulary: &FeatureVocabulary, spots: usize) -> (Cate
     let (cx, cz) = nav.center(starts[starts.len() / 2]);
     let frame = MapFrame { center_x: cx, center_z: cz, size: cfg.size, cell: cfg.cell };
     let mut categorical = CategoricalMap::new(frame, Vocabulary::embedded().len());
-    let mut sensor = FeatureSensor::new(vocabulary, scene, 7, cfg.size, &labels);
+    let mut sensor = FeatureSensor::new(vocabulary, scene, 7, cfg.size);
     let mut scratch = FrameCounts::default();
     let mut frame_no = 0;
     for s in 0..spots {
